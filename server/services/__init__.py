@@ -1,0 +1,1 @@
+"""Services: no fastapi here. Model store, sessions, worker, alarms, fan-out."""
