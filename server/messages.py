@@ -1,0 +1,223 @@
+"""Websocket messages of ``WS /ws/sessions/{id}``: pydantic models with a ``type`` tag.
+
+Every frame is one JSON object with ``v`` (the message-format version, :data:`VERSION`),
+``type``, ``seq`` (the session stream's sequence number, +1 per frame; a client that
+sees a gap lost frames because it read too slowly, and a ``dropped`` frame, carrying the
+``seq`` of the last lost frame, says how many), ``t`` (session time, s) and ``session``.
+Frames are serialised with :func:`dump`, which writes ``null`` for NaN or
+infinite numbers (browsers refuse a bare ``NaN``).
+
+The JSON schema of :data:`Message` is pinned by ``tests/contract/messages.schema.json``.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter
+
+__all__ = [
+    "VERSION",
+    "AlarmInfo",
+    "AlarmMessage",
+    "BodeMessage",
+    "ComplexMatrix",
+    "DroppedMessage",
+    "HealthMessage",
+    "HsvMessage",
+    "Message",
+    "ModeSample",
+    "ModesMessage",
+    "StatusMessage",
+    "TrendMessage",
+    "TrendPoint",
+    "dump",
+    "message_adapter",
+    "message_schema",
+]
+
+VERSION: Literal[1] = 1
+
+Num = float | None
+"""A number that may be missing (NaN/inf are written as ``null``)."""
+
+
+class _Frame(BaseModel):
+    model_config = ConfigDict(frozen=True, ser_json_inf_nan="null")
+
+    v: Literal[1] = VERSION
+    seq: int = Field(0, description="Session stream sequence number, +1 per frame.")
+    t: float = Field(description="Session time in seconds.")
+    session: str = ""
+
+
+class StatusMessage(_Frame):
+    """The session's state; sent on connect, on every change and once per second."""
+
+    type: Literal["status"] = "status"
+    state: Literal["starting", "playing", "paused", "finished", "failed", "live"]
+    position_s: float
+    duration_s: Num
+    speed: float
+    kind: Literal["replay", "live"] = "replay"
+    recording: str | None = None
+    suspension: str = ""
+    models: list[str] = Field(default_factory=list)
+    loop: bool = False
+    worker_restarts: int = 0
+    detail: str | None = None
+
+
+class ModeSample(BaseModel):
+    """One mode of one model at time ``t``."""
+
+    model_config = ConfigDict(frozen=True, ser_json_inf_nan="null")
+
+    index: int
+    reference_frequency_hz: float
+    reference_damping_ratio: float
+    amplitude: Num = Field(None, description="RMS of the modal position state over the block.")
+    velocity_amplitude: Num = Field(None, description="RMS of the modal velocity state.")
+    frequency_hz: Num = Field(None, description="Tracked frequency, null until known.")
+    frequency_sigma_hz: Num = None
+    damping_ratio: Num = None
+    damping_sigma: Num = None
+    drift_sigma: Num = Field(None, description="(tracked - reference) / uncertainty.")
+
+
+class ModesMessage(_Frame):
+    """Per model and mode: state-estimate amplitudes and tracked frequency and damping."""
+
+    type: Literal["modes"] = "modes"
+    model: str
+    modes: list[ModeSample]
+
+
+class ComplexMatrix(BaseModel):
+    """A complex array as two nested lists of the same shape."""
+
+    model_config = ConfigDict(frozen=True, ser_json_inf_nan="null")
+
+    re: list[Any]
+    im: list[Any]
+
+
+class BodeMessage(_Frame):
+    """Model and measured transfer-function matrices, ``(n_outputs, n_inputs, n_freq)``."""
+
+    type: Literal["bode"] = "bode"
+    model: str
+    freq_hz: list[float]
+    inputs: list[str]
+    outputs: list[str]
+    model_response: ComplexMatrix
+    measured_response: ComplexMatrix | None = None
+    coherence: list[Any] | None = None
+    modal_response: ComplexMatrix | None = Field(
+        None, description="From each input to each estimated modal state, (n_states, m, n_freq)."
+    )
+
+
+class HsvMessage(_Frame):
+    """Hankel singular values of a model, largest first."""
+
+    type: Literal["hsv"] = "hsv"
+    model: str
+    values: list[float]
+
+
+class AlarmInfo(BaseModel):
+    """An alarm as ``GET /api/sessions/{id}/alarms`` lists it."""
+
+    model_config = ConfigDict(frozen=True, ser_json_inf_nan="null")
+
+    id: str
+    model: str
+    mode: int | None
+    kind: Literal["frequency", "damping", "observer_health", "no_data"]
+    state: Literal["pending", "firing", "resolved"]
+    severity: Literal["NO_ALARM", "MINOR", "MAJOR", "INVALID"]
+    since_s: float
+    fired_s: Num
+    value: Num
+    reference: Num
+    acknowledged: bool = False
+    acknowledged_by: str | None = None
+    shelved_until_s: Num = None
+    shelved_by: str | None = None
+    shelve_reason: str | None = None
+    message: str = ""
+
+
+class AlarmMessage(_Frame):
+    """An alarm's new state."""
+
+    type: Literal["alarm"] = "alarm"
+    alarm: AlarmInfo
+
+
+class TrendPoint(BaseModel):
+    """One trend bin: ``[t_s, min, mean, max]`` of one series."""
+
+    model_config = ConfigDict(frozen=True, ser_json_inf_nan="null")
+
+    t_s: float
+    min: Num
+    mean: Num
+    max: Num
+    n: int = 0
+
+
+class TrendMessage(_Frame):
+    """Closed trend bins (``1s`` or ``1m``) of named series since the previous frame."""
+
+    type: Literal["trend"] = "trend"
+    resolution: Literal["1s", "1m"]
+    series: dict[str, list[TrendPoint]]
+
+
+class HealthMessage(_Frame):
+    """Observer health over the last block: NIS and innovation whiteness."""
+
+    type: Literal["health"] = "health"
+    model: str
+    nis: Num = Field(None, description="Mean normalised innovation squared (expect n_outputs).")
+    nis_expected: float
+    nis_bounds: list[float] = Field(default_factory=list, description="95 % band of the mean.")
+    whiteness: Num = Field(None, description="Largest normalised innovation autocorrelation.")
+    whiteness_bound: Num = None
+    ok: bool = True
+
+
+class DroppedMessage(_Frame):
+    """Frames ``first_seq``..``last_seq`` (``count``) were lost: the client read too slowly."""
+
+    type: Literal["dropped"] = "dropped"
+    count: int
+    first_seq: int
+    last_seq: int
+
+
+Message = Annotated[
+    StatusMessage
+    | ModesMessage
+    | BodeMessage
+    | HsvMessage
+    | AlarmMessage
+    | TrendMessage
+    | HealthMessage
+    | DroppedMessage,
+    Field(discriminator="type"),
+]
+
+message_adapter: TypeAdapter[Message] = TypeAdapter(Message)
+
+
+def dump(message: BaseModel) -> str:
+    """Serialise one frame to JSON text (NaN and infinities become ``null``)."""
+    return message.model_dump_json()
+
+
+def message_schema() -> dict[str, Any]:
+    """Return the JSON schema of every websocket message (the pinned contract)."""
+    return message_adapter.json_schema()

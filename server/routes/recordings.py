@@ -1,0 +1,86 @@
+"""``/api/recordings``: upload an MCAP file (streamed, size-bounded), list, fetch."""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator
+from typing import Any
+
+from fastapi import APIRouter, Depends, Request
+from starlette.datastructures import UploadFile
+
+from ..auth import require_token
+from ..schemas import RecordingSummary
+from ..services.errors import BadRequestError, PayloadTooLargeError, UnsupportedMediaError
+from ..services.hub import Hub
+
+router = APIRouter(prefix="/api/recordings", tags=["recordings"])
+
+_UPLOAD_BODY: dict[str, Any] = {
+    "requestBody": {
+        "required": True,
+        "content": {
+            "multipart/form-data": {
+                "schema": {
+                    "type": "object",
+                    "required": ["file"],
+                    "properties": {"file": {"type": "string", "format": "binary"}},
+                }
+            }
+        },
+    }
+}
+
+
+async def _check_multipart(request: Request, limit: int) -> None:
+    ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    if ctype != "multipart/form-data":
+        raise UnsupportedMediaError("upload the recording as multipart/form-data, field 'file'")
+    size = int(request.headers.get("content-length") or 0)
+    if size > limit + 64 * 1024:
+        raise PayloadTooLargeError(
+            f"the upload has {size} bytes, above this server's limit of {limit} bytes"
+        )
+
+
+def _chunks(upload: UploadFile) -> AsyncIterator[bytes]:
+    async def gen() -> AsyncIterator[bytes]:
+        while chunk := await upload.read(1 << 20):
+            yield chunk
+
+    return gen()
+
+
+@router.post(
+    "",
+    status_code=201,
+    summary="Upload an MCAP recording",
+    dependencies=[Depends(require_token)],
+    openapi_extra=_UPLOAD_BODY,
+    responses={400: {}, 401: {}, 413: {}, 415: {}, 422: {}},
+)
+async def upload_recording(request: Request) -> RecordingSummary:
+    """Validate with the recordings reader and store the file."""
+    hub: Hub = request.app.state.hub
+    limit = hub.settings.max_upload_bytes
+    await _check_multipart(request, limit)
+    # Starlette spools file parts to a temporary file on disk, never all in memory.
+    async with request.form(max_files=1) as form:
+        upload = form.get("file")
+        if not isinstance(upload, UploadFile):
+            raise BadRequestError("the multipart form has no file field named 'file'")
+        summary = await hub.recordings.add_upload(_chunks(upload), upload.filename or "upload.mcap")
+    return RecordingSummary(**summary)
+
+
+@router.get("", summary="List recordings (the demo ones included)")
+async def list_recordings(request: Request) -> list[RecordingSummary]:
+    """Every stored recording."""
+    hub: Hub = request.app.state.hub
+    return [RecordingSummary(**s) for s in hub.recordings.list()]
+
+
+@router.get("/{recording_id}", summary="One recording's summary", responses={404: {}})
+async def get_recording(recording_id: str, request: Request) -> RecordingSummary:
+    """Return the summary of one recording."""
+    hub: Hub = request.app.state.hub
+    return RecordingSummary(**hub.recordings.get(recording_id))

@@ -1,0 +1,224 @@
+"""The model store: validated observer models on disk under ``data_dir/models``.
+
+One JSON file per model (``<id>.json`` holding the document and its summary), written
+atomically; a failed upload raises before anything is written, so nothing stored is lost.
+"""
+
+from __future__ import annotations
+
+import builtins
+import io
+import json
+import math
+import threading
+import uuid
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import observer
+from observer import StateSpaceModel
+
+from . import backend
+from .errors import InvalidInputError, LimitError, NotFoundError, UnsupportedMediaError
+from .storage import atomic_write_bytes
+
+__all__ = ["ModelStore", "StoredModel", "parse_upload"]
+
+
+@dataclass(frozen=True)
+class StoredModel:
+    """A model in the store: its id, document, summary and the model object."""
+
+    id: str
+    document: dict[str, Any]
+    summary: dict[str, Any]
+    model: StateSpaceModel
+
+
+def _finite_json(value: Any) -> Any:
+    """Replace NaN/inf with None so the stored JSON is strict."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite_json(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite_json(v) for v in value]
+    if isinstance(value, np.generic):
+        return _finite_json(value.item())
+    if isinstance(value, np.ndarray):
+        return _finite_json(value.tolist())
+    return value
+
+
+def _load_npz(data: bytes) -> dict[str, Any]:
+    try:
+        with np.load(io.BytesIO(data), allow_pickle=False) as z:
+            doc: dict[str, Any] = {}
+            for key in z.files:
+                arr = z[key]
+                doc[key] = arr.item() if arr.ndim == 0 else arr.tolist()
+            return doc
+    except ValueError as exc:
+        # numpy says "Object arrays cannot be loaded when allow_pickle=False"
+        raise InvalidInputError(
+            f"the .npz file holds something other than plain numeric arrays ({exc}); "
+            "save it with numpy.savez and numeric arrays only"
+        ) from None
+    except (OSError, zipfile.BadZipFile, EOFError) as exc:
+        raise InvalidInputError(f"the .npz file cannot be read: {exc}") from None
+
+
+def parse_upload(data: bytes, filename: str) -> tuple[StateSpaceModel, dict[str, Any]]:
+    """Turn uploaded bytes into a model; also return any document fields it carried.
+
+    Raises
+    ------
+    UnsupportedMediaError
+        For a file that is not ``.json``, ``.mat`` or ``.npz``.
+    InvalidInputError, observer.ObserverError
+        For content that does not describe a valid model.
+    """
+    name = filename.lower()
+    if name.endswith(".json"):
+        try:
+            doc = json.loads(data)
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise InvalidInputError(f"{filename} is not valid JSON: {exc}") from None
+        return parse_document(doc), doc
+    if backend.has(observer, "load_model_file"):
+        model: StateSpaceModel = observer.load_model_file(data, filename)  # type: ignore[attr-defined,unused-ignore]
+        return model, {}
+    if name.endswith(".npz"):
+        doc = _load_npz(data)
+        return parse_document(doc), doc
+    if name.endswith(".mat"):
+        return _load_mat(data), {}
+    raise UnsupportedMediaError(
+        f"{filename!r} is not a model file: upload a .json document, a MATLAB .mat or an .npz"
+    )
+
+
+def _load_mat(data: bytes) -> StateSpaceModel:
+    import scipy.io
+
+    try:
+        mat = scipy.io.loadmat(io.BytesIO(data))  # type: ignore[arg-type,unused-ignore]
+    except (ValueError, OSError, TypeError, NotImplementedError) as exc:
+        raise InvalidInputError(f"the .mat file cannot be read: {exc}") from None
+    missing = [k for k in ("A", "B", "C", "D", "K", "Ts") if k not in mat]
+    if missing:
+        raise InvalidInputError(f"the .mat file lacks the variables {', '.join(missing)}")
+    ts = float(np.asarray(mat["Ts"]).ravel()[0])
+    doc: dict[str, Any] = {k: np.asarray(mat[k], dtype=float).tolist() for k in "ABCDK"}
+    doc["sample_rate_hz"] = 1.0 / ts if ts > 0 else float("nan")
+    if "NoiseVariance" in mat:
+        doc["noise_covariance"] = np.asarray(mat["NoiseVariance"], dtype=float).tolist()
+    else:
+        p = np.asarray(mat["C"]).shape[0]
+        doc["noise_covariance"] = np.eye(p).tolist()
+    return parse_document(doc)
+
+
+def parse_document(doc: Any) -> StateSpaceModel:
+    """Validate a model document (a dict) and return the model."""
+    if not isinstance(doc, dict):
+        raise InvalidInputError(f"a model document must be a JSON object, got {type(doc).__name__}")
+    return backend.model_from_document(doc)
+
+
+class ModelStore:
+    """Models on disk, one ``<id>.json`` each, with a cache of parsed models."""
+
+    def __init__(self, root: Path, *, max_order: int) -> None:
+        self.root = root
+        self.max_order = max_order
+        self.root.mkdir(parents=True, exist_ok=True)
+        self._lock = threading.Lock()
+        self._cache: dict[str, StoredModel] = {}
+
+    def add(
+        self,
+        model: StateSpaceModel,
+        *,
+        suspension: str = "",
+        extra: dict[str, Any] | None = None,
+        model_id: str | None = None,
+    ) -> StoredModel:
+        """Validate, summarise and store ``model``; return the stored entry."""
+        if model.n_states > self.max_order:
+            raise LimitError(
+                f"the model has order {model.n_states}, above this server's limit of "
+                f"{self.max_order} (MODESCOPE_MAX_MODEL_ORDER)"
+            )
+        if model.K is None or model.noise_covariance is None:
+            raise InvalidInputError(
+                "the model has no Kalman gain K and noise_covariance; give them, or "
+                "process_noise and measurement_noise"
+            )
+        summary = backend.model_summary(model)
+        extra = extra or {}
+        suspension = str(extra.get("suspension") or suspension or "")
+        doc = backend.model_to_document(model, suspension=suspension)
+        if extra.get("name"):
+            doc["name"] = str(extra["name"])
+        mid = model_id or uuid.uuid4().hex[:12]
+        summary = _finite_json(
+            {**summary, "id": mid, "name": doc.get("name", ""), "suspension": suspension}
+        )
+        payload = json.dumps({"document": _finite_json(doc), "summary": summary}).encode()
+        with self._lock:
+            atomic_write_bytes(self.root / f"{mid}.json", payload)
+            entry = StoredModel(mid, doc, summary, model)
+            self._cache[mid] = entry
+        return entry
+
+    def _path(self, model_id: str) -> Path:
+        if not model_id.isalnum():
+            raise NotFoundError(f"no model with id {model_id!r}")
+        return self.root / f"{model_id}.json"
+
+    def get(self, model_id: str) -> StoredModel:
+        """Return the stored model ``model_id``; NotFoundError when unknown."""
+        with self._lock:
+            if model_id in self._cache:
+                return self._cache[model_id]
+        path = self._path(model_id)
+        if not path.is_file():
+            raise NotFoundError(f"no model with id {model_id!r}")
+        stored = json.loads(path.read_bytes())
+        doc = stored["document"]
+        try:
+            model = backend.model_from_document(doc)
+        except (observer.ObserverError, ValueError) as exc:
+            raise InvalidInputError(f"stored model {model_id} is damaged: {exc}") from None
+        entry = StoredModel(model_id, doc, stored["summary"], model)
+        with self._lock:
+            self._cache[model_id] = entry
+        return entry
+
+    def list(self) -> builtins.list[dict[str, Any]]:
+        """Summaries of every stored model, oldest first."""
+        out = []
+        for path in sorted(self.root.glob("*.json"), key=lambda p: p.stat().st_mtime):
+            try:
+                out.append(json.loads(path.read_bytes())["summary"])
+            except (OSError, ValueError, KeyError):
+                continue
+        return out
+
+    def delete(self, model_id: str) -> None:
+        """Remove a model; NotFoundError when unknown."""
+        path = self._path(model_id)
+        with self._lock:
+            if not path.is_file():
+                raise NotFoundError(f"no model with id {model_id!r}")
+            path.unlink()
+            self._cache.pop(model_id, None)
+
+    def check_ids(self, ids: builtins.list[str]) -> builtins.list[StoredModel]:
+        """Resolve a list of ids (NotFoundError names the first unknown one)."""
+        return [self.get(i) for i in ids]

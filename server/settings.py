@@ -1,0 +1,49 @@
+"""Server settings from the environment (prefix ``MODESCOPE_``), never read at import time."""
+
+from __future__ import annotations
+
+import ipaddress
+from pathlib import Path
+from typing import Literal
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+__all__ = ["Settings", "is_loopback"]
+
+
+def is_loopback(host: str) -> bool:
+    """Return True when ``host`` names only this machine (``localhost``, 127/8, ::1)."""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+class Settings(BaseSettings):
+    """Everything the server can be told, each overridable by ``MODESCOPE_<NAME>``.
+
+    Build one with ``Settings()`` (reads the environment) or ``Settings(data_dir=...)``
+    in tests; :func:`server.app.create_app` takes it as an argument.
+    """
+
+    model_config = SettingsConfigDict(env_prefix="MODESCOPE_", extra="ignore")
+
+    host: str = "127.0.0.1"
+    port: int = Field(8000, ge=0, le=65535)
+    data_dir: Path = Path("modescope-data")
+    token: str | None = None
+    max_upload_bytes: int = Field(512 * 1024 * 1024, gt=0)
+    max_model_order: int = Field(200, gt=0)
+    max_sessions: int = Field(8, gt=0)
+    max_clients_per_session: int = Field(64, gt=0)
+    client_queue_frames: int = Field(256, gt=0)
+    demo: bool = True
+    worker: Literal["process", "thread"] = "process"
+    tick_s: float = Field(0.1, gt=0, description="Wall-clock period of the replay loop.")
+    block_s: float = Field(1.0, gt=0, description="Session time per observer block.")
+    tracking_window_s: float = Field(600.0, gt=0)
+    tracking_step_s: float = Field(30.0, gt=0)
+    reference_period_s: float = Field(900.0, ge=0)

@@ -1,0 +1,73 @@
+"""Test data for the server tests: a small stable observable plant, its document, data."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+
+FS_HZ = 10.0
+MODES_HZ = ((0.5, 0.02), (1.3, 0.01))
+
+
+def small_plant(
+    modes: tuple[tuple[float, float], ...] = MODES_HZ, fs_hz: float = FS_HZ
+) -> dict[str, Any]:
+    """Two lightly damped modes, 1 input, 2 outputs; ZOH to ``fs_hz``; returns A, B, C, D."""
+    blocks = []
+    for f, z in modes:
+        w = 2 * np.pi * f
+        blocks.append(np.array([[0.0, 1.0], [-(w**2), -2 * z * w]]))
+    Ac = scipy.linalg.block_diag(*blocks)
+    n = Ac.shape[0]
+    Bc = np.zeros((n, 1))
+    Bc[1::2, 0] = 1.0
+    C = np.zeros((2, n))
+    C[0, 0::2] = [1.0, 0.6]
+    C[1, 0::2] = [0.3, 1.0]
+    M = scipy.linalg.expm(np.block([[Ac, Bc], [np.zeros((1, n + 1))]]) / fs_hz)
+    return {"A": M[:n, :n], "B": M[:n, n:], "C": C, "D": np.zeros((2, 1))}
+
+
+def model_document(**over: Any) -> dict[str, Any]:
+    """A CONTRACT-section-2 document of :func:`small_plant` with a DARE gain."""
+    p = small_plant()
+    n = p["A"].shape[0]
+    Q = 1e-3 * np.eye(n)
+    R = 1e-2 * np.eye(2)
+    P = scipy.linalg.solve_discrete_are(p["A"].T, p["C"].T, Q, R)
+    S = p["C"] @ P @ p["C"].T + R
+    K = p["A"] @ P @ p["C"].T @ np.linalg.inv(S)
+    doc = {
+        "format": "modescope.model/1",
+        "name": "test plant",
+        "suspension": "WE",
+        "sample_rate_hz": FS_HZ,
+        "inputs": ["xCorr"],
+        "outputs": ["xLvdt", "zLvdt"],
+        "A": p["A"].tolist(),
+        "B": p["B"].tolist(),
+        "C": p["C"].tolist(),
+        "D": p["D"].tolist(),
+        "K": K.tolist(),
+        "noise_covariance": ((S + S.T) / 2).tolist(),
+    }
+    doc.update(over)
+    return doc
+
+
+def simulate_plant(duration_s: float, *, seed: int, fs_hz: float = FS_HZ) -> dict[str, np.ndarray]:
+    """Noise-driven response of :func:`small_plant`: signals xCorr, xLvdt, zLvdt."""
+    rng = np.random.default_rng(seed)
+    p = small_plant(fs_hz=fs_hz)
+    N = int(duration_s * fs_hz)
+    u = rng.standard_normal(N)
+    w = rng.standard_normal((p["A"].shape[0], N)) * 0.05
+    x = np.zeros(p["A"].shape[0])
+    Y = np.empty((2, N))
+    for k in range(N):
+        Y[:, k] = p["C"] @ x
+        x = p["A"] @ x + p["B"][:, 0] * u[k] + w[:, k]
+    Y += 0.01 * rng.standard_normal(Y.shape)
+    return {"xCorr": u, "xLvdt": Y[0], "zLvdt": Y[1]}

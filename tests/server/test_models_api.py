@@ -1,0 +1,169 @@
+"""The model store through REST: upload in every format, list, fetch, delete, bad input."""
+
+from __future__ import annotations
+
+import io
+import json
+import pickle
+
+import numpy as np
+import pytest
+import scipy.io
+from fastapi.testclient import TestClient
+from srv_helpers import MODES_HZ, model_document
+
+from server.app import create_app
+from server.settings import Settings
+
+
+def _post_json(client: TestClient, doc: object) -> object:
+    return client.post(
+        "/api/models", content=json.dumps(doc), headers={"content-type": "application/json"}
+    )
+
+
+def test_health(client: TestClient) -> None:
+    r = client.get("/api/health")
+    assert r.status_code == 200
+    assert r.json()["status"] == "ok"
+
+
+def test_upload_json_summarises_modes(client: TestClient) -> None:
+    r = client.post("/api/models", json=model_document())
+    assert r.status_code == 201, r.text
+    s = r.json()
+    assert s["order"] == 4
+    assert s["observable"] is True
+    freqs = sorted(m["frequency_hz"] for m in s["modes"])
+    np.testing.assert_allclose(freqs, [f for f, _ in MODES_HZ], rtol=1e-6)
+    damp = [m["damping_ratio"] for m in sorted(s["modes"], key=lambda m: m["frequency_hz"])]
+    np.testing.assert_allclose(damp, [z for _, z in MODES_HZ], rtol=1e-4)
+    assert len(s["hankel_singular_values"]) == 4
+    assert s["hankel_singular_values"] == sorted(s["hankel_singular_values"], reverse=True)
+    # list, fetch, delete, fetch again
+    assert [m["id"] for m in client.get("/api/models").json()] == [s["id"]]
+    got = client.get(f"/api/models/{s['id']}").json()
+    assert got["document"]["format"] == "modescope.model/1"
+    np.testing.assert_allclose(got["document"]["A"], model_document()["A"])
+    assert client.delete(f"/api/models/{s['id']}").status_code == 204
+    assert client.get(f"/api/models/{s['id']}").status_code == 404
+
+
+def test_stored_model_survives_restart(settings: Settings) -> None:
+    with TestClient(create_app(settings)) as c:
+        mid = c.post("/api/models", json=model_document()).json()["id"]
+    with TestClient(create_app(settings)) as c:
+        assert c.get(f"/api/models/{mid}").status_code == 200
+
+
+def test_process_and_measurement_noise_solve_the_riccati_equation(client: TestClient) -> None:
+    doc = model_document()
+    del doc["K"], doc["noise_covariance"]
+    doc["process_noise"] = (1e-3 * np.eye(4)).tolist()
+    doc["measurement_noise"] = (1e-2 * np.eye(2)).tolist()
+    r = client.post("/api/models", json=doc)
+    assert r.status_code == 201, r.text
+    K = np.array(client.get(f"/api/models/{r.json()['id']}").json()["document"]["K"])
+    np.testing.assert_allclose(K, model_document()["K"], rtol=1e-6, atol=1e-9)
+
+
+def _multipart(client: TestClient, name: str, data: bytes) -> object:
+    return client.post("/api/models", files={"file": (name, data, "application/octet-stream")})
+
+
+def test_upload_npz_and_mat(client: TestClient) -> None:
+    doc = model_document()
+    buf = io.BytesIO()
+    np.savez(
+        buf,
+        **{
+            k: np.asarray(v)
+            for k, v in doc.items()
+            if k in "ABCDK" or k in ("noise_covariance", "sample_rate_hz")
+        },
+    )
+    r = _multipart(client, "m.npz", buf.getvalue())
+    assert r.status_code == 201, r.text
+    buf = io.BytesIO()
+    scipy.io.savemat(
+        buf,
+        {k: np.asarray(doc[k]) for k in "ABCDK"}
+        | {"Ts": 1 / doc["sample_rate_hz"], "NoiseVariance": np.asarray(doc["noise_covariance"])},
+    )
+    r = _multipart(client, "m.mat", buf.getvalue())
+    assert r.status_code == 201, r.text
+    assert r.json()["order"] == 4
+
+
+@pytest.mark.parametrize(
+    ("body", "status", "words"),
+    [
+        (b"{not json", 400, "not valid JSON"),
+        (json.dumps([1, 2]).encode(), 422, "JSON object"),
+        (json.dumps(model_document(A=[[1.0, 2.0]])).encode(), 422, "A"),
+        (json.dumps(model_document(C=[[1.0] * 3] * 2)).encode(), 422, "C has shape"),
+        (json.dumps(model_document(A=(np.eye(4) * 1.01).tolist())).encode(), 422, "unstable"),
+        (json.dumps(model_document(K=None, noise_covariance=None)).encode(), 422, "process_noise"),
+        (json.dumps(model_document(C=np.zeros((2, 4)).tolist())).encode(), 422, "observable"),
+        (
+            json.dumps(model_document(B=[[float("nan")], [0.0], [0.0], [1.0]])).encode(),
+            422,
+            "non-finite",
+        ),
+    ],
+)
+def test_bad_json_documents(client: TestClient, body: bytes, status: int, words: str) -> None:
+    r = client.post("/api/models", content=body, headers={"content-type": "application/json"})
+    assert r.status_code == status, r.text
+    assert words.lower() in r.json()["detail"].lower()
+    assert client.get("/api/models").json() == []
+    assert client.get("/api/health").status_code == 200
+
+
+def test_bad_files(client: TestClient) -> None:
+    buf = io.BytesIO()
+    np.savez(buf, A=np.array([{"evil": 1}], dtype=object))
+    r = _multipart(client, "evil.npz", buf.getvalue())
+    assert r.status_code == 422
+    assert "pickle" in r.json()["detail"].lower() or "numeric" in r.json()["detail"].lower()
+    r = _multipart(client, "x.npz", pickle.dumps({"A": 1}))
+    assert r.status_code == 422
+    r = _multipart(client, "x.mat", np.random.default_rng(0).bytes(300))
+    assert r.status_code == 422
+    r = _multipart(client, "x.txt", b"hello")
+    assert r.status_code == 415
+    r = _multipart(client, "big.json", b" " * 300_000)
+    assert r.status_code == 413
+    r = client.post("/api/models", content=b"A=1", headers={"content-type": "text/plain"})
+    assert r.status_code == 415
+    r = client.post("/api/models", data={"nofile": "1"})
+    assert r.status_code in (400, 415)
+    assert client.get("/api/models").json() == []
+
+
+def test_unknown_ids(client: TestClient) -> None:
+    for path in ("/api/models/nope", "/api/models/../etc", "/api/recordings/nope"):
+        r = client.get(path)
+        assert r.status_code == 404
+        assert "detail" in r.json()
+    assert client.delete("/api/models/abc").status_code == 404
+
+
+def test_token_guards_changes(tmp_path: object, settings: Settings) -> None:
+    s = settings.model_copy(update={"token": "s3cret"})
+    with TestClient(create_app(s)) as c:
+        assert c.get("/api/health").status_code == 200
+        r = c.post("/api/models", json=model_document())
+        assert r.status_code == 401
+        assert "Bearer" in r.json()["detail"]
+        r = c.post("/api/models", json=model_document(), headers={"Authorization": "Bearer wrong"})
+        assert r.status_code == 401
+        r = c.post("/api/models", json=model_document(), headers={"Authorization": "Bearer s3cret"})
+        assert r.status_code == 201
+        assert c.get("/api/models").status_code == 200
+
+
+def test_placeholder_page(client: TestClient) -> None:
+    r = client.get("/")
+    assert r.status_code == 200
+    assert "modescope" in r.text
