@@ -7,7 +7,7 @@ from contextlib import asynccontextmanager
 from pathlib import Path
 
 from fastapi import FastAPI
-from fastapi.responses import HTMLResponse
+from fastapi.responses import FileResponse, HTMLResponse
 from fastapi.staticfiles import StaticFiles
 
 from .handlers import install_error_handlers
@@ -73,6 +73,15 @@ def create_app(settings: Settings | None = None, *, clock: Clock | None = None) 
 
 
 def _mount_frontend(app: FastAPI) -> None:
+    # Plotly.js from the installed plotly package: the dashboard must work with no internet.
+    import plotly
+
+    plotly_js = Path(plotly.__file__).resolve().parent / "package_data" / "plotly.min.js"
+
+    @app.get("/static/plotly.min.js", include_in_schema=False)
+    async def plotly_min_js() -> FileResponse:
+        return FileResponse(plotly_js, media_type="text/javascript")
+
     if (FRONTEND_DIR / "index.html").is_file():
         app.mount("/", StaticFiles(directory=FRONTEND_DIR, html=True), name="frontend")
         return
