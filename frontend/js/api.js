@@ -1,0 +1,386 @@
+// The one module that knows the server's URLs and message shapes (CONTRACT sections 3-4).
+// Everything else in the dashboard sees the normalised objects returned from here.
+
+const API = "/api";
+const OPERATOR = "dashboard";
+
+/** An HTTP error carrying the server's `detail` verbatim. */
+export class ApiError extends Error {
+  constructor(status, detail) {
+    super(detail);
+    this.status = status;
+    this.detail = detail;
+  }
+}
+
+function detailText(body, status) {
+  if (body && typeof body === "object" && "detail" in body) {
+    const d = body.detail;
+    if (typeof d === "string") return d;
+    // FastAPI's validation errors: a list of {loc, msg}
+    if (Array.isArray(d)) {
+      return d.map((e) => (e && e.msg ? `${(e.loc || []).join(".")}: ${e.msg}` : JSON.stringify(e))).join("; ");
+    }
+    return JSON.stringify(d);
+  }
+  return `HTTP ${status}`;
+}
+
+let token = null;
+try {
+  token = window.localStorage.getItem("modescope.token");
+} catch {
+  token = null;
+}
+
+async function request(method, path, body, { form = false } = {}) {
+  const headers = {};
+  if (token) headers.Authorization = `Bearer ${token}`;
+  const init = { method, headers };
+  if (body !== undefined) {
+    if (form) {
+      init.body = body;
+    } else {
+      headers["Content-Type"] = "application/json";
+      init.body = JSON.stringify(body);
+    }
+  }
+  const res = await fetch(`${API}${path}`, init);
+  if (res.status === 204) return null;
+  const text = await res.text();
+  let parsed = null;
+  try {
+    parsed = text ? JSON.parse(text) : null;
+  } catch {
+    parsed = text;
+  }
+  if (!res.ok) {
+    throw new ApiError(res.status, typeof parsed === "string" && parsed ? parsed : detailText(parsed, res.status));
+  }
+  return parsed;
+}
+
+const asList = (x, key) => (Array.isArray(x) ? x : x && Array.isArray(x[key]) ? x[key] : x && Array.isArray(x.items) ? x.items : []);
+const num = (x) => (typeof x === "number" && Number.isFinite(x) ? x : x === null || x === undefined ? null : Number.isFinite(Number(x)) ? Number(x) : null);
+
+// ------------------------------------------------------------------ normalisers
+
+/** A model summary as the dashboard uses it. */
+export function normModel(m) {
+  const modes = asList(m.modes, "modes").map((md, i) => ({
+    index: md.index ?? i,
+    frequency_hz: num(md.frequency_hz),
+    damping_ratio: num(md.damping_ratio),
+  }));
+  return {
+    ...m,
+    id: String(m.id),
+    name: m.name || String(m.id),
+    suspension: m.suspension || "",
+    order: m.order ?? m.n_states ?? null,
+    inputs: m.inputs || m.input_names || [],
+    outputs: m.outputs || m.output_names || [],
+    modes,
+    hsv: m.hankel_singular_values || [],
+    singular_values: m.singular_values || m.identification?.singular_values || null,
+    observable: m.observable,
+    stable: m.stable,
+  };
+}
+
+/** A recording entry. */
+export function normRecording(r) {
+  return {
+    ...r,
+    id: String(r.id),
+    name: r.name || r.filename || r.description || String(r.id),
+    suspension: r.suspension || (Array.isArray(r.suspensions) ? r.suspensions[0] : "") || "",
+    duration_s: num(r.duration_s),
+    scenario: r.scenario || r.excitation || r.metadata?.excitation || "",
+    demo: Boolean(r.demo || r.bundled),
+  };
+}
+
+/** An alarm (CONTRACT section 3). */
+export function normAlarm(a) {
+  const x = a && a.alarm && typeof a.alarm === "object" ? a.alarm : a;
+  return {
+    ...x,
+    id: String(x.id),
+    model: x.model == null ? "" : String(x.model),
+    mode: x.mode,
+    kind: x.kind,
+    state: x.state,
+    severity: x.severity || "NO_ALARM",
+    since_s: num(x.since_s),
+    fired_s: num(x.fired_s),
+    value: num(x.value),
+    reference: num(x.reference),
+    acknowledged: Boolean(x.acknowledged),
+    shelved_until_s: num(x.shelved_until_s),
+    reason: x.reason || x.shelve_reason || x.ack_reason || "",
+    message: x.message || "",
+  };
+}
+
+/** Session state: {state, position_s, duration_s, speed, frames_dropped, ...}. */
+export function normSession(s) {
+  return {
+    ...s,
+    id: s.id == null ? null : String(s.id),
+    state: s.state,
+    position_s: num(s.position_s ?? s.t),
+    duration_s: num(s.duration_s),
+    speed: num(s.speed),
+    frames_dropped: num(s.frames_dropped ?? s.dropped_frames ?? s.dropped) ?? 0,
+    models: (s.models || []).map((m) => (typeof m === "object" ? String(m.id) : String(m))),
+  };
+}
+
+// Complex responses arrive as magnitude/phase or re/im, shape (n_outputs, n_inputs, n_freq).
+function magPhase(r) {
+  if (!r) return null;
+  if (r.magnitude || r.mag) {
+    return { magnitude: r.magnitude || r.mag, phase_deg: r.phase_deg || r.phase || null, coherence: r.coherence || null };
+  }
+  if (r.re && r.im) {
+    const map3 = (f) => r.re.map((row, i) => row.map((col, j) => col.map((re, k) => f(re, r.im[i][j][k]))));
+    return {
+      magnitude: map3((re, im) => Math.hypot(re, im)),
+      phase_deg: map3((re, im) => (Math.atan2(im, re) * 180) / Math.PI),
+      coherence: r.coherence || null,
+    };
+  }
+  return null;
+}
+
+function normModeRows(msg) {
+  // Accept {"models": [{"model", "modes": [...]}]} or {"modes": [{"model", "index"|"mode", ...}]}
+  const rows = [];
+  const push = (model, md) => {
+    rows.push({
+      model: String(model ?? md.model ?? ""),
+      index: md.index ?? md.mode ?? 0,
+      amplitude: num(md.amplitude ?? md.state_amplitude),
+      frequency_hz: num(md.frequency_hz ?? md.tracked_frequency_hz),
+      damping_ratio: num(md.damping_ratio ?? md.tracked_damping_ratio ?? md.damping),
+      reference_frequency_hz: num(md.reference_frequency_hz ?? md.reference?.frequency_hz),
+      reference_damping_ratio: num(md.reference_damping_ratio ?? md.reference?.damping_ratio),
+      severity: md.severity || null,
+      limits: md.limits || md.thresholds || null,
+    });
+  };
+  if (Array.isArray(msg.models)) {
+    for (const m of msg.models) for (const md of m.modes || []) push(m.model ?? m.id, md);
+  } else if (Array.isArray(msg.modes)) {
+    for (const md of msg.modes) push(md.model ?? msg.model, md);
+  } else if (msg.modes && typeof msg.modes === "object") {
+    for (const [model, list] of Object.entries(msg.modes)) for (const md of list) push(model, md);
+  }
+  return rows;
+}
+
+/** Turn one websocket frame into {type, t, ...normalised payload}. */
+export function normFrame(msg) {
+  const t = num(msg.t);
+  switch (msg.type) {
+    case "status":
+      return { type: "status", t, session: normSession({ position_s: t, ...msg, ...(msg.session || {}) }) };
+    case "modes":
+      return { type: "modes", t, rows: normModeRows(msg) };
+    case "bode": {
+      const list = Array.isArray(msg.models) ? msg.models : [msg];
+      return {
+        type: "bode",
+        t,
+        items: list.map((b) => ({
+          model: String(b.model ?? b.id ?? ""),
+          freq_hz: b.freq_hz || b.frequency_hz || [],
+          inputs: b.inputs || b.input_names || [],
+          outputs: b.outputs || b.output_names || [],
+          model_response: magPhase(b.model_response || b.model_H || b.H_model || b.modelled || b.predicted),
+          measured: magPhase(b.measured_response || b.measured || b.measured_H || b.H_measured || b.estimate),
+          modal: magPhase(b.modal_response || b.modal || null),
+          measured_freq_hz: b.measured?.freq_hz || b.measured_freq_hz || null,
+          coherence: b.coherence || b.measured?.coherence || null,
+        })),
+      };
+    }
+    case "hsv": {
+      const list = Array.isArray(msg.models) ? msg.models : [msg];
+      return {
+        type: "hsv",
+        t,
+        items: list.map((h) => ({
+          model: String(h.model ?? h.id ?? ""),
+          values: h.values || h.hankel_singular_values || h.hsv || [],
+          order: h.order ?? null,
+        })),
+      };
+    }
+    case "dropped":
+      return { type: "dropped", t, count: num(msg.count) ?? 0 };
+    case "trend":
+      return { type: "trend", t, resolution: msg.resolution, series: parseSeries(msg.series || {}) };
+    case "health":
+      return { type: "health", t, model: String(msg.model ?? ""), ok: msg.ok !== false, nis: num(msg.nis), nis_expected: num(msg.nis_expected), whiteness: num(msg.whiteness) };
+    case "alarm":
+      return { type: "alarm", t, alarm: normAlarm(msg.alarm && typeof msg.alarm === "object" ? msg.alarm : msg) };
+    default:
+      return { type: msg.type || "unknown", t, raw: msg };
+  }
+}
+
+const QUANTITIES = ["amplitude", "frequency_hz", "damping_ratio"];
+
+/**
+ * Trend series arrive as {name: [{t_s, min, mean, max, n}]}; a name says model, mode and
+ * quantity (e.g. "m1/3/frequency_hz"). Returns Map "model:index" -> {t_s, amplitude, ...}.
+ */
+function parseSeries(series) {
+  const out = new Map();
+  for (const [name, points] of Object.entries(series || {})) {
+    const parts = name.split(/[/:|]/);
+    const q = QUANTITIES.find((x) => parts.includes(x)) || QUANTITIES.find((x) => name.endsWith(x)) || (parts.includes("frequency") ? "frequency_hz" : parts.includes("damping") ? "damping_ratio" : null);
+    if (!q) continue;
+    const rest = parts.filter((x) => x !== q && x !== "frequency" && x !== "damping" && x !== "mode" && x !== "");
+    const idxPos = rest.findLastIndex((x) => /^\d+$/.test(x));
+    if (idxPos < 0) continue;
+    const index = Number(rest[idxPos]);
+    const model = rest.filter((_, i) => i !== idxPos).join("/");
+    const key = `${model}:${index}`;
+    if (!out.has(key)) out.set(key, { model, index, byT: new Map() });
+    const entry = out.get(key);
+    for (const p of points || []) {
+      const tt = num(p.t_s);
+      if (tt === null) continue;
+      if (!entry.byT.has(tt)) entry.byT.set(tt, {});
+      entry.byT.get(tt)[q] = num(p.mean);
+    }
+  }
+  const res = new Map();
+  for (const [key, e] of out) {
+    const ts = [...e.byT.keys()].sort((a, b) => a - b);
+    res.set(key, {
+      model: e.model,
+      index: e.index,
+      t_s: ts,
+      amplitude: ts.map((x) => e.byT.get(x).amplitude ?? null),
+      frequency_hz: ts.map((x) => e.byT.get(x).frequency_hz ?? null),
+      damping_ratio: ts.map((x) => e.byT.get(x).damping_ratio ?? null),
+    });
+  }
+  return res;
+}
+
+/** GET /api/sessions/{id}/trends at one resolution ("1s" or "1m"). */
+export function normTrends(body) {
+  return { resolution: body?.resolution || null, series: parseSeries(body?.series || {}) };
+}
+
+// ------------------------------------------------------------------ REST
+
+export const api = {
+  setToken(t) {
+    token = t || null;
+    try {
+      if (token) window.localStorage.setItem("modescope.token", token);
+      else window.localStorage.removeItem("modescope.token");
+    } catch {
+      /* private mode */
+    }
+  },
+  health: () => request("GET", "/health"),
+  listModels: async () => asList(await request("GET", "/models"), "models").map(normModel),
+  getModel: async (id) => {
+    const body = await request("GET", `/models/${encodeURIComponent(id)}`);
+    return normModel({ ...(body.summary || {}), ...body, document: body.document || null });
+  },
+  deleteModel: (id) => request("DELETE", `/models/${encodeURIComponent(id)}`),
+  uploadModelFile: async (file) => {
+    const fd = new FormData();
+    fd.append("file", file, file.name);
+    return normModel(await request("POST", "/models", fd, { form: true }));
+  },
+  listRecordings: async () => asList(await request("GET", "/recordings"), "recordings").map(normRecording),
+  startIdentification: (recordings, order) => request("POST", "/identifications", { recordings, order: order ?? null }),
+  getIdentification: (id) => request("GET", `/identifications/${encodeURIComponent(id)}`),
+  startSession: async ({ recording, models, speed }) => normSession(await request("POST", "/sessions", { recording, models, speed })),
+  getSession: async (id) => normSession(await request("GET", `/sessions/${encodeURIComponent(id)}`)),
+  control: async (id, action, extra = {}) =>
+    normSession(await request("POST", `/sessions/${encodeURIComponent(id)}/control`, { action, ...extra })),
+  stopSession: (id) => request("DELETE", `/sessions/${encodeURIComponent(id)}`),
+  alarms: async (id) => asList(await request("GET", `/sessions/${encodeURIComponent(id)}/alarms`), "alarms").map(normAlarm),
+  ack: (id, alarm, reason) =>
+    request("POST", `/sessions/${encodeURIComponent(id)}/alarms/${encodeURIComponent(alarm)}/ack`, { author: OPERATOR, reason: reason || "" }),
+  shelve: (id, alarm, reason, duration_s) =>
+    request("POST", `/sessions/${encodeURIComponent(id)}/alarms/${encodeURIComponent(alarm)}/shelve`, { author: OPERATOR, reason, duration_s }),
+  trends: async (id, resolution = "1s") =>
+    normTrends(await request("GET", `/sessions/${encodeURIComponent(id)}/trends?resolution=${resolution}`)),
+  listSessions: async () => asList(await request("GET", "/sessions"), "sessions").map(normSession),
+};
+
+// ------------------------------------------------------------------ websocket
+
+/**
+ * Open the session's websocket; reconnects with back-off until `close()`.
+ * onFrame receives normalised frames; onState receives "connecting" | "open" | "closed".
+ */
+export function connectSession(id, { onFrame, onState }) {
+  let ws = null;
+  let closed = false;
+  let delay = 500;
+  let timer = null;
+  let lastSeq = null;
+  let gaps = 0;
+  const open = () => {
+    if (closed) return;
+    onState("connecting");
+    const proto = window.location.protocol === "https:" ? "wss:" : "ws:";
+    const q = token ? `?token=${encodeURIComponent(token)}` : "";
+    ws = new WebSocket(`${proto}//${window.location.host}/ws/sessions/${encodeURIComponent(id)}${q}`);
+    ws.onopen = () => {
+      delay = 500;
+      onState("open");
+    };
+    ws.onmessage = (ev) => {
+      let msg;
+      try {
+        msg = JSON.parse(ev.data);
+      } catch {
+        return;
+      }
+      if (typeof msg.seq === "number") {
+        if (lastSeq !== null && msg.seq > lastSeq + 1) gaps += msg.seq - lastSeq - 1;
+        lastSeq = msg.seq;
+      }
+      const frame = normFrame(msg);
+      frame.gaps = gaps;
+      onFrame(frame);
+    };
+    ws.onclose = (ev) => {
+      ws = null;
+      if (closed) return;
+      // 4404-style or 1008 codes: the session is gone, stop retrying.
+      if (ev.code === 4404 || ev.code === 1008 || ev.code === 4000) {
+        onState("closed");
+        return;
+      }
+      onState("connecting");
+      timer = window.setTimeout(open, delay);
+      delay = Math.min(delay * 2, 8000);
+    };
+    ws.onerror = () => {
+      /* onclose follows */
+    };
+  };
+  open();
+  return {
+    close() {
+      closed = true;
+      if (timer) window.clearTimeout(timer);
+      if (ws) ws.close();
+      onState("closed");
+    },
+  };
+}

@@ -1,0 +1,1073 @@
+// The dashboard: session bar, mode panel and trends, alarms, models, Bode matrix, HSV, Fig. 6.
+// Data arrives through api.js only; figures are redrawn by a throttled render loop so a 100x
+// replay cannot flood the page.
+
+import { api, ApiError, connectSession } from "./api.js";
+import { drawBode, drawHsv, drawMessage, drawModal, drawTrend, extendTrend } from "./plots.js";
+
+const $ = (sel) => document.querySelector(sel);
+const MAX_POINTS = 4000; // per mode and quantity in the live buffer
+const SPARK_POINTS = 120;
+const INPUT_ORDER = ["xCorr", "zCorr", "tyCorr"];
+const OUTPUT_ORDER = ["xLvdt", "zLvdt", "tyLvdt"];
+const PERIOD_MS = { table: 250, trend: 250, bode: 1000, modal: 2000, hsv: 1000 };
+
+const state = {
+  recordings: [],
+  models: new Map(), // id -> summary
+  use: new Set(), // model ids ticked for the next session
+  session: null, // normalised session state
+  conn: null, // websocket handle
+  connState: "idle",
+  dropped: 0,
+  gaps: 0,
+  modeRows: new Map(), // "model:index" -> latest sample
+  buffers: new Map(), // "model:index" -> {t_s, amplitude, frequency_hz, damping_ratio}
+  pending: new Map(), // "model:index" -> points not yet drawn
+  history: null, // server trends for the "whole session" view
+  selected: null, // "model:index"
+  alarms: new Map(),
+  firingSeen: new Set(),
+  bode: new Map(), // model -> latest bode item
+  hsv: new Map(), // model -> values
+  health: new Map(),
+  focusModel: null, // model for the HSV and Fig. 6 panels
+  bodeQuantity: "magnitude",
+  dirty: { table: true, trend: true, trendFull: true, bode: true, modal: true, hsv: true, alarms: true, models: true },
+  last: {},
+  seeking: false,
+  ident: null,
+};
+
+// ------------------------------------------------------------------ helpers
+
+function fmt(x, digits = 4) {
+  if (x === null || x === undefined || !Number.isFinite(x)) return "–";
+  return Number(x).toPrecision(digits);
+}
+
+function fmtClock(s) {
+  if (s === null || s === undefined || !Number.isFinite(s)) return "--:--:--";
+  const t = Math.max(0, Math.floor(s));
+  const h = String(Math.floor(t / 3600)).padStart(2, "0");
+  const m = String(Math.floor((t % 3600) / 60)).padStart(2, "0");
+  const sec = String(t % 60).padStart(2, "0");
+  return `${h}:${m}:${sec}`;
+}
+
+function el(tag, attrs = {}, ...children) {
+  const e = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs)) {
+    if (k === "class") e.className = v;
+    else if (k === "text") e.textContent = v;
+    else if (k.startsWith("on")) e.addEventListener(k.slice(2), v);
+    else if (v !== null && v !== undefined && v !== false) e.setAttribute(k, v === true ? "" : v);
+  }
+  for (const c of children) e.append(c);
+  return e;
+}
+
+function toast(text) {
+  const t = $("#toast");
+  t.textContent = text;
+  t.classList.add("show");
+  window.clearTimeout(toast.timer);
+  toast.timer = window.setTimeout(() => t.classList.remove("show"), 6000);
+}
+
+function errorText(err) {
+  return err instanceof ApiError ? err.detail : String(err && err.message ? err.message : err);
+}
+
+const modelName = (id) => state.models.get(id)?.name || id;
+const keyOf = (model, index) => `${model}:${index}`;
+const SEV_RANK = { NO_ALARM: 0, MINOR: 1, MAJOR: 2, INVALID: 3 };
+const sortNames = (names, order) => [...names].sort((a, b) => {
+  const ia = order.indexOf(a);
+  const ib = order.indexOf(b);
+  return (ia < 0 ? 99 : ia) - (ib < 0 ? 99 : ib) || a.localeCompare(b);
+});
+
+function isActive(a) {
+  return a.state !== "resolved" || (a.fired_s !== null && !a.acknowledged);
+}
+
+/** The worst active alarm of a model's mode (or of the whole model when mode is null). */
+function worstAlarm(model, index) {
+  let worst = null;
+  for (const a of state.alarms.values()) {
+    if (a.model !== model || !isActive(a)) continue;
+    if (a.mode !== null && a.mode !== undefined && a.mode !== index) continue;
+    if (!worst || SEV_RANK[a.severity] > SEV_RANK[worst.severity] || (a.state === "firing" && worst.state !== "firing")) worst = a;
+  }
+  return worst;
+}
+
+function sevBadge(severity, { pending = false, unacked = false } = {}) {
+  const cls = ["sev", `sev-${severity}`];
+  if (pending) cls.push("pending");
+  if (unacked) cls.push("unacked");
+  return el("span", { class: cls.join(" "), text: severity === "NO_ALARM" ? "OK" : severity });
+}
+
+// ------------------------------------------------------------------ loading
+
+async function loadRecordings() {
+  try {
+    state.recordings = await api.listRecordings();
+  } catch (err) {
+    toast(`recordings: ${errorText(err)}`);
+    return;
+  }
+  const sel = $("#source-select");
+  const prev = sel.value;
+  sel.replaceChildren();
+  if (!state.recordings.length) sel.append(el("option", { value: "", text: "no recordings yet" }));
+  for (const r of state.recordings) {
+    const dur = r.duration_s ? ` · ${fmtClock(r.duration_s)}` : "";
+    sel.append(el("option", { value: r.id, text: `${r.name}${r.suspension ? ` (${r.suspension})` : ""}${dur}` }));
+  }
+  if (prev && state.recordings.some((r) => r.id === prev)) sel.value = prev;
+  else {
+    // Prefer an ambient (monitoring) recording: that is what a replay is for.
+    const ambient = state.recordings.find((r) => /ambient|drift|monitor/i.test(`${r.name} ${r.scenario} ${r.id}`));
+    if (ambient) sel.value = ambient.id;
+  }
+  const ident = $("#ident-recordings");
+  const chosen = new Set([...ident.selectedOptions].map((o) => o.value));
+  ident.replaceChildren();
+  for (const r of state.recordings) ident.append(el("option", { value: r.id, text: r.name, selected: chosen.has(r.id) }));
+}
+
+async function loadModels() {
+  let list;
+  try {
+    list = await api.listModels();
+  } catch (err) {
+    toast(`models: ${errorText(err)}`);
+    return;
+  }
+  const fresh = new Map(list.map((m) => [m.id, m]));
+  for (const id of fresh.keys()) if (!state.models.has(id)) state.use.add(id);
+  for (const id of [...state.use]) if (!fresh.has(id)) state.use.delete(id);
+  state.models = fresh;
+  if (!state.focusModel || !fresh.has(state.focusModel)) state.focusModel = list[0]?.id ?? null;
+  state.dirty.models = true;
+  state.dirty.hsv = true;
+}
+
+// ------------------------------------------------------------------ session
+
+function setConn(s) {
+  state.connState = s;
+  const c = $("#conn");
+  c.className = `pill conn-${s}`;
+  c.textContent = { idle: "offline", connecting: "connecting…", open: "connected", closed: "disconnected" }[s] || s;
+}
+
+function resetSessionData() {
+  state.modeRows.clear();
+  state.buffers.clear();
+  state.pending.clear();
+  state.history = null;
+  state.alarms.clear();
+  state.firingSeen.clear();
+  state.bode.clear();
+  state.hsv.clear();
+  state.health.clear();
+  state.dropped = 0;
+  state.gaps = 0;
+  state.selected = null;
+  for (const k of Object.keys(state.dirty)) state.dirty[k] = true;
+  $("#mode-table tbody").replaceChildren();
+  rowEls.clear();
+}
+
+async function startSession() {
+  const recording = $("#source-select").value;
+  if (!recording) {
+    toast("Pick a recording first.");
+    return;
+  }
+  const rec = state.recordings.find((r) => r.id === recording);
+  const models = [...state.use].filter((id) => {
+    const m = state.models.get(id);
+    return m && (!rec || !rec.suspension || !m.suspension || m.suspension === rec.suspension);
+  });
+  await stopSession();
+  resetSessionData();
+  let s;
+  try {
+    s = await api.startSession({ recording, models, speed: Number($("#speed-select").value) });
+  } catch (err) {
+    toast(`Could not start the session: ${errorText(err)}`);
+    return;
+  }
+  state.session = { ...s, models: s.models.length ? s.models : models };
+  $("#models-in-session").textContent = state.session.models.map(modelName).join(", ");
+  if (state.session.models.length) state.focusModel = state.session.models[0];
+  renderSession();
+  state.conn = connectSession(s.id, { onFrame, onState: setConn });
+  refreshAlarms();
+}
+
+async function stopSession() {
+  if (state.conn) {
+    state.conn.close();
+    state.conn = null;
+  }
+  if (state.session && state.session.id) {
+    const id = state.session.id;
+    state.session = null;
+    try {
+      await api.stopSession(id);
+    } catch {
+      /* already gone */
+    }
+  }
+  state.session = null;
+  setConn("idle");
+  renderSession();
+}
+
+async function control(action, extra = {}) {
+  if (!state.session) return;
+  try {
+    const s = await api.control(state.session.id, action, extra);
+    mergeSession(s);
+  } catch (err) {
+    toast(`${action}: ${errorText(err)}`);
+  }
+}
+
+function togglePlay() {
+  if (!state.session) return;
+  if (state.session.state === "playing") control("pause");
+  else if (state.session.state === "finished") control("seek", { position_s: 0 }).then(() => control("play"));
+  else control("play");
+}
+
+function seekTo(pos) {
+  if (!state.session) return;
+  const dur = state.session.duration_s ?? pos;
+  const p = Math.max(0, Math.min(dur, pos));
+  state.session.position_s = p;
+  clearLiveBuffers();
+  renderSession();
+  control("seek", { position_s: p });
+}
+
+function clearLiveBuffers() {
+  state.buffers.clear();
+  state.pending.clear();
+  state.dirty.trendFull = true;
+}
+
+function mergeSession(s) {
+  if (!state.session) return;
+  const keep = state.session.models;
+  const { frames_dropped: _ignored, ...rest } = s;
+  state.session = { ...state.session, ...rest, models: s.models && s.models.length ? s.models : keep };
+  renderSession();
+}
+
+function renderSession() {
+  const s = state.session;
+  const active = Boolean(s);
+  $("#stop-btn").disabled = !active;
+  $("#play-btn").disabled = !active;
+  const seek = $("#seek");
+  seek.disabled = !active || !s.duration_s;
+  const st = $("#session-state");
+  if (!active) {
+    st.textContent = "no session";
+    st.className = "pill";
+    $("#clock").textContent = "--:--:-- / --:--:--";
+    $("#play-btn").textContent = "▶";
+    return;
+  }
+  st.textContent = `${s.state || "…"}${s.speed !== null && s.speed !== undefined ? ` · ${s.speed === 0 ? "max" : `${s.speed}×`}` : ""}`;
+  st.className = `pill state-${s.state}`;
+  $("#play-btn").textContent = s.state === "playing" ? "❚❚" : "▶";
+  $("#play-btn").setAttribute("aria-label", s.state === "playing" ? "pause" : "play");
+  if (s.duration_s) seek.max = String(s.duration_s);
+  if (!state.seeking && s.position_s !== null) seek.value = String(s.position_s);
+  const pos = state.seeking ? Number(seek.value) : s.position_s;
+  $("#clock").textContent = `${fmtClock(pos)} / ${fmtClock(s.duration_s)}`;
+  $("#clock").dataset.position = String(pos ?? "");
+  const d = $("#dropped");
+  const dropped = Math.max(state.dropped, state.gaps);
+  d.textContent = `dropped ${dropped}`;
+  d.classList.toggle("warn", dropped > 0);
+}
+
+// ------------------------------------------------------------------ frames
+
+function pushPoint(key, t, row) {
+  let b = state.buffers.get(key);
+  if (!b) {
+    b = { t_s: [], amplitude: [], frequency_hz: [], damping_ratio: [] };
+    state.buffers.set(key, b);
+  }
+  const n = b.t_s.length;
+  if (n && t < b.t_s[n - 1]) {
+    // Time went back (a seek): start the live window again.
+    b.t_s.length = 0;
+    b.amplitude.length = 0;
+    b.frequency_hz.length = 0;
+    b.damping_ratio.length = 0;
+    if (key === state.selected) state.dirty.trendFull = true;
+    state.pending.delete(key);
+  }
+  b.t_s.push(t);
+  b.amplitude.push(row.amplitude);
+  b.frequency_hz.push(row.frequency_hz);
+  b.damping_ratio.push(row.damping_ratio);
+  if (b.t_s.length > MAX_POINTS) for (const k of Object.keys(b)) b[k].splice(0, b[k].length - MAX_POINTS);
+  if (key === state.selected) {
+    let p = state.pending.get(key);
+    if (!p) {
+      p = { t_s: [], amplitude: [], frequency_hz: [], damping_ratio: [] };
+      state.pending.set(key, p);
+    }
+    p.t_s.push(t);
+    p.amplitude.push(row.amplitude);
+    p.frequency_hz.push(row.frequency_hz);
+    p.damping_ratio.push(row.damping_ratio);
+  }
+}
+
+function onFrame(f) {
+  state.gaps = f.gaps || 0;
+  switch (f.type) {
+    case "status":
+      if (state.session && (!f.session.id || f.session.id === state.session.id)) mergeSession(f.session);
+      break;
+    case "modes":
+      for (const r of f.rows) {
+        const key = keyOf(r.model, r.index);
+        const prev = state.modeRows.get(key);
+        state.modeRows.set(key, { ...prev, ...r, t: f.t });
+        if (f.t !== null) pushPoint(key, f.t, r);
+        if (!state.selected) {
+          state.selected = key;
+          state.dirty.trendFull = true;
+        }
+      }
+      if (state.session && f.t !== null && state.session.state !== "paused") {
+        state.session.position_s = Math.max(f.t, state.session.position_s ?? 0);
+      }
+      state.dirty.table = true;
+      state.dirty.trend = true;
+      break;
+    case "bode":
+      for (const b of f.items) state.bode.set(b.model, b);
+      state.dirty.bode = true;
+      state.dirty.modal = true;
+      break;
+    case "hsv":
+      for (const h of f.items) state.hsv.set(h.model, h);
+      state.dirty.hsv = true;
+      break;
+    case "alarm":
+      onAlarm(f.alarm);
+      break;
+    case "dropped":
+      state.dropped += f.count;
+      renderSession();
+      break;
+    case "health":
+      state.health.set(f.model, f);
+      state.dirty.table = true;
+      break;
+    default:
+      break;
+  }
+}
+
+// ------------------------------------------------------------------ alarms
+
+let audioCtx = null;
+function beep() {
+  try {
+    audioCtx = audioCtx || new AudioContext();
+    const o = audioCtx.createOscillator();
+    const g = audioCtx.createGain();
+    o.frequency.value = 880;
+    g.gain.setValueAtTime(0.15, audioCtx.currentTime);
+    g.gain.exponentialRampToValueAtTime(0.0001, audioCtx.currentTime + 0.4);
+    o.connect(g).connect(audioCtx.destination);
+    o.start();
+    o.stop(audioCtx.currentTime + 0.4);
+  } catch {
+    /* no audio device */
+  }
+}
+
+function onAlarm(a) {
+  state.alarms.set(a.id, a);
+  if (a.state === "firing" && !state.firingSeen.has(a.id)) {
+    state.firingSeen.add(a.id);
+    if ($("#cue-toggle").checked && !a.acknowledged) beep();
+  }
+  state.dirty.alarms = true;
+  state.dirty.table = true;
+  state.dirty.trendFull = true;
+}
+
+async function refreshAlarms() {
+  if (!state.session) return;
+  try {
+    const list = await api.alarms(state.session.id);
+    for (const a of list) onAlarm(a);
+  } catch (err) {
+    if (!(err instanceof ApiError && err.status === 404)) toast(`alarms: ${errorText(err)}`);
+  }
+}
+
+function updateTitle() {
+  const unacked = [...state.alarms.values()].filter((a) => a.state === "firing" && !a.acknowledged);
+  if ($("#cue-toggle").checked && unacked.length) {
+    const worst = unacked.reduce((w, a) => (SEV_RANK[a.severity] > SEV_RANK[w.severity] ? a : w));
+    document.title = `⚠ ${worst.severity} (${unacked.length}) · modescope`;
+  } else {
+    document.title = "modescope";
+  }
+}
+
+function alarmText(a) {
+  const mode = a.mode === null || a.mode === undefined ? "" : ` · mode ${a.mode}`;
+  const unit = a.kind === "frequency" ? " Hz" : "";
+  const val = a.value !== null ? ` ${fmt(a.value)}${unit}` : "";
+  const ref = a.reference !== null ? ` (ref ${fmt(a.reference)}${unit})` : "";
+  return `${modelName(a.model)}${mode} · ${a.kind}${val}${ref} · since ${fmt(a.since_s, 5)} s${a.message ? ` · ${a.message}` : ""}`;
+}
+
+function renderAlarms() {
+  const all = [...state.alarms.values()];
+  const active = all.filter(isActive).sort((a, b) => SEV_RANK[b.severity] - SEV_RANK[a.severity] || (b.since_s ?? 0) - (a.since_s ?? 0));
+  const ul = $("#alarm-active");
+  ul.replaceChildren();
+  if (!active.length) ul.append(el("li", { class: "none", text: state.session ? "no active alarms" : "no session" }));
+  for (const a of active) {
+    const shelved = a.shelved_until_s !== null && a.shelved_until_s > (state.session?.position_s ?? 0);
+    const li = el(
+      "li",
+      { class: `alarm ${a.acknowledged ? "acked" : ""}`, "data-alarm": a.id, "data-state": a.state, "data-severity": a.severity },
+      sevBadge(a.severity, { pending: a.state === "pending", unacked: a.state === "firing" && !a.acknowledged && !shelved }),
+      el("span", { class: "pill", text: a.state }),
+      el("span", { class: "what", title: alarmText(a), text: alarmText(a) }),
+    );
+    if (shelved) li.append(el("span", { class: "pill", title: a.reason, text: `shelved to ${fmt(a.shelved_until_s, 5)} s` }));
+    li.append(
+      el("button", { "data-testid": "ack", disabled: a.acknowledged, title: "Acknowledge", onclick: () => openAlarmDialog(a, "ack"), text: a.acknowledged ? "acked" : "Ack" }),
+      el("button", { "data-testid": "shelve", title: "Shelve with a reason", onclick: () => openAlarmDialog(a, "shelve"), text: "Shelve" }),
+    );
+    ul.append(li);
+  }
+  const firing = active.filter((a) => a.state === "firing").length;
+  $("#alarm-count").textContent = all.length ? `${firing} firing · ${active.length} active · ${all.length} total` : "";
+  const tb = $("#alarm-history tbody");
+  tb.replaceChildren();
+  for (const a of all.sort((x, y) => (y.since_s ?? 0) - (x.since_s ?? 0)).slice(0, 200)) {
+    tb.append(
+      el(
+        "tr",
+        {},
+        el("td", { text: fmt(a.since_s, 5) }),
+        el("td", { class: "l name", text: modelName(a.model) }),
+        el("td", { text: a.mode ?? "–" }),
+        el("td", { class: "l", text: a.kind }),
+        el("td", { class: "l", text: a.state }),
+        el("td", {}, sevBadge(a.severity, { pending: a.state === "pending" })),
+        el("td", { text: fmt(a.value) }),
+        el("td", { text: fmt(a.reference) }),
+        el("td", { text: a.acknowledged ? "✓" : "" }),
+      ),
+    );
+  }
+  updateTitle();
+}
+
+let dialogAlarm = null;
+let dialogAction = "ack";
+function openAlarmDialog(a, action) {
+  dialogAlarm = a;
+  dialogAction = action;
+  $("#alarm-dialog-title").textContent = action === "ack" ? "Acknowledge alarm" : "Shelve alarm";
+  $("#alarm-dialog-what").textContent = alarmText(a);
+  $("#shelve-duration-label").style.display = action === "shelve" ? "" : "none";
+  $("#alarm-reason").required = action === "shelve";
+  $("#alarm-reason").value = "";
+  $("#alarm-dialog-error").textContent = "";
+  $("#alarm-dialog").showModal();
+  $("#alarm-reason").focus();
+}
+
+async function confirmAlarmDialog(ev) {
+  ev.preventDefault();
+  if (!dialogAlarm || !state.session) return;
+  const reason = $("#alarm-reason").value.trim();
+  if (dialogAction === "shelve" && !reason) {
+    $("#alarm-dialog-error").textContent = "Shelving needs a reason.";
+    return;
+  }
+  try {
+    if (dialogAction === "ack") await api.ack(state.session.id, dialogAlarm.id, reason);
+    else await api.shelve(state.session.id, dialogAlarm.id, reason, Number($("#shelve-duration").value));
+  } catch (err) {
+    $("#alarm-dialog-error").textContent = errorText(err);
+    return;
+  }
+  $("#alarm-dialog").close();
+  await refreshAlarms();
+}
+
+// ------------------------------------------------------------------ mode table
+
+const rowEls = new Map();
+
+function sparkPath(values) {
+  const v = values.slice(-SPARK_POINTS).filter((x) => x !== null && Number.isFinite(x));
+  if (v.length < 2) return "";
+  let lo = Math.min(...v);
+  let hi = Math.max(...v);
+  if (hi - lo < 1e-300) {
+    hi += 1;
+    lo -= 1;
+  }
+  return v.map((x, i) => `${((i / (v.length - 1)) * 100).toFixed(1)},${(18 - ((x - lo) / (hi - lo)) * 16).toFixed(1)}`).join(" ");
+}
+
+function makeRow(key, r) {
+  const cells = {};
+  const tr = el("tr", { "data-key": key, "data-model": r.model, "data-mode": r.index, onclick: () => selectMode(key) });
+  const add = (name, cls = "") => {
+    cells[name] = el("td", { class: cls });
+    tr.append(cells[name]);
+  };
+  add("model", "l name");
+  add("index");
+  add("fref");
+  add("f");
+  add("df");
+  add("zref");
+  add("z");
+  add("amp");
+  add("sev", "l");
+  const svg = document.createElementNS("http://www.w3.org/2000/svg", "svg");
+  svg.setAttribute("class", "spark");
+  svg.setAttribute("viewBox", "0 0 100 20");
+  svg.setAttribute("preserveAspectRatio", "none");
+  const pl = document.createElementNS("http://www.w3.org/2000/svg", "polyline");
+  svg.append(pl);
+  cells.amp.append(svg);
+  cells.poly = pl;
+  cells.model.textContent = modelName(r.model);
+  cells.model.title = modelName(r.model);
+  cells.index.textContent = String(r.index);
+  return { tr, cells, sev: null };
+}
+
+function renderTable() {
+  const tbody = $("#mode-table tbody");
+  const keys = [...state.modeRows.keys()].sort((a, b) => {
+    const ra = state.modeRows.get(a);
+    const rb = state.modeRows.get(b);
+    return ra.model.localeCompare(rb.model) || ra.index - rb.index;
+  });
+  $("#modes-empty").classList.toggle("hidden", keys.length > 0);
+  let prev = null;
+  for (const key of keys) {
+    const r = state.modeRows.get(key);
+    let row = rowEls.get(key);
+    if (!row) {
+      row = makeRow(key, r);
+      rowEls.set(key, row);
+      if (prev) prev.tr.after(row.tr);
+      else tbody.prepend(row.tr);
+    }
+    prev = row;
+    const c = row.cells;
+    c.fref.textContent = fmt(r.reference_frequency_hz);
+    c.f.textContent = fmt(r.frequency_hz);
+    const df = r.frequency_hz !== null && r.reference_frequency_hz ? (100 * (r.frequency_hz - r.reference_frequency_hz)) / r.reference_frequency_hz : null;
+    c.df.textContent = df === null ? "–" : `${df >= 0 ? "+" : ""}${df.toFixed(2)}`;
+    c.zref.textContent = fmt(r.reference_damping_ratio, 3);
+    c.z.textContent = fmt(r.damping_ratio, 3);
+    c.amp.title = `amplitude ${fmt(r.amplitude)}`;
+    const b = state.buffers.get(key);
+    c.poly.setAttribute("points", b ? sparkPath(b.amplitude) : "");
+    const a = worstAlarm(r.model, r.index);
+    const sevKey = a ? `${a.severity}|${a.state}|${a.acknowledged}` : "NO_ALARM";
+    if (row.sev !== sevKey) {
+      row.sev = sevKey;
+      const sev = a ? a.severity : "NO_ALARM";
+      c.sev.replaceChildren(sevBadge(sev, { pending: a?.state === "pending", unacked: a?.state === "firing" && !a.acknowledged }));
+      row.tr.className = a && a.state !== "pending" ? `row-${sev}` : "";
+      row.tr.dataset.severity = sev;
+      c.df.className = a && a.kind === "frequency" ? `delta-${sev}` : "";
+    }
+    row.tr.classList.toggle("selected", key === state.selected);
+  }
+  const bad = [...state.health.values()].filter((h) => !h.ok);
+  $("#models-in-session").textContent = state.session
+    ? `${state.session.models.map(modelName).join(", ")}${bad.length ? ` · observer health: ${bad.map((h) => modelName(h.model)).join(", ")} out of bounds` : ""}`
+    : "";
+}
+
+function selectMode(key) {
+  state.selected = key;
+  const r = state.modeRows.get(key);
+  if (r) state.focusModel = r.model;
+  state.pending.delete(key);
+  state.dirty.trendFull = true;
+  state.dirty.table = true;
+  state.dirty.hsv = true;
+  state.dirty.modal = true;
+}
+
+// ------------------------------------------------------------------ trend figure
+
+function windowed(b, span) {
+  const n = b.t_s.length;
+  if (!n) return { series: b, count: 0 };
+  const t1 = b.t_s[n - 1];
+  let i0 = 0;
+  while (i0 < n && b.t_s[i0] < t1 - span) i0++;
+  const s = {};
+  for (const k of Object.keys(b)) s[k] = b[k].slice(i0);
+  return { series: s, count: n - i0 };
+}
+
+/** Alarm limits for the selected mode, when the server tells them (session.thresholds). */
+function limitsFor(r) {
+  const th = state.session?.thresholds || state.session?.alarm_limits || null;
+  const out = { frequency_hz: [], damping_ratio: [] };
+  if (!th || !r) return out;
+  for (const sev of ["MINOR", "MAJOR"]) {
+    const fr = th.frequency_rel?.[sev] ?? th.frequency?.[sev];
+    if (Number.isFinite(fr) && r.reference_frequency_hz) {
+      out.frequency_hz.push({ severity: sev, lo: r.reference_frequency_hz * (1 - fr), hi: r.reference_frequency_hz * (1 + fr) });
+    }
+    const dr = th.damping_rel?.[sev] ?? th.damping?.[sev];
+    if (Number.isFinite(dr) && r.reference_damping_ratio) {
+      out.damping_ratio.push({ severity: sev, lo: r.reference_damping_ratio * (1 - dr), hi: r.reference_damping_ratio * (1 + dr) });
+    }
+  }
+  return out;
+}
+
+function renderTrend(full) {
+  const plot = $("#trend-plot");
+  const key = state.selected;
+  const view = $("#trend-view").value;
+  if (!key || !state.modeRows.has(key)) {
+    if (full) drawMessage(plot, state.session ? "Waiting for the observer's first block…" : "Start a session, then pick a mode in the table.");
+    $("#trend-title").textContent = "select a mode";
+    return;
+  }
+  const r = state.modeRows.get(key);
+  const ref = { frequency_hz: r.reference_frequency_hz, damping_ratio: r.reference_damping_ratio };
+  const title = `${modelName(r.model)} · mode ${r.index} · ${fmt(r.reference_frequency_hz)} Hz`;
+  $("#trend-title").textContent = title;
+  if (view === "history") {
+    if (!full) return;
+    const h = state.history?.series.get(key);
+    if (!h) {
+      drawMessage(plot, "No server trend for this mode yet.");
+      return;
+    }
+    drawTrend(plot, h, { ref, limits: limitsFor(r), title: `${title} history` });
+    plot.dataset.points = String(h.t_s.length);
+    return;
+  }
+  const span = Number(view);
+  const b = state.buffers.get(key) || { t_s: [], amplitude: [], frequency_hz: [], damping_ratio: [] };
+  const { series, count } = windowed(b, span);
+  if (full || !plot.data || plot.data.length < 3) {
+    drawTrend(plot, series, { ref, limits: limitsFor(r), title });
+    state.pending.delete(key);
+  } else {
+    const p = state.pending.get(key);
+    if (p && p.t_s.length) {
+      extendTrend(plot, p, Math.max(count, 2));
+      state.pending.delete(key);
+    }
+  }
+  plot.dataset.points = String(count);
+}
+
+async function loadHistory() {
+  if (!state.session) return;
+  const dur = state.session.position_s ?? 0;
+  try {
+    state.history = await api.trends(state.session.id, dur > 4 * 3600 ? "1m" : "1s");
+  } catch (err) {
+    toast(`trends: ${errorText(err)}`);
+    state.history = null;
+  }
+  state.dirty.trendFull = true;
+}
+
+// ------------------------------------------------------------------ Bode, HSV, modal
+
+function renderBode() {
+  const plot = $("#bode-plot");
+  const inputs = new Set();
+  const outputs = new Set();
+  const cells = new Map();
+  const q = state.bodeQuantity;
+  const models = state.session ? state.session.models : [];
+  const items = models.map((m) => state.bode.get(m)).filter(Boolean);
+  for (const b of state.bode.values()) if (!items.includes(b)) items.push(b);
+  for (const b of items) {
+    b.inputs.forEach((inp, i) => {
+      inputs.add(inp);
+      b.outputs.forEach((out, o) => {
+        outputs.add(out);
+        const key = `${inp}|${out}`;
+        if (cells.has(key)) return;
+        const pick = (resp) => (resp && resp[q] ? resp[q][o]?.[i] ?? null : null);
+        cells.set(key, {
+          freq_hz: b.freq_hz,
+          measured_freq_hz: b.measured_freq_hz,
+          model: q === "coherence" ? null : pick(b.model_response),
+          measured: q === "coherence" ? null : pick(b.measured),
+          coherence: b.coherence ? b.coherence[o]?.[i] ?? null : b.measured?.coherence?.[o]?.[i] ?? null,
+        });
+      });
+    });
+  }
+  drawBode(plot, sortNames(inputs, INPUT_ORDER), sortNames(outputs, OUTPUT_ORDER), cells, q);
+}
+
+function renderHsv() {
+  const plot = $("#hsv-plot");
+  const id = state.focusModel;
+  const m = id ? state.models.get(id) : null;
+  const live = id ? state.hsv.get(id) : null;
+  if (!m && !live) {
+    drawHsv(plot, [], null);
+    $("#hsv-title").textContent = "";
+    return;
+  }
+  if (m && m.singular_values && m.singular_values.length > (m.order ?? 0)) {
+    drawHsv(plot, m.singular_values, m.order, "index (subspace singular values)");
+    $("#hsv-title").textContent = `${modelName(id)} · identification singular values, order ${m.order} chosen`;
+    return;
+  }
+  const values = live?.values?.length ? live.values : m?.hsv || [];
+  const order = m?.order ?? values.length;
+  // Hankel singular values of the model: all kept; the order line marks n.
+  drawHsv(plot, values, order < values.length ? order : null, "index");
+  $("#hsv-title").textContent = `${modelName(id)} · order ${order}`;
+}
+
+function renderModal() {
+  const plot = $("#modal-plot");
+  const id = state.focusModel;
+  const b = id ? state.bode.get(id) : null;
+  if (!b || !b.modal) {
+    drawMessage(plot, state.session ? "Waiting for the modal transfer functions…" : "Start a session to see actuator → mode responses.");
+    $("#modal-title").textContent = id ? modelName(id) : "";
+    return;
+  }
+  const nStates = b.modal.magnitude.length;
+  const m = state.models.get(id);
+  const modes = m?.modes || [];
+  const paired = modes.length * 2 === nStates;
+  const labels = Array.from({ length: nStates }, (_, s) => {
+    if (!paired) return `state ${s}`;
+    const md = modes[Math.floor(s / 2)];
+    return `mode ${md.index} ${s % 2 ? "vel" : "pos"} (${fmt(md.frequency_hz, 3)} Hz)`;
+  });
+  // Fig. 6 shows each mode once: with paired states, draw the position state of each mode.
+  const keep = paired ? labels.map((_, s) => s).filter((s) => s % 2 === 0) : labels.map((_, s) => s);
+  drawModal(
+    plot,
+    { freq_hz: b.freq_hz, inputs: b.inputs, magnitude: keep.map((s) => b.modal.magnitude[s]) },
+    keep.map((s) => labels[s]),
+  );
+  $("#modal-title").textContent = `${modelName(id)} · |H| from each actuator to each estimated mode`;
+}
+
+// ------------------------------------------------------------------ models panel
+
+function renderModels() {
+  const tb = $("#model-list tbody");
+  tb.replaceChildren();
+  if (!state.models.size) {
+    tb.append(el("tr", {}, el("td", { class: "l empty", colspan: "8", text: "no models yet: upload one or identify one" })));
+  }
+  for (const m of state.models.values()) {
+    const stable = m.stable === undefined || m.stable === null ? "–" : m.stable ? "✓" : "✗";
+    const observable = m.observable === undefined || m.observable === null ? "–" : m.observable ? "✓" : "✗";
+    const tr = el(
+      "tr",
+      { "data-model": m.id, class: m.id === state.focusModel ? "selected" : "", onclick: () => {
+        state.focusModel = m.id;
+        state.dirty.models = true;
+        state.dirty.hsv = true;
+        state.dirty.modal = true;
+      } },
+      el("td", {}, el("input", { type: "checkbox", checked: state.use.has(m.id), title: "observe the next session with this model", onclick: (ev) => ev.stopPropagation(), onchange: (ev) => {
+        if (ev.target.checked) state.use.add(m.id);
+        else state.use.delete(m.id);
+      } })),
+      el("td", { class: "l name", title: `${m.name} (${m.id})`, text: m.name }),
+      el("td", { class: "l", text: m.suspension || "–" }),
+      el("td", { text: m.order ?? "–" }),
+      el("td", { title: m.modes.map((d) => `${fmt(d.frequency_hz, 3)} Hz ζ=${fmt(d.damping_ratio, 2)}`).join("\n"), text: String(m.modes.length) }),
+      el("td", { text: observable }),
+      el("td", { text: stable }),
+      el("td", {}, el("button", { title: "Delete this model", "data-testid": "delete-model", onclick: (ev) => {
+        ev.stopPropagation();
+        deleteModel(m.id);
+      }, text: "×" })),
+    );
+    tb.append(tr);
+  }
+}
+
+async function deleteModel(id) {
+  try {
+    await api.deleteModel(id);
+  } catch (err) {
+    toast(`delete: ${errorText(err)}`);
+  }
+  await loadModels();
+}
+
+async function uploadFiles(files) {
+  const msg = $("#upload-msg");
+  for (const file of files) {
+    msg.className = "msg";
+    msg.textContent = `uploading ${file.name}…`;
+    try {
+      const m = await api.uploadModelFile(file);
+      msg.className = "msg ok";
+      msg.textContent = `${file.name}: model ${m.name} accepted, order ${m.order}, ${m.modes.length} modes`;
+      state.focusModel = m.id;
+      await loadModels();
+    } catch (err) {
+      msg.className = "msg error";
+      msg.dataset.status = err instanceof ApiError ? String(err.status) : "";
+      // The server's words, verbatim.
+      msg.textContent = errorText(err);
+    }
+  }
+}
+
+async function startIdentification() {
+  const recs = [...$("#ident-recordings").selectedOptions].map((o) => o.value);
+  const msg = $("#ident-msg");
+  if (!recs.length) {
+    msg.className = "msg error";
+    msg.textContent = "Select one or more recordings.";
+    return;
+  }
+  const orderText = $("#ident-order").value.trim();
+  const order = orderText ? Number(orderText) : null;
+  let job;
+  try {
+    job = await api.startIdentification(recs, order);
+  } catch (err) {
+    msg.className = "msg error";
+    msg.textContent = errorText(err);
+    return;
+  }
+  msg.className = "msg";
+  msg.textContent = `${job.state || "queued"}…`;
+  $("#ident-btn").disabled = true;
+  const poll = async () => {
+    let s;
+    try {
+      s = await api.getIdentification(job.id);
+    } catch (err) {
+      msg.className = "msg error";
+      msg.textContent = errorText(err);
+      $("#ident-btn").disabled = false;
+      return;
+    }
+    $("#ident-progress").value = s.progress ?? 0;
+    if (s.state === "done") {
+      msg.className = "msg ok";
+      msg.textContent = `done: model ${s.model}`;
+      $("#ident-btn").disabled = false;
+      state.focusModel = s.model;
+      await loadModels();
+      return;
+    }
+    if (s.state === "failed" || s.state === "cancelled") {
+      msg.className = "msg error";
+      msg.textContent = s.error || s.state;
+      $("#ident-btn").disabled = false;
+      return;
+    }
+    msg.textContent = `${s.state} ${Math.round(100 * (s.progress ?? 0))} %`;
+    window.setTimeout(poll, 500);
+  };
+  poll();
+}
+
+// ------------------------------------------------------------------ render loop
+
+function due(name) {
+  const now = performance.now();
+  if ((state.last[name] ?? 0) + PERIOD_MS[name] > now) return false;
+  state.last[name] = now;
+  return true;
+}
+
+function frame() {
+  const d = state.dirty;
+  try {
+    if (d.table && due("table")) {
+      d.table = false;
+      renderTable();
+      renderSession();
+    }
+    if ((d.trend || d.trendFull) && due("trend")) {
+      const full = d.trendFull;
+      d.trend = false;
+      d.trendFull = false;
+      renderTrend(full);
+    }
+    if (d.bode && due("bode")) {
+      d.bode = false;
+      renderBode();
+    }
+    if (d.hsv && due("hsv")) {
+      d.hsv = false;
+      renderHsv();
+    }
+    if (d.modal && due("modal")) {
+      d.modal = false;
+      renderModal();
+    }
+    if (d.alarms) {
+      d.alarms = false;
+      renderAlarms();
+    }
+    if (d.models) {
+      d.models = false;
+      renderModels();
+    }
+  } catch (err) {
+    console.warn("render", err); // keep the loop alive; a bad frame must not freeze the page
+  }
+  window.requestAnimationFrame(frame);
+}
+
+// ------------------------------------------------------------------ wiring
+
+function wire() {
+  $("#start-btn").addEventListener("click", startSession);
+  $("#stop-btn").addEventListener("click", () => {
+    stopSession();
+    resetSessionData();
+  });
+  $("#play-btn").addEventListener("click", togglePlay);
+  $("#speed-select").addEventListener("change", (ev) => {
+    if (state.session) control("speed", { speed: Number(ev.target.value) });
+  });
+  const seek = $("#seek");
+  seek.addEventListener("input", () => {
+    state.seeking = true;
+    renderSession();
+  });
+  seek.addEventListener("change", () => {
+    state.seeking = false;
+    seekTo(Number(seek.value));
+  });
+  $("#trend-view").addEventListener("change", async (ev) => {
+    if (ev.target.value === "history") await loadHistory();
+    state.dirty.trendFull = true;
+  });
+  $("#cue-toggle").addEventListener("change", () => {
+    if ($("#cue-toggle").checked && !audioCtx) {
+      try {
+        audioCtx = new AudioContext(); // created on a user gesture so it may play later
+      } catch {
+        audioCtx = null;
+      }
+    }
+    updateTitle();
+  });
+  for (const b of document.querySelectorAll(".seg button")) {
+    b.addEventListener("click", () => {
+      for (const o of document.querySelectorAll(".seg button")) o.classList.toggle("on", o === b);
+      state.bodeQuantity = b.dataset.q;
+      state.dirty.bode = true;
+    });
+  }
+  $("#alarm-form").addEventListener("submit", (ev) => {
+    if (ev.submitter && ev.submitter.value === "cancel") return;
+    confirmAlarmDialog(ev);
+  });
+  const dz = $("#dropzone");
+  dz.addEventListener("dragover", (ev) => {
+    ev.preventDefault();
+    dz.classList.add("over");
+  });
+  dz.addEventListener("dragleave", () => dz.classList.remove("over"));
+  dz.addEventListener("drop", (ev) => {
+    ev.preventDefault();
+    dz.classList.remove("over");
+    if (ev.dataTransfer && ev.dataTransfer.files.length) uploadFiles([...ev.dataTransfer.files]);
+  });
+  dz.addEventListener("keydown", (ev) => {
+    if (ev.key === "Enter") $("#model-file").click();
+  });
+  // A file dropped outside the zone must not navigate away from the dashboard.
+  window.addEventListener("dragover", (ev) => ev.preventDefault());
+  window.addEventListener("drop", (ev) => ev.preventDefault());
+  $("#model-file").addEventListener("change", (ev) => {
+    uploadFiles([...ev.target.files]);
+    ev.target.value = "";
+  });
+  $("#ident-btn").addEventListener("click", startIdentification);
+  $("#source-select").addEventListener("change", () => {
+    const rec = state.recordings.find((r) => r.id === $("#source-select").value);
+    if (!rec || !rec.suspension) return;
+    for (const m of state.models.values()) {
+      if (!m.suspension || m.suspension === rec.suspension) state.use.add(m.id);
+      else state.use.delete(m.id);
+    }
+    state.dirty.models = true;
+  });
+  document.addEventListener("keydown", (ev) => {
+    const t = ev.target;
+    const typing = t instanceof HTMLElement && (t.isContentEditable || ["INPUT", "SELECT", "TEXTAREA"].includes(t.tagName)) && !(t.id === "seek");
+    if (typing || $("#alarm-dialog").open) return;
+    if (ev.key === " " || ev.code === "Space") {
+      ev.preventDefault();
+      togglePlay();
+    } else if ((ev.key === "ArrowLeft" || ev.key === "ArrowRight") && state.session) {
+      ev.preventDefault();
+      const step = ev.shiftKey ? 600 : 60;
+      seekTo((state.session.position_s ?? 0) + (ev.key === "ArrowLeft" ? -step : step));
+    }
+  });
+  window.setInterval(async () => {
+    // Demo recordings and identified models appear in the background; keep the lists fresh.
+    await loadModels();
+    if (!state.session) await loadRecordings();
+    if (state.session && $("#trend-view").value === "history") await loadHistory();
+  }, 5000);
+  window.setInterval(() => {
+    if (state.session) refreshAlarms();
+  }, 10000);
+}
+
+async function main() {
+  wire();
+  setConn("idle");
+  drawMessage($("#trend-plot"), "Start a session, then pick a mode in the table.");
+  await Promise.all([loadRecordings(), loadModels()]);
+  window.requestAnimationFrame(frame);
+  document.body.dataset.ready = "1";
+}
+
+main();

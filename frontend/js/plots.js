@@ -1,0 +1,239 @@
+// Plotly figures of the dashboard. SVG traces only (type "scatter"): no WebGL contexts.
+// Figures are drawn with Plotly.react (in place) and live trends grow with bounded extendTraces.
+
+/* global Plotly */
+
+export const COLORS = {
+  fg: "#d7dde4",
+  dim: "#8b96a3",
+  grid: "#252c35",
+  accent: "#4aa3ff",
+  measured: "#ffb14a",
+  coherence: "#8fd694",
+  minor: "#ffd400",
+  major: "#ff3b30",
+  invalid: "#ff00ff",
+  ok: "#3fb950",
+};
+const PALETTE = ["#4aa3ff", "#ffb14a", "#8fd694", "#d08cff", "#ff7b72", "#56d4dd", "#e3b341", "#a5d6ff", "#f778ba", "#b0bec5"];
+export const color = (i) => PALETTE[i % PALETTE.length];
+
+const CONFIG = { displaylogo: false, responsive: true, modeBarButtonsToRemove: ["lasso2d", "select2d"] };
+
+function baseLayout(extra = {}) {
+  return {
+    paper_bgcolor: "rgba(0,0,0,0)",
+    plot_bgcolor: "rgba(0,0,0,0)",
+    font: { color: COLORS.fg, size: 11, family: "DejaVu Sans, sans-serif" },
+    margin: { l: 56, r: 12, t: 18, b: 36 },
+    showlegend: false,
+    hovermode: "closest",
+    ...extra,
+  };
+}
+
+function axis(extra = {}) {
+  return { gridcolor: COLORS.grid, zerolinecolor: COLORS.grid, linecolor: COLORS.grid, automargin: true, ...extra };
+}
+
+function emptyAnnotation(text) {
+  return [{ text, showarrow: false, xref: "paper", yref: "paper", x: 0.5, y: 0.5, font: { color: COLORS.dim, size: 13 } }];
+}
+
+/** A figure with nothing in it but a sentence. */
+export function drawMessage(el, text) {
+  Plotly.react(el, [], baseLayout({ xaxis: { visible: false }, yaxis: { visible: false }, annotations: emptyAnnotation(text) }), CONFIG);
+}
+
+// ------------------------------------------------------------------ trends
+
+const TREND_ROWS = [
+  { key: "amplitude", title: "amplitude" },
+  { key: "frequency_hz", title: "f / Hz" },
+  { key: "damping_ratio", title: "ζ" },
+];
+
+/**
+ * Draw the trend figure of one mode: three stacked panels sharing the time axis, with the
+ * reference and the alarm limits as horizontal lines.
+ * series: {t_s, amplitude, frequency_hz, damping_ratio}; ref: {frequency_hz, damping_ratio};
+ * limits: {frequency_hz: [{severity, lo, hi}], damping_ratio: [...]}
+ */
+export function drawTrend(el, series, { ref = {}, limits = {}, title = "" } = {}) {
+  const traces = TREND_ROWS.map((row, i) => ({
+    type: "scatter",
+    mode: "lines+markers",
+    marker: { size: 3 },
+    line: { width: 1.4, color: i === 0 ? COLORS.accent : i === 1 ? COLORS.measured : COLORS.coherence },
+    x: series.t_s.slice(),
+    y: series[row.key].slice(),
+    xaxis: "x",
+    yaxis: i === 0 ? "y" : `y${i + 1}`,
+    name: row.title,
+    hovertemplate: `t=%{x:.1f} s<br>${row.title}=%{y:.5g}<extra></extra>`,
+  }));
+  const shapes = [];
+  const annotations = [];
+  const hline = (yref, y, c, dash, label) => {
+    if (y === null || y === undefined || !Number.isFinite(y)) return;
+    shapes.push({ type: "line", xref: "paper", x0: 0, x1: 1, yref, y0: y, y1: y, line: { color: c, width: 1, dash } });
+    if (label) annotations.push({ xref: "paper", x: 1, xanchor: "right", yref, y, yanchor: "bottom", text: label, showarrow: false, font: { color: c, size: 10 } });
+  };
+  hline("y2", ref.frequency_hz, COLORS.fg, "dot", "reference");
+  hline("y3", ref.damping_ratio, COLORS.fg, "dot", "reference");
+  for (const [yref, key] of [["y2", "frequency_hz"], ["y3", "damping_ratio"]]) {
+    for (const lim of limits[key] || []) {
+      const c = lim.severity === "MAJOR" ? COLORS.major : lim.severity === "INVALID" ? COLORS.invalid : COLORS.minor;
+      hline(yref, lim.lo, c, "dash", lim.severity);
+      hline(yref, lim.hi, c, "dash", null);
+    }
+  }
+  const layout = baseLayout({
+    grid: { rows: 3, columns: 1, pattern: "coupled", roworder: "top to bottom" },
+    xaxis: axis({ title: { text: "session time / s", standoff: 4 } }),
+    yaxis: axis({ title: { text: "amplitude" }, exponentformat: "e" }),
+    yaxis2: axis({ title: { text: "f / Hz" } }),
+    yaxis3: axis({ title: { text: "ζ" } }),
+    shapes,
+    annotations: title ? [...annotations] : annotations,
+    uirevision: title, // keep the user's zoom while the same mode is shown
+  });
+  Plotly.react(el, traces, layout, CONFIG);
+}
+
+/** Append points to the three trend panels, keeping at most maxPoints. */
+export function extendTrend(el, points, maxPoints) {
+  if (!points.t_s.length) return;
+  Plotly.extendTraces(
+    el,
+    {
+      x: [points.t_s, points.t_s, points.t_s],
+      y: [points.amplitude, points.frequency_hz, points.damping_ratio],
+    },
+    [0, 1, 2],
+    maxPoints,
+  );
+}
+
+// ------------------------------------------------------------------ Bode matrix
+
+/**
+ * The 3x3 grid of the paper's Fig. 3: rows excitations (inputs), columns sensors (outputs).
+ * cells: Map "input|output" -> {freq_hz, model: [..] | null, measured_freq_hz, measured: [..] | null}
+ * quantity: "magnitude" | "phase_deg" | "coherence"
+ */
+export function drawBode(el, inputs, outputs, cells, quantity) {
+  if (!inputs.length || !outputs.length) {
+    drawMessage(el, "The Bode matrix appears once a session streams transfer functions.");
+    return;
+  }
+  const nr = inputs.length;
+  const nc = outputs.length;
+  const traces = [];
+  const layout = baseLayout({
+    grid: { rows: nr, columns: nc, pattern: "independent", roworder: "top to bottom", xgap: 0.06, ygap: 0.1 },
+    margin: { l: 64, r: 12, t: 26, b: 40 },
+    annotations: [],
+  });
+  const ylog = quantity === "magnitude";
+  inputs.forEach((inp, i) => {
+    outputs.forEach((out, j) => {
+      const k = i * nc + j + 1;
+      const xa = k === 1 ? "x" : `x${k}`;
+      const ya = k === 1 ? "y" : `y${k}`;
+      const cell = cells.get(`${inp}|${out}`) || {};
+      if (cell.model && quantity !== "coherence") {
+        traces.push({ type: "scatter", mode: "lines", x: cell.freq_hz, y: cell.model, xaxis: xa, yaxis: ya, line: { color: COLORS.accent, width: 1.5 }, name: `model ${inp}→${out}`, hovertemplate: "%{x:.3g} Hz: %{y:.4g}<extra>model</extra>" });
+      }
+      const meas = quantity === "coherence" ? cell.coherence : cell.measured;
+      if (meas) {
+        traces.push({ type: "scatter", mode: quantity === "coherence" ? "lines" : "markers", x: cell.measured_freq_hz || cell.freq_hz, y: meas, xaxis: xa, yaxis: ya, marker: { size: 3, color: COLORS.measured }, line: { color: COLORS.coherence, width: 1.2 }, name: `measured ${inp}→${out}`, hovertemplate: "%{x:.3g} Hz: %{y:.4g}<extra>measured</extra>" });
+      }
+      layout[k === 1 ? "xaxis" : `xaxis${k}`] = axis({ type: "log", title: i === nr - 1 ? { text: `${out} · f / Hz`, standoff: 2 } : undefined, exponentformat: "power" });
+      layout[k === 1 ? "yaxis" : `yaxis${k}`] = axis({
+        type: ylog ? "log" : "linear",
+        exponentformat: "power",
+        range: quantity === "coherence" ? [0, 1.02] : undefined,
+        title: j === 0 ? { text: `${inp}`, standoff: 2 } : undefined,
+      });
+    });
+  });
+  const label = { magnitude: "|H|", phase_deg: "phase / °", coherence: "coherence" }[quantity];
+  layout.annotations.push({ text: `${label} — rows: excitation, columns: sensor`, xref: "paper", yref: "paper", x: 0, y: 1.04, xanchor: "left", showarrow: false, font: { color: COLORS.dim, size: 11 } });
+  Plotly.react(el, traces, layout, CONFIG);
+}
+
+// ------------------------------------------------------------------ Hankel singular values
+
+/** Log-scale singular values with the chosen order marked (paper Fig. 4). */
+export function drawHsv(el, values, order, label) {
+  if (!values || !values.length) {
+    drawMessage(el, "Select a model to see its singular values.");
+    return;
+  }
+  const x = values.map((_, i) => i + 1);
+  const kept = values.map((v, i) => (order == null || i < order ? v : null));
+  const dropped = values.map((v, i) => (order != null && i >= order ? v : null));
+  const traces = [
+    { type: "scatter", mode: "markers+lines", x, y: kept, marker: { size: 6, color: COLORS.accent }, line: { width: 1, color: COLORS.accent }, name: "kept", hovertemplate: "σ%{x} = %{y:.4g}<extra></extra>" },
+    { type: "scatter", mode: "markers", x, y: dropped, marker: { size: 6, color: COLORS.dim, symbol: "circle-open" }, name: "discarded", hovertemplate: "σ%{x} = %{y:.4g}<extra></extra>" },
+  ];
+  const shapes = [];
+  const annotations = [];
+  if (order != null) {
+    shapes.push({ type: "line", xref: "x", x0: order + 0.5, x1: order + 0.5, yref: "paper", y0: 0, y1: 1, line: { color: COLORS.minor, width: 1.5, dash: "dash" } });
+    annotations.push({ xref: "x", x: order + 0.5, yref: "paper", y: 1, yanchor: "bottom", text: `order ${order}`, showarrow: false, font: { color: COLORS.minor, size: 11 } });
+  }
+  Plotly.react(
+    el,
+    traces,
+    baseLayout({
+      xaxis: axis({ title: { text: label || "index" }, rangemode: "tozero" }),
+      yaxis: axis({ type: "log", exponentformat: "power", title: { text: "singular value" } }),
+      shapes,
+      annotations,
+    }),
+    CONFIG,
+  );
+}
+
+// ------------------------------------------------------------------ actuator -> mode
+
+/** |H| from each actuator (one panel per input) to each estimated mode (a trace per mode), Fig. 6. */
+export function drawModal(el, resp, modeLabels) {
+  const nIn = resp.inputs.length;
+  if (!nIn || !resp.magnitude) {
+    drawMessage(el, "No modal transfer functions for this model.");
+    return;
+  }
+  const traces = [];
+  const layout = baseLayout({ grid: { rows: 1, columns: nIn, pattern: "independent", xgap: 0.08 }, showlegend: true, legend: { orientation: "h", y: -0.25, font: { size: 10 } } });
+  resp.inputs.forEach((inp, j) => {
+    const k = j + 1;
+    const xa = k === 1 ? "x" : `x${k}`;
+    const ya = k === 1 ? "y" : `y${k}`;
+    resp.magnitude.forEach((rows, s) => {
+      traces.push({
+        type: "scatter",
+        mode: "lines",
+        x: resp.freq_hz,
+        y: rows[j],
+        xaxis: xa,
+        yaxis: ya,
+        line: { width: 1.2, color: color(s) },
+        name: modeLabels[s] ?? `state ${s}`,
+        legendgroup: String(s),
+        showlegend: j === 0,
+        hovertemplate: `${modeLabels[s] ?? s}: %{y:.3g} at %{x:.3g} Hz<extra>${inp}</extra>`,
+      });
+    });
+    layout[k === 1 ? "xaxis" : `xaxis${k}`] = axis({ type: "log", exponentformat: "power", title: { text: `${inp} · f / Hz` } });
+    layout[k === 1 ? "yaxis" : `yaxis${k}`] = axis({ type: "log", exponentformat: "power", title: j === 0 ? { text: "|H|" } : undefined });
+  });
+  Plotly.react(el, traces, layout, CONFIG);
+}
+
+/** Resize every figure (after a layout change). */
+export function resizeAll(els) {
+  for (const el of els) if (el && el.data) Plotly.Plots.resize(el);
+}
