@@ -1,0 +1,81 @@
+"""The dashboard loads cleanly; model uploads show the server's answer."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from .conftest import Page, Server, model_document
+
+pytestmark = pytest.mark.e2e
+
+
+def test_page_loads_without_console_errors(dashboard: Page) -> None:
+    page = dashboard.page
+    # Every panel is there and Plotly (served from the plotly package) drew its figures.
+    for testid in ("mode-table", "trend-plot", "bode-plot", "hsv-plot", "modal-plot", "dropzone"):
+        assert page.locator(f"[data-testid={testid}]").is_visible(), testid
+    assert page.evaluate("typeof Plotly") == "object"
+    page.wait_for_selector("[data-testid=trend-plot] .main-svg")
+    assert page.inner_text("[data-testid=connection]") == "offline"
+    dashboard.screenshot("loaded")
+    assert dashboard.errors == []
+
+
+def test_invalid_upload_shows_the_server_message(dashboard: Page, server: Server) -> None:
+    bad = {"format": "modescope.model/1", "name": "broken", "A": [[0.5, 0.1], [0.0]]}
+    text = json.dumps(bad)
+    # The oracle: what the server itself says about this file.
+    r = server.http.post(
+        "/api/models", files={"file": ("broken.json", text.encode(), "application/json")}
+    )
+    assert r.status_code in (400, 415, 422), r.text
+    detail = r.json()["detail"]
+    assert isinstance(detail, str)
+    assert detail
+
+    page = dashboard.page
+    page.set_input_files(
+        "[data-testid=model-file]",
+        files=[{"name": "broken.json", "mimeType": "application/json", "buffer": text.encode()}],
+    )
+    msg = page.locator("[data-testid=upload-msg].error")
+    msg.wait_for()
+    assert msg.inner_text() == detail
+    assert msg.get_attribute("data-status") == str(r.status_code)
+    dashboard.screenshot("refused")
+
+
+def test_valid_upload_by_drag_and_drop_appears_in_the_list(dashboard: Page, server: Server) -> None:
+    doc = model_document(name="e2e dropped model")
+    page = dashboard.page
+    transfer = page.evaluate_handle(
+        """(text) => {
+            const dt = new DataTransfer();
+            dt.items.add(new File([text], "dropped.json", { type: "application/json" }));
+            return dt;
+        }""",
+        json.dumps(doc),
+    )
+    page.dispatch_event("[data-testid=dropzone]", "drop", {"dataTransfer": transfer})
+    page.locator("[data-testid=upload-msg].ok").wait_for()
+    models = server.http.get("/api/models").json()
+    mine = [m for m in models if m.get("name") == "e2e dropped model"]
+    assert len(mine) == 1
+    row = page.locator(f"[data-testid=model-list] tr[data-model='{mine[0]['id']}']")
+    row.wait_for()
+    cells = row.locator("td").all_inner_texts()
+    assert "e2e dropped model" in cells
+    assert str(mine[0]["order"]) in cells  # order 4, from the server's summary
+    assert str(len(mine[0]["modes"])) in cells
+    # The HSV panel shows the uploaded model's Hankel singular values.
+    page.wait_for_function(
+        """(n) => {
+            const g = document.querySelector("[data-testid=hsv-plot]");
+            return g && g.data && g.data.length > 0 && g.data[0].y.length === n;
+        }""",
+        arg=len(mine[0]["hankel_singular_values"]),
+    )
+    dashboard.screenshot("accepted")
+    assert [e for e in dashboard.errors if "Failed to load resource" not in e] == []
