@@ -20,11 +20,17 @@ export const color = (i) => PALETTE[i % PALETTE.length];
 
 const CONFIG = { displaylogo: false, responsive: true, modeBarButtonsToRemove: ["lasso2d", "select2d"] };
 
+// Plot text follows the page's root font size, which grows on a wall display.
+function fontPx(scale = 0.8) {
+  const root = parseFloat(window.getComputedStyle(document.documentElement).fontSize) || 14;
+  return Math.round(root * scale);
+}
+
 function baseLayout(extra = {}) {
   return {
     paper_bgcolor: "rgba(0,0,0,0)",
     plot_bgcolor: "rgba(0,0,0,0)",
-    font: { color: COLORS.fg, size: 11, family: "DejaVu Sans, sans-serif" },
+    font: { color: COLORS.fg, size: fontPx(), family: "DejaVu Sans, sans-serif" },
     margin: { l: 56, r: 12, t: 18, b: 36 },
     showlegend: false,
     hovermode: "closest",
@@ -37,7 +43,7 @@ function axis(extra = {}) {
 }
 
 function emptyAnnotation(text) {
-  return [{ text, showarrow: false, xref: "paper", yref: "paper", x: 0.5, y: 0.5, font: { color: COLORS.dim, size: 13 } }];
+  return [{ text, showarrow: false, xref: "paper", yref: "paper", x: 0.5, y: 0.5, font: { color: COLORS.dim, size: fontPx(0.95) } }];
 }
 
 /** A figure with nothing in it but a sentence. */
@@ -77,7 +83,7 @@ export function drawTrend(el, series, { ref = {}, limits = {}, title = "" } = {}
   const hline = (yref, y, c, dash, label) => {
     if (y === null || y === undefined || !Number.isFinite(y)) return;
     shapes.push({ type: "line", xref: "paper", x0: 0, x1: 1, yref, y0: y, y1: y, line: { color: c, width: 1, dash } });
-    if (label) annotations.push({ xref: "paper", x: 1, xanchor: "right", yref, y, yanchor: "bottom", text: label, showarrow: false, font: { color: c, size: 10 } });
+    if (label) annotations.push({ xref: "paper", x: 1, xanchor: "right", yref, y, yanchor: "bottom", text: label, showarrow: false, font: { color: c, size: fontPx(0.72) } });
   };
   hline("y2", ref.frequency_hz, COLORS.fg, "dot", "reference");
   hline("y3", ref.damping_ratio, COLORS.fg, "dot", "reference");
@@ -149,9 +155,10 @@ export function drawBode(el, inputs, outputs, cells, quantity) {
       if (meas) {
         traces.push({ type: "scatter", mode: quantity === "coherence" ? "lines" : "markers", x: cell.measured_freq_hz || cell.freq_hz, y: meas, xaxis: xa, yaxis: ya, marker: { size: 3, color: COLORS.measured }, line: { color: COLORS.coherence, width: 1.2 }, name: `measured ${inp}→${out}`, hovertemplate: "%{x:.3g} Hz: %{y:.4g}<extra>measured</extra>" });
       }
-      layout[k === 1 ? "xaxis" : `xaxis${k}`] = axis({ type: "log", title: i === nr - 1 ? { text: `${out} · f / Hz`, standoff: 2 } : undefined, exponentformat: "power" });
+      layout[k === 1 ? "xaxis" : `xaxis${k}`] = axis({ type: "log", dtick: 1, automargin: false, title: i === nr - 1 ? { text: `${out} · f / Hz`, standoff: 2 } : undefined, exponentformat: "power" });
       layout[k === 1 ? "yaxis" : `yaxis${k}`] = axis({
         type: ylog ? "log" : "linear",
+        automargin: false,
         exponentformat: "power",
         range: quantity === "coherence" ? [0, 1.02] : undefined,
         title: j === 0 ? { text: `${inp}`, standoff: 2 } : undefined,
@@ -159,11 +166,16 @@ export function drawBode(el, inputs, outputs, cells, quantity) {
     });
   });
   const label = { magnitude: "|H|", phase_deg: "phase / °", coherence: "coherence" }[quantity];
-  layout.annotations.push({ text: `${label} — rows: excitation, columns: sensor`, xref: "paper", yref: "paper", x: 0, y: 1.04, xanchor: "left", showarrow: false, font: { color: COLORS.dim, size: 11 } });
+  layout.annotations.push({ text: `${label} — rows: excitation, columns: sensor`, xref: "paper", yref: "paper", x: 0, y: 1.04, xanchor: "left", showarrow: false, font: { color: COLORS.dim, size: fontPx(0.8) } });
   Plotly.react(el, traces, layout, CONFIG);
 }
 
 // ------------------------------------------------------------------ Hankel singular values
+
+function spanDecades(values) {
+  const v = values.filter((x) => x > 0);
+  return v.length ? Math.log10(Math.max(...v) / Math.min(...v)) : 0;
+}
 
 /** Log-scale singular values with the chosen order marked (paper Fig. 4). */
 export function drawHsv(el, values, order, label) {
@@ -182,14 +194,14 @@ export function drawHsv(el, values, order, label) {
   const annotations = [];
   if (order != null) {
     shapes.push({ type: "line", xref: "x", x0: order + 0.5, x1: order + 0.5, yref: "paper", y0: 0, y1: 1, line: { color: COLORS.minor, width: 1.5, dash: "dash" } });
-    annotations.push({ xref: "x", x: order + 0.5, yref: "paper", y: 1, yanchor: "bottom", text: `order ${order}`, showarrow: false, font: { color: COLORS.minor, size: 11 } });
+    annotations.push({ xref: "x", x: order + 0.5, yref: "paper", y: 1, yanchor: "bottom", text: `order ${order}`, showarrow: false, font: { color: COLORS.minor, size: fontPx(0.8) } });
   }
   Plotly.react(
     el,
     traces,
     baseLayout({
       xaxis: axis({ title: { text: label || "index" }, rangemode: "tozero" }),
-      yaxis: axis({ type: "log", exponentformat: "power", title: { text: "singular value" } }),
+      yaxis: axis({ type: "log", exponentformat: "power", dtick: spanDecades(values) > 2 ? 1 : undefined, title: { text: "singular value" } }),
       shapes,
       annotations,
     }),
@@ -207,7 +219,7 @@ export function drawModal(el, resp, modeLabels) {
     return;
   }
   const traces = [];
-  const layout = baseLayout({ grid: { rows: 1, columns: nIn, pattern: "independent", xgap: 0.08 }, showlegend: true, legend: { orientation: "h", y: -0.25, font: { size: 10 } } });
+  const layout = baseLayout({ grid: { rows: 1, columns: nIn, pattern: "independent", xgap: 0.08 }, showlegend: true, margin: { l: 56, r: 12, t: 18, b: 40 }, legend: { orientation: "h", x: 0, y: -0.22, yanchor: "top", font: { size: fontPx(0.72) } } });
   resp.inputs.forEach((inp, j) => {
     const k = j + 1;
     const xa = k === 1 ? "x" : `x${k}`;
@@ -227,8 +239,8 @@ export function drawModal(el, resp, modeLabels) {
         hovertemplate: `${modeLabels[s] ?? s}: %{y:.3g} at %{x:.3g} Hz<extra>${inp}</extra>`,
       });
     });
-    layout[k === 1 ? "xaxis" : `xaxis${k}`] = axis({ type: "log", exponentformat: "power", title: { text: `${inp} · f / Hz` } });
-    layout[k === 1 ? "yaxis" : `yaxis${k}`] = axis({ type: "log", exponentformat: "power", title: j === 0 ? { text: "|H|" } : undefined });
+    layout[k === 1 ? "xaxis" : `xaxis${k}`] = axis({ type: "log", dtick: 1, automargin: false, exponentformat: "power", title: { text: `${inp} · f / Hz`, standoff: 2 } });
+    layout[k === 1 ? "yaxis" : `yaxis${k}`] = axis({ type: "log", automargin: false, exponentformat: "power", title: j === 0 ? { text: "|H|" } : undefined });
   });
   Plotly.react(el, traces, layout, CONFIG);
 }
