@@ -185,7 +185,7 @@ export function normFrame(msg) {
   const t = num(msg.t);
   switch (msg.type) {
     case "status":
-      return { type: "status", t, session: normSession({ position_s: t, ...msg, ...(msg.session || {}) }) };
+      return { type: "status", t, session: normSession({ position_s: t, ...msg, id: typeof msg.session === "string" && msg.session ? msg.session : null }) };
     case "modes":
       return { type: "modes", t, rows: normModeRows(msg) };
     case "bode": {
@@ -255,22 +255,43 @@ function parseSeries(series) {
       const tt = num(p.t_s);
       if (tt === null) continue;
       if (!entry.byT.has(tt)) entry.byT.set(tt, {});
-      entry.byT.get(tt)[q] = num(p.mean);
+      entry.byT.get(tt)[q] = { mean: num(p.mean), min: num(p.min), max: num(p.max) };
     }
   }
   const res = new Map();
   for (const [key, e] of out) {
     const ts = [...e.byT.keys()].sort((a, b) => a - b);
-    res.set(key, {
-      model: e.model,
-      index: e.index,
-      t_s: ts,
-      amplitude: ts.map((x) => e.byT.get(x).amplitude ?? null),
-      frequency_hz: ts.map((x) => e.byT.get(x).frequency_hz ?? null),
-      damping_ratio: ts.map((x) => e.byT.get(x).damping_ratio ?? null),
-    });
+    const col = (q, f) => ts.map((x) => e.byT.get(x)[q]?.[f] ?? null);
+    const s = { model: e.model, index: e.index, t_s: ts, band: {} };
+    for (const q of QUANTITIES) {
+      s[q] = col(q, "mean");
+      s.band[q] = { min: col(q, "min"), max: col(q, "max") };
+    }
+    res.set(key, s);
   }
   return res;
+}
+
+/** Merge newer trend series (from a `trend` frame) into older ones, by time. */
+export function mergeSeries(into, add) {
+  for (const [key, s] of add) {
+    const old = into.get(key);
+    if (!old) {
+      into.set(key, s);
+      continue;
+    }
+    const last = old.t_s.length ? old.t_s[old.t_s.length - 1] : -Infinity;
+    s.t_s.forEach((t, i) => {
+      if (t <= last) return;
+      old.t_s.push(t);
+      for (const q of QUANTITIES) {
+        old[q].push(s[q][i]);
+        old.band[q].min.push(s.band[q].min[i]);
+        old.band[q].max.push(s.band[q].max[i]);
+      }
+    });
+  }
+  return into;
 }
 
 /** GET /api/sessions/{id}/trends at one resolution ("1s" or "1m"). */

@@ -2,7 +2,7 @@
 // Data arrives through api.js only; figures are redrawn by a throttled render loop so a 100x
 // replay cannot flood the page.
 
-import { api, ApiError, connectSession } from "./api.js";
+import { api, ApiError, connectSession, mergeSeries } from "./api.js";
 import { drawBode, drawHsv, drawMessage, drawModal, drawTrend, extendTrend } from "./plots.js";
 
 const $ = (sel) => document.querySelector(sel);
@@ -10,7 +10,7 @@ const MAX_POINTS = 4000; // per mode and quantity in the live buffer
 const SPARK_POINTS = 120;
 const INPUT_ORDER = ["xCorr", "zCorr", "tyCorr"];
 const OUTPUT_ORDER = ["xLvdt", "zLvdt", "tyLvdt"];
-const PERIOD_MS = { table: 250, trend: 250, bode: 1000, modal: 2000, hsv: 1000 };
+const PERIOD_MS = { table: 250, trend: 250, history: 2000, bode: 1000, modal: 2000, hsv: 1000 };
 
 const state = {
   recordings: [],
@@ -33,7 +33,7 @@ const state = {
   health: new Map(),
   focusModel: null, // model for the HSV and Fig. 6 panels
   bodeQuantity: "magnitude",
-  dirty: { table: true, trend: true, trendFull: true, bode: true, modal: true, hsv: true, alarms: true, models: true },
+  dirty: { history: false, table: true, trend: true, trendFull: true, bode: true, modal: true, hsv: true, alarms: true, models: true },
   last: {},
   seeking: false,
   ident: null,
@@ -266,7 +266,8 @@ function clearLiveBuffers() {
 function mergeSession(s) {
   if (!state.session) return;
   const keep = state.session.models;
-  const { frames_dropped: _ignored, ...rest } = s;
+  const { frames_dropped: _ignored, id: _id, ...rest } = s;
+  for (const [k, v] of Object.entries(rest)) if (v === null || v === undefined) delete rest[k];
   state.session = { ...state.session, ...rest, models: s.models && s.models.length ? s.models : keep };
   renderSession();
 }
@@ -371,6 +372,12 @@ function onFrame(f) {
       break;
     case "alarm":
       onAlarm(f.alarm);
+      break;
+    case "trend":
+      if (state.history && state.history.resolution === f.resolution) {
+        mergeSeries(state.history.series, f.series);
+        state.dirty.history = true;
+      }
       break;
     case "dropped":
       state.dropped += f.count;
@@ -671,7 +678,7 @@ function renderTrend(full) {
   const ref = { frequency_hz: r.reference_frequency_hz, damping_ratio: r.reference_damping_ratio };
   const title = `${modelName(r.model)} · mode ${r.index} · ${fmt(r.reference_frequency_hz)} Hz`;
   $("#trend-title").textContent = title;
-  if (view === "history") {
+  if (view.startsWith("history")) {
     if (!full) return;
     const h = state.history?.series.get(key);
     if (!h) {
@@ -700,9 +707,10 @@ function renderTrend(full) {
 
 async function loadHistory() {
   if (!state.session) return;
-  const dur = state.session.position_s ?? 0;
+  const resolution = $("#trend-view").value === "history-1m" ? "1m" : "1s";
   try {
-    state.history = await api.trends(state.session.id, dur > 4 * 3600 ? "1m" : "1s");
+    state.history = await api.trends(state.session.id, resolution);
+    state.history.resolution = state.history.resolution || resolution;
   } catch (err) {
     toast(`trends: ${errorText(err)}`);
     state.history = null;
@@ -928,6 +936,10 @@ function frame() {
       renderTable();
       renderSession();
     }
+    if (d.history && due("history")) {
+      d.history = false;
+      d.trendFull = true;
+    }
     if ((d.trend || d.trendFull) && due("trend")) {
       const full = d.trendFull;
       d.trend = false;
@@ -982,7 +994,7 @@ function wire() {
     seekTo(Number(seek.value));
   });
   $("#trend-view").addEventListener("change", async (ev) => {
-    if (ev.target.value === "history") await loadHistory();
+    if (ev.target.value.startsWith("history")) await loadHistory();
     state.dirty.trendFull = true;
   });
   $("#cue-toggle").addEventListener("change", () => {
@@ -1054,7 +1066,7 @@ function wire() {
     // Demo recordings and identified models appear in the background; keep the lists fresh.
     await loadModels();
     if (!state.session) await loadRecordings();
-    if (state.session && $("#trend-view").value === "history") await loadHistory();
+
   }, 5000);
   window.setInterval(() => {
     if (state.session) refreshAlarms();

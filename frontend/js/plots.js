@@ -78,6 +78,20 @@ export function drawTrend(el, series, { ref = {}, limits = {}, title = "" } = {}
     name: row.title,
     hovertemplate: `t=%{x:.1f} s<br>${row.title}=%{y:.5g}<extra></extra>`,
   }));
+  if (series.band) {
+    // Long views: the bins' min..max as a band behind the mean.
+    TREND_ROWS.forEach((row, i) => {
+      const b = series.band[row.key];
+      if (!b) return;
+      const yaxis = i === 0 ? "y" : `y${i + 1}`;
+      const c = traces[i].line.color;
+      traces.push(
+        { type: "scatter", mode: "lines", x: series.t_s, y: b.max, xaxis: "x", yaxis, line: { width: 0, color: c }, hoverinfo: "skip", name: "max" },
+        { type: "scatter", mode: "lines", x: series.t_s, y: b.min, xaxis: "x", yaxis, line: { width: 0, color: c }, fill: "tonexty", fillcolor: `${c}33`, hoverinfo: "skip", name: "min" },
+      );
+    });
+    for (const t of traces.slice(0, 3)) t.mode = "lines";
+  }
   const shapes = [];
   const annotations = [];
   const hline = (yref, y, c, dash, label) => {
