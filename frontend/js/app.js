@@ -252,15 +252,9 @@ function seekTo(pos) {
   const dur = state.session.duration_s ?? pos;
   const p = Math.max(0, Math.min(dur, pos));
   state.session.position_s = p;
-  clearLiveBuffers();
+  // The live window restarts by itself when time goes back (pushPoint); forward, it just jumps.
   renderSession();
   control("seek", { position_s: p });
-}
-
-function clearLiveBuffers() {
-  state.buffers.clear();
-  state.pending.clear();
-  state.dirty.trendFull = true;
 }
 
 function mergeSession(s) {
@@ -1079,6 +1073,8 @@ async function main() {
   drawMessage($("#trend-plot"), "Start a session, then pick a mode in the table.");
   await Promise.all([loadRecordings(), loadModels()]);
   window.requestAnimationFrame(frame);
+  // A read-only handle for operators' consoles and the end-to-end tests.
+  window.modescope = { sessionId: () => state.session?.id ?? null, connection: () => state.connState };
   document.body.dataset.ready = "1";
 }
 
