@@ -301,7 +301,28 @@ export function normTrends(body) {
 
 // ------------------------------------------------------------------ REST
 
+let capabilities = null;
+
 export const api = {
+  /** "GET /api/sessions"-style keys of the routes the server documents in its OpenAPI schema. */
+  capabilities: async () => {
+    if (capabilities) return capabilities;
+    const out = new Set();
+    try {
+      const res = await fetch("/openapi.json");
+      const doc = res.ok ? await res.json() : {};
+      for (const [path, ops] of Object.entries(doc.paths || {})) {
+        for (const method of Object.keys(ops)) out.add(`${method.toUpperCase()} ${path}`);
+      }
+    } catch {
+      /* an old server: the core contract only */
+    }
+    capabilities = out;
+    return out;
+  },
+  has: (key) => Boolean(capabilities && capabilities.has(key)),
+  /** Whether a documented route of this method ends with this path segment ("shelve"). */
+  hasRoute: (method, last) => Boolean(capabilities && [...capabilities].some((k) => k.startsWith(`${method} `) && k.endsWith(`/${last}`))),
   setToken(t) {
     token = t || null;
     try {

@@ -14,6 +14,7 @@ const PERIOD_MS = { table: 250, trend: 250, history: 2000, bode: 1000, modal: 20
 
 const state = {
   recordings: [],
+  live: [],
   models: new Map(), // id -> summary
   use: new Set(), // model ids ticked for the next session
   session: null, // normalised session state
@@ -119,10 +120,22 @@ async function loadRecordings() {
     toast(`recordings: ${errorText(err)}`);
     return;
   }
+  let live = [];
+  if (api.has("GET /api/sessions")) {
+    try {
+      live = (await api.listSessions()).filter((x) => x.kind === "live" || x.state === "live");
+    } catch {
+      live = [];
+    }
+  }
+  state.live = live;
   const sel = $("#source-select");
   const prev = sel.value;
   sel.replaceChildren();
-  if (!state.recordings.length) sel.append(el("option", { value: "", text: "no recordings yet" }));
+  if (!state.recordings.length && !live.length) sel.append(el("option", { value: "", text: "no recordings yet" }));
+  for (const x of live) {
+    sel.append(el("option", { value: `live:${x.id}`, text: `● live ${x.suspension || x.id}` }));
+  }
   for (const r of state.recordings) {
     const dur = r.duration_s ? ` · ${fmtClock(r.duration_s)}` : "";
     sel.append(el("option", { value: r.id, text: `${r.name}${r.suspension ? ` (${r.suspension})` : ""}${dur}` }));
@@ -183,10 +196,30 @@ function resetSessionData() {
   rowEls.clear();
 }
 
+async function joinLive(id) {
+  await stopSession();
+  resetSessionData();
+  let s;
+  try {
+    s = await api.getSession(id);
+  } catch (err) {
+    toast(`Could not join the live session: ${errorText(err)}`);
+    return;
+  }
+  state.session = { ...s, joined: true };
+  renderSession();
+  state.conn = connectSession(s.id, { onFrame, onState: setConn });
+  refreshAlarms();
+}
+
 async function startSession() {
   const recording = $("#source-select").value;
   if (!recording) {
     toast("Pick a recording first.");
+    return;
+  }
+  if (recording.startsWith("live:")) {
+    joinLive(recording.slice(5));
     return;
   }
   const rec = state.recordings.find((r) => r.id === recording);
@@ -216,7 +249,7 @@ async function stopSession() {
     state.conn.close();
     state.conn = null;
   }
-  if (state.session && state.session.id) {
+  if (state.session && state.session.id && !state.session.joined) {
     const id = state.session.id;
     state.session = null;
     try {
@@ -462,7 +495,7 @@ function renderAlarms() {
     if (shelved) li.append(el("span", { class: "pill", title: a.reason, text: `shelved to ${fmt(a.shelved_until_s, 5)} s` }));
     li.append(
       el("button", { "data-testid": "ack", disabled: a.acknowledged, title: "Acknowledge", onclick: () => openAlarmDialog(a, "ack"), text: a.acknowledged ? "acked" : "Ack" }),
-      el("button", { "data-testid": "shelve", title: "Shelve with a reason", onclick: () => openAlarmDialog(a, "shelve"), text: "Shelve" }),
+      el("button", { "data-testid": "shelve", hidden: !api.hasRoute("POST", "shelve"), title: "Shelve with a reason", onclick: () => openAlarmDialog(a, "shelve"), text: "Shelve" }),
     );
     ul.append(li);
   }
@@ -1071,6 +1104,7 @@ async function main() {
   wire();
   setConn("idle");
   drawMessage($("#trend-plot"), "Start a session, then pick a mode in the table.");
+  await api.capabilities();
   await Promise.all([loadRecordings(), loadModels()]);
   window.requestAnimationFrame(frame);
   // A read-only handle for operators' consoles and the end-to-end tests.
