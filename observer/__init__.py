@@ -3,22 +3,66 @@
 Imports numpy and scipy only (python-control in :mod:`observer.interop` alone).
 """
 
+from .document import load_model_file, model_from_document, model_to_document, summarize_model
 from .errors import (
     DimensionError,
     IdentificationError,
+    ModelDocumentError,
     NotObservableError,
     NumericalError,
     ObserverError,
 )
+from .frequency import TransferFunctionEstimate, bode_matrix, transfer_function_estimate
+from .gramians import (
+    ObservabilityReport,
+    controllability_gramian,
+    hankel_singular_values,
+    observability,
+    observability_gramian,
+    spectral_radius,
+)
+from .interop import from_control, to_control
+from .kalman import (
+    KalmanGains,
+    KalmanObserver,
+    ObserverOutput,
+    observer_system,
+    steady_state_kalman,
+)
+from .modal import continuous_pole, modal_form, mode_table
 from .types import ModalModel, Mode, StateSpaceModel
 
 __all__ = [
     "DimensionError",
     "IdentificationError",
+    "KalmanGains",
+    "KalmanObserver",
     "ModalModel",
     "Mode",
+    "ModelDocumentError",
     "NotObservableError",
     "NumericalError",
+    "ObservabilityReport",
     "ObserverError",
+    "ObserverOutput",
     "StateSpaceModel",
+    "TransferFunctionEstimate",
+    "bode_matrix",
+    "continuous_pole",
+    "controllability_gramian",
+    "from_control",
+    "hankel_singular_values",
+    "load_model_file",
+    "modal_form",
+    "mode_table",
+    "model_from_document",
+    "model_to_document",
+    "observability",
+    "observability_gramian",
+    "observer_system",
+    "spectral_radius",
+    "steady_state_kalman",
+    "summarize_model",
+    "to_control",
+    "transfer_function_estimate",
 ]

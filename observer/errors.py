@@ -10,6 +10,7 @@ from __future__ import annotations
 __all__ = [
     "DimensionError",
     "IdentificationError",
+    "ModelDocumentError",
     "NotObservableError",
     "NumericalError",
     "ObserverError",
@@ -42,3 +43,12 @@ class NumericalError(ObserverError, ArithmeticError):
 
 class NotObservableError(ObserverError, ValueError):
     """The model is not observable (or not detectable) from its outputs."""
+
+
+class ModelDocumentError(ObserverError, ValueError):
+    """A model document or model file is malformed, unsupported or unsafe.
+
+    Missing keys, a wrong format tag, names that do not match the matrices, an unknown
+    file type, a pickled object inside an ``.npz``. The message names the key or the
+    file part at fault.
+    """

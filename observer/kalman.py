@@ -1,0 +1,536 @@
+"""Steady-state Kalman gains and the paper's observer, batch and streaming.
+
+The observer is the steady-state Kalman predictor in innovation form (Anderson & Moore
+1979, Optimal Filtering, sec. 4.4, p. 105; Van Overschee & De Moor 1996, eq. 4.3, p. 76)::
+
+    x^[k+1] = (A - K C) x^[k] + (B - K D) u[k] + K y[k]
+    y^[k]   = C x^[k] + D u[k],     e[k] = y[k] - y^[k],     nis[k] = e[k]^T S^-1 e[k]
+
+driven by the excitation ``u`` and the measurements ``y`` (the paper's LVDTs), with
+outputs every state estimate and every output estimate. The gain comes from the
+identified ``K`` or from the DARE, never from a time-varying covariance recursion (which
+diverges on lightly damped 30-state plants: the textbook form reached 1e292).
+
+Speed: the recursion is evaluated exactly by *block lifting* (Khargonekar, Poolla &
+Tannenbaum 1985, IEEE TAC 30, p. 1088; the lifted state is a sample every ``L1``
+steps): ``L1`` outputs of a block are one row of a GEMM over the block's boundary state
+and its ``L1`` inputs, the boundary states at a stride of ``L1`` come from a second
+lifting over ``L2`` blocks, and only one ``n x n`` step per ``L1 * L2`` samples is left to
+Python. Every term is a product of powers of ``A - KC``, so the result equals the plain
+recursion to rounding (tested to 1e-12 relative).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as la
+from numpy.typing import ArrayLike
+
+from .errors import DimensionError, NotObservableError, NumericalError
+from .types import FloatArray, StateSpaceModel, as_matrix
+
+__all__ = [
+    "KalmanGains",
+    "KalmanObserver",
+    "ObserverOutput",
+    "observer_system",
+    "steady_state_kalman",
+]
+
+
+@dataclass(frozen=True)
+class KalmanGains:
+    """Steady-state Kalman gains of a model.
+
+    Attributes
+    ----------
+    predictor_gain : (n, p) array
+        ``K`` of the innovation form, ``x^[k+1|k] = A x^[k|k-1] + B u + K e``.
+    filter_gain : (n, p) array
+        ``L`` with ``x^[k|k] = x^[k|k-1] + L e[k]``, ``L = P C^T S^-1``.
+    predicted_covariance : (n, n) array
+        ``P``, the covariance of ``x - x^[k|k-1]`` (the DARE solution).
+    filtered_covariance : (n, n) array
+        Covariance of ``x - x^[k|k]``, ``P - L S L^T``.
+    innovation_covariance : (p, p) array
+        ``S = C P C^T + R``, the covariance of ``e``; normalises the NIS.
+    source : str
+        ``"model"`` (the model's identified ``K`` and innovation covariance) or ``"dare"``.
+    dare_residual : float
+        Largest DARE residual relative to the scale of ``P`` and ``Q`` (0 for ``"model"``).
+    observer_spectral_radius : float
+        ``max |eig(A - K C)|``, below 1.
+    """
+
+    predictor_gain: FloatArray
+    filter_gain: FloatArray
+    predicted_covariance: FloatArray
+    filtered_covariance: FloatArray
+    innovation_covariance: FloatArray
+    source: str
+    dare_residual: float
+    observer_spectral_radius: float
+
+
+def _ro(x: ArrayLike) -> FloatArray:
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    x.setflags(write=False)
+    return x
+
+
+def _observer_radius(A: FloatArray, K: FloatArray, C: FloatArray) -> float:
+    if A.shape[0] == 0:
+        return 0.0
+    rho = float(np.max(np.abs(la.eigvals(A - K @ C))))
+    if not rho < 1.0:
+        raise NumericalError(
+            f"A - K C has spectral radius {rho:.12g} >= 1: the observer would diverge"
+        )
+    return rho
+
+
+def _require_pd(name: str, M: FloatArray) -> None:
+    if not np.allclose(M, M.T, rtol=1e-8, atol=1e-12 * max(1.0, float(np.abs(M).max()))):
+        raise DimensionError(f"{name} is not symmetric")
+    try:
+        la.cholesky(0.5 * (M + M.T), lower=True)
+    except la.LinAlgError:
+        raise DimensionError(f"{name} is not positive definite") from None
+
+
+def steady_state_kalman(
+    model: StateSpaceModel,
+    *,
+    process_noise: ArrayLike | None = None,
+    measurement_noise: ArrayLike | None = None,
+    cross_covariance: ArrayLike | None = None,
+) -> KalmanGains:
+    """Steady-state Kalman predictor and filter gains.
+
+    Parameters
+    ----------
+    model : StateSpaceModel
+        The model. Without noise covariances its identified ``K`` and
+        ``noise_covariance`` are used as they are.
+    process_noise : (n, n) array_like, optional
+        ``Q = cov(w)`` for ``x[k+1] = A x + B u + w``; give it with ``measurement_noise``.
+    measurement_noise : (p, p) array_like, optional
+        ``R = cov(v)`` for ``y = C x + D u + v``, positive definite.
+    cross_covariance : (n, p) array_like, optional
+        ``S = E[w v^T]``; default zero.
+
+    Returns
+    -------
+    KalmanGains
+
+    Notes
+    -----
+    With ``Q, R`` the DARE ``P = A P A^T + Q - (A P C^T + S)(C P C^T + R)^-1 (.)^T``
+    (Anderson & Moore 1979, eq. 4.4.6, p. 105) is solved by
+    ``scipy.linalg.solve_discrete_are`` and its residual checked; then
+    ``K = (A P C^T + S) Sigma^-1``, ``L = P C^T Sigma^-1``, ``Sigma = C P C^T + R``.
+    From an identified innovation model the state *is* the one-step prediction, so
+    ``P = 0``, ``L = 0`` and ``Sigma`` is the identified innovation covariance.
+
+    Raises
+    ------
+    DimensionError
+        On missing or mis-shaped covariances (naming them), a non-PD ``R``.
+    NotObservableError
+        When the DARE has no stabilising solution (the model is not detectable).
+    NumericalError
+        When the DARE residual is large or ``A - K C`` is not stable.
+    """
+    A, C = model.A, model.C
+    n, p = model.n_states, model.n_outputs
+    if process_noise is None and measurement_noise is None:
+        missing = [
+            k
+            for k, v in (("K", model.K), ("noise_covariance", model.noise_covariance))
+            if v is None
+        ]
+        if missing or model.K is None or model.noise_covariance is None:
+            raise DimensionError(
+                f"the model has no {' and no '.join(missing)}: give process_noise and "
+                "measurement_noise to solve the Riccati equation"
+            )
+        Sig = model.noise_covariance
+        _require_pd("noise_covariance", Sig)
+        K = model.K
+        return KalmanGains(
+            predictor_gain=_ro(K),
+            filter_gain=_ro(np.zeros((n, p))),
+            predicted_covariance=_ro(np.zeros((n, n))),
+            filtered_covariance=_ro(np.zeros((n, n))),
+            innovation_covariance=_ro(Sig),
+            source="model",
+            dare_residual=0.0,
+            observer_spectral_radius=_observer_radius(A, K, C),
+        )
+    if process_noise is None or measurement_noise is None:
+        which = "process_noise" if process_noise is None else "measurement_noise"
+        raise DimensionError(f"{which} is missing: give both process_noise and measurement_noise")
+    Q = as_matrix("process_noise", process_noise, (n, n))
+    R = as_matrix("measurement_noise", measurement_noise, (p, p))
+    S = (
+        np.zeros((n, p))
+        if cross_covariance is None
+        else as_matrix("cross_covariance", cross_covariance, (n, p))
+    )
+    _require_pd("measurement_noise", R)
+    if not np.allclose(Q, Q.T, rtol=1e-8, atol=1e-12 * max(1.0, float(np.abs(Q).max()))):
+        raise DimensionError("process_noise is not symmetric")
+    qmin = float(la.eigvalsh(0.5 * (Q + Q.T))[0]) if n else 0.0
+    if qmin < -1e-10 * max(1.0, float(np.abs(Q).max())):
+        raise DimensionError(f"process_noise is not positive semi-definite (eigenvalue {qmin:.3g})")
+    try:
+        P = la.solve_discrete_are(A.T, C.T, Q, R, s=S)
+    except (la.LinAlgError, ValueError) as exc:
+        raise NotObservableError(
+            f"the Riccati equation has no stabilising solution ({exc}): is the model detectable?"
+        ) from None
+    P = 0.5 * (P + P.T)
+    Sig = C @ P @ C.T + R
+    Sig = 0.5 * (Sig + Sig.T)
+    APC = A @ P @ C.T + S
+    K = la.solve(Sig, APC.T, assume_a="pos").T
+    res = A @ P @ A.T + Q - APC @ K.T - P
+    scale = max(float(np.abs(P).max()), float(np.abs(Q).max()), 1e-300)
+    residual = float(np.abs(res).max()) / scale
+    if not np.isfinite(residual) or residual > 1e-8:
+        raise NumericalError(f"the Riccati solution has a relative residual of {residual:.3g}")
+    L = la.solve(Sig, (P @ C.T).T, assume_a="pos").T
+    Pf = P - L @ Sig @ L.T
+    return KalmanGains(
+        predictor_gain=_ro(K),
+        filter_gain=_ro(L),
+        predicted_covariance=_ro(P),
+        filtered_covariance=_ro(0.5 * (Pf + Pf.T)),
+        innovation_covariance=_ro(Sig),
+        source="dare",
+        dare_residual=residual,
+        observer_spectral_radius=_observer_radius(A, K, C),
+    )
+
+
+def _observer_matrices(
+    model: StateSpaceModel, K: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    n, m, p = model.n_states, model.n_inputs, model.n_outputs
+    F = model.A - K @ model.C
+    G = np.hstack([model.B - K @ model.D, K])
+    H = np.vstack([np.eye(n), model.C])
+    J = np.zeros((n + p, m + p))
+    J[n:, :m] = model.D
+    return F, G, H, J
+
+
+def observer_system(model: StateSpaceModel, gains: KalmanGains | None = None) -> StateSpaceModel:
+    """Return the observer as a state-space model (for checks against other tools).
+
+    Parameters
+    ----------
+    model : StateSpaceModel
+        The plant model.
+    gains : KalmanGains, optional
+        Default :func:`steady_state_kalman` of the model.
+
+    Returns
+    -------
+    StateSpaceModel
+        ``A - K C``, ``[B - K D, K]``, ``[I; C]``, ``[[0, 0], [D, 0]]``: inputs
+        ``u`` then ``y`` (``m + p``), outputs the ``n`` state estimates then the ``p``
+        output estimates (for the paper's models 4 inputs and 33 outputs).
+    """
+    g = steady_state_kalman(model) if gains is None else gains
+    F, G, H, J = _observer_matrices(model, g.predictor_gain)
+    return StateSpaceModel(
+        A=F,
+        B=G,
+        C=H,
+        D=J,
+        dt_s=model.dt_s,
+        input_names=model.input_names + model.output_names,
+        output_names=tuple(f"x{i}" for i in range(model.n_states))
+        + tuple(f"{s}_hat" for s in model.output_names),
+        name=f"observer of {model.name}" if model.name else "observer",
+    )
+
+
+@dataclass(frozen=True)
+class ObserverOutput:
+    """What the observer produces for a stretch of samples.
+
+    Attributes
+    ----------
+    states : (n, N) array
+        One-step predictions ``x^[k|k-1]`` of every state, in the model's coordinates.
+    outputs : (p, N) array
+        Output estimates ``y^[k] = C x^[k] + D u[k]``.
+    innovations : (p, N) array
+        ``e[k] = y[k] - y^[k]``.
+    nis : (N,) array
+        Normalised innovation squared ``e^T S^-1 e`` (chi-square with ``p`` degrees of
+        freedom when the model is right).
+    final_state : (n,) array
+        ``x^[N]``, the prediction for the sample after the last one.
+    """
+
+    states: FloatArray
+    outputs: FloatArray
+    innovations: FloatArray
+    nis: FloatArray
+    final_state: FloatArray
+
+
+def _powers(F: FloatArray, k: int) -> list[FloatArray]:
+    out = [np.eye(F.shape[0])]
+    for _ in range(k):
+        out.append(F @ out[-1])
+    return out
+
+
+class _LiftedEngine:
+    """Exact evaluation of ``x[k+1] = F x + G v``, ``o[k] = H x + J v`` by two-level lifting."""
+
+    def __init__(
+        self, F: FloatArray, G: FloatArray, H: FloatArray, J: FloatArray, L1: int, L2: int
+    ) -> None:
+        n, mt = G.shape
+        q = H.shape[0]
+        M = L1 * L2
+        self.n, self.mt, self.q, self.L1, self.L2 = n, mt, q, L1, L2
+        Fp = _powers(F, M)
+        self.FT, self.GT, self.HT, self.JT = F.T.copy(), G.T.copy(), H.T.copy(), J.T.copy()
+        HG = [H @ Fp[j] @ G for j in range(L1)]
+        # level 1: row [x_b, v_b0 .. v_b(L1-1)] -> outputs (o, j) of the block
+        W1 = np.zeros((n + mt * L1, q, L1))
+        for j in range(L1):
+            W1[:n, :, j] = (H @ Fp[j]).T
+            for i in range(j):
+                W1[n + i * mt : n + (i + 1) * mt, :, j] = HG[j - 1 - i].T
+            W1[n + j * mt : n + (j + 1) * mt, :, j] += J.T
+        self.W1 = W1.reshape(n + mt * L1, q * L1)
+        self.Gam1T = np.vstack([(Fp[L1 - 1 - i] @ G).T for i in range(L1)])
+        self.FL1T = Fp[L1].T.copy()
+        # level 2: row [s_B, v over M samples] -> boundary states of its L2 level-1 blocks
+        FG = [Fp[j] @ G for j in range(M)]
+        W2 = np.zeros((n + mt * M, L2, n))
+        for j in range(L2):
+            W2[:n, j, :] = Fp[j * L1].T
+            for i in range(j * L1):
+                W2[n + i * mt : n + (i + 1) * mt, j, :] = FG[j * L1 - 1 - i].T
+        self.W2 = W2.reshape(n + mt * M, L2 * n)
+        self.GamT = np.vstack([FG[M - 1 - i].T for i in range(M)])
+        self.FMT = Fp[M].T.copy()
+
+    def _level1(self, Y: FloatArray, out: FloatArray, chunk: int = 512) -> None:
+        """Rows ``Y`` = [boundary state, L1 inputs] -> ``out`` (q, len(Y) * L1)."""
+        q, L1 = self.q, self.L1
+        view = out.reshape(q, Y.shape[0], L1)
+        for c in range(0, Y.shape[0], chunk):
+            tmp = Y[c : c + chunk] @ self.W1
+            view[:, c : c + chunk, :] = tmp.reshape(-1, q, L1).transpose(1, 0, 2)
+
+    def run(self, V: FloatArray, x0: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """``V`` (N, mt) C-contiguous, ``x0`` (n,) -> outputs (q, N), next state (n,)."""
+        n, mt, q, L1, L2 = self.n, self.mt, self.q, self.L1, self.L2
+        M = L1 * L2
+        N = V.shape[0]
+        out = np.empty((q, N))
+        x = np.array(x0, dtype=np.float64)
+        nB = N // M
+        pos = 0
+        if nB:
+            VB = V[: nB * M].reshape(nB, mt * M)
+            h = VB @ self.GamT
+            Z = np.empty((nB, n + mt * M))
+            Z[:, n:] = VB
+            FMT = self.FMT
+            for b in range(nB):
+                Z[b, :n] = x
+                x = x @ FMT + h[b]
+            Y = np.empty((nB * L2, n + mt * L1))
+            Y[:, :n] = (Z @ self.W2).reshape(nB * L2, n)
+            Y[:, n:] = V[: nB * M].reshape(nB * L2, mt * L1)
+            self._level1(Y, out[:, : nB * M])
+            pos = nB * M
+        nb1 = (N - pos) // L1
+        if nb1:
+            Vr = V[pos : pos + nb1 * L1].reshape(nb1, mt * L1)
+            g = Vr @ self.Gam1T
+            Y = np.empty((nb1, n + mt * L1))
+            Y[:, n:] = Vr
+            for b in range(nb1):
+                Y[b, :n] = x
+                x = x @ self.FL1T + g[b]
+            self._level1(Y, out[:, pos : pos + nb1 * L1])
+            pos += nb1 * L1
+        if pos < N:
+            Vt = V[pos:]
+            X = np.empty((N - pos, n))
+            gv = Vt @ self.GT
+            for k in range(N - pos):
+                X[k] = x
+                x = x @ self.FT + gv[k]
+            out[:, pos:] = (X @ self.HT + Vt @ self.JT).T
+        return out, x
+
+
+def _signal_block(name: str, x: ArrayLike | None, rows: int, n_samples: int | None) -> FloatArray:
+    if x is None:
+        if rows == 0 and n_samples is not None:
+            return np.zeros((0, n_samples))
+        raise DimensionError(f"{name} is missing")
+    try:
+        arr = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise DimensionError(f"{name} is not numeric: {exc}") from None
+    if arr.ndim == 1 and rows == 1:
+        arr = arr[None, :]
+    if arr.ndim != 2 or arr.shape[0] != rows:
+        raise DimensionError(f"{name} has shape {arr.shape}, expected ({rows}, n_samples)")
+    if n_samples is not None and arr.shape[1] != n_samples:
+        raise DimensionError(f"{name} has {arr.shape[1]} samples, expected {n_samples}")
+    if not np.all(np.isfinite(arr)):
+        bad = np.argwhere(~np.isfinite(arr))[0]
+        raise DimensionError(f"{name} has a non-finite sample at channel {bad[0]}, index {bad[1]}")
+    return arr
+
+
+class KalmanObserver:
+    """The paper's steady-state observer: batch (:meth:`run`) and streaming (:meth:`update`).
+
+    Parameters
+    ----------
+    model : StateSpaceModel
+        The plant model (any coordinates; pass ``modal_form(model).model`` to estimate
+        modal states).
+    gains : KalmanGains, optional
+        Precomputed gains; default :func:`steady_state_kalman` with the noise arguments.
+    process_noise, measurement_noise, cross_covariance : array_like, optional
+        Passed to :func:`steady_state_kalman`.
+    x0 : (n,) array_like, optional
+        Initial prediction ``x^[0]``; default zero.
+
+    Notes
+    -----
+    :meth:`run` is pure (it neither reads nor changes the streaming state);
+    :meth:`update` carries ``x^`` from one chunk to the next, so any split of the data
+    into chunks gives the batch numbers (to rounding).
+    """
+
+    def __init__(
+        self,
+        model: StateSpaceModel,
+        *,
+        gains: KalmanGains | None = None,
+        process_noise: ArrayLike | None = None,
+        measurement_noise: ArrayLike | None = None,
+        cross_covariance: ArrayLike | None = None,
+        x0: ArrayLike | None = None,
+    ) -> None:
+        self.model = model
+        self.gains = (
+            steady_state_kalman(
+                model,
+                process_noise=process_noise,
+                measurement_noise=measurement_noise,
+                cross_covariance=cross_covariance,
+            )
+            if gains is None
+            else gains
+        )
+        n, p = model.n_states, model.n_outputs
+        if self.gains.predictor_gain.shape != (n, p):
+            raise DimensionError(
+                f"gains.predictor_gain has shape {self.gains.predictor_gain.shape}, "
+                f"expected {(n, p)}"
+            )
+        F, G, H, J = _observer_matrices(model, self.gains.predictor_gain)
+        L1, L2 = (16, 8) if n <= 100 else (8, 4)
+        self._engine = _LiftedEngine(F, G, H, J, L1, L2)
+        Sig = self.gains.innovation_covariance
+        try:
+            Lc = la.cholesky(0.5 * (Sig + Sig.T), lower=True)
+        except la.LinAlgError:
+            raise DimensionError("innovation_covariance is not positive definite") from None
+        self._whiten = la.solve_triangular(Lc, np.eye(p), lower=True)
+        self._x0 = self._initial(x0)
+        self._x = self._x0.copy()
+
+    def _initial(self, x0: ArrayLike | None) -> FloatArray:
+        n = self.model.n_states
+        if x0 is None:
+            return np.zeros(n)
+        return as_matrix("x0", np.reshape(np.asarray(x0, dtype=np.float64), (-1, 1)), (n, 1))[
+            :, 0
+        ].copy()
+
+    @property
+    def state(self) -> FloatArray:
+        """Current streaming prediction ``x^`` (a copy), shape ``(n,)``."""
+        return self._x.copy()
+
+    def reset(self, x0: ArrayLike | None = None) -> None:
+        """Restart the streaming state at ``x0`` (default: the constructor's ``x0``)."""
+        self._x = self._x0.copy() if x0 is None else self._initial(x0)
+
+    def run(
+        self, u: ArrayLike | None, y: ArrayLike, *, x0: ArrayLike | None = None
+    ) -> ObserverOutput:
+        """Run the observer over whole arrays.
+
+        Parameters
+        ----------
+        u : (m, N) array_like or None
+            Excitation inputs (1-D for one input; None for a model without inputs).
+        y : (p, N) array_like
+            Measurements (1-D for one output).
+        x0 : (n,) array_like, optional
+            Initial prediction; default the constructor's ``x0``.
+
+        Returns
+        -------
+        ObserverOutput
+
+        Raises
+        ------
+        DimensionError
+            On wrong shapes, mismatched lengths or non-finite samples.
+        """
+        start = self._x0 if x0 is None else self._initial(x0)
+        return self._step(u, y, start)
+
+    def update(self, u_chunk: ArrayLike | None, y_chunk: ArrayLike) -> ObserverOutput:
+        """Process the next chunk of a stream, carrying the state across calls.
+
+        Parameters and result as :meth:`run`; chunks may have any length, including 1.
+        """
+        out = self._step(u_chunk, y_chunk, self._x)
+        self._x = out.final_state.copy()
+        return out
+
+    def _step(self, u: ArrayLike | None, y: ArrayLike, x0: FloatArray) -> ObserverOutput:
+        model = self.model
+        n, m, p = model.n_states, model.n_inputs, model.n_outputs
+        Y = _signal_block("y", y, p, None)
+        N = Y.shape[1]
+        U = _signal_block("u", u, m, N)
+        V = np.empty((N, m + p))
+        V[:, :m] = U.T
+        V[:, m:] = Y.T
+        out, x_next = self._engine.run(V, x0)
+        est = out[n:]
+        e = Y - est
+        w = self._whiten @ e
+        nis = np.einsum("pk,pk->k", w, w)
+        return ObserverOutput(
+            states=out[:n],
+            outputs=est,
+            innovations=e,
+            nis=nis,
+            final_state=x_next,
+        )

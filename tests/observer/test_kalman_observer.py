@@ -1,0 +1,225 @@
+"""Steady-state Kalman gains and the batch / streaming observer."""
+
+from __future__ import annotations
+
+import control as ct
+import numpy as np
+import pytest
+import scipy.linalg as la
+from hypothesis import HealthCheck, given
+from hypothesis import settings as hsettings
+from hypothesis import strategies as st
+
+from observer import (
+    DimensionError,
+    KalmanObserver,
+    NotObservableError,
+    NumericalError,
+    StateSpaceModel,
+    bode_matrix,
+    observer_system,
+    steady_state_kalman,
+    to_control,
+)
+
+
+def _plain_recursion(m, K, u, y, x0):
+    """The defining recursion, one sample at a time (the oracle)."""
+    F = m.A - K @ m.C
+    Bo = m.B - K @ m.D
+    n, N = m.n_states, y.shape[1]
+    X = np.empty((n, N))
+    x = x0.copy()
+    for k in range(N):
+        X[:, k] = x
+        x = F @ x + Bo @ u[:, k] + K @ y[:, k]
+    return X, m.C @ X + m.D @ u, x
+
+
+def _simulate_innovation_model(m, rng, N):
+    """x+ = A x + B u + K e, y = C x + D u + e with e ~ N(0, noise_covariance)."""
+    u = rng.standard_normal((m.n_inputs, N))
+    e = la.cholesky(m.noise_covariance, lower=True) @ rng.standard_normal((m.n_outputs, N))
+    X = np.empty((m.n_states, N))
+    x = np.zeros(m.n_states)
+    for k in range(N):
+        X[:, k] = x
+        x = m.A @ x + m.B @ u[:, k] + m.K @ e[:, k]
+    return u, m.C @ X + m.D @ u + e, X, e
+
+
+def test_dare_residual_and_control_oracle(plant_factory, rng):
+    m = plant_factory(rng, n_modes=5, n_inputs=1, n_outputs=3)
+    n, p = m.n_states, m.n_outputs
+    Q = 1e-3 * m.B @ m.B.T + 1e-5 * np.eye(n)
+    R = np.diag([1e-2, 2e-2, 5e-3])
+    g = steady_state_kalman(m, process_noise=Q, measurement_noise=R)
+    P = g.predicted_covariance
+    S = m.C @ P @ m.C.T + R
+    res = m.A @ P @ m.A.T + Q - m.A @ P @ m.C.T @ np.linalg.solve(S, m.C @ P @ m.A.T) - P
+    assert np.abs(res).max() < 1e-10 * np.abs(P).max()
+    assert g.dare_residual < 1e-10
+    assert g.source == "dare"
+    X, _, G = ct.dare(m.A.T, m.C.T, Q, R)
+    assert np.allclose(P, X, rtol=1e-7, atol=1e-10 * np.abs(X).max())
+    assert np.allclose(g.predictor_gain, np.asarray(G).T, rtol=1e-6, atol=1e-9)
+    assert np.allclose(g.innovation_covariance, S)
+    assert np.allclose(g.filter_gain, P @ m.C.T @ np.linalg.inv(S))
+    Pf = g.filtered_covariance
+    assert np.allclose(Pf, P - P @ m.C.T @ np.linalg.solve(S, m.C @ P), atol=1e-12)
+    assert np.all(np.linalg.eigvalsh(P - Pf) > -1e-12)  # filtering never hurts
+    assert g.observer_spectral_radius < 1.0
+    assert g.innovation_covariance.shape == (p, p)
+
+
+def test_cross_covariance_enters_the_gain(plant_factory, rng):
+    m = plant_factory(rng, n_modes=3, n_outputs=2)
+    n = m.n_states
+    Q, R = 1e-3 * np.eye(n), 1e-2 * np.eye(2)
+    S = 1e-4 * rng.standard_normal((n, 2))
+    g = steady_state_kalman(m, process_noise=Q, measurement_noise=R, cross_covariance=S)
+    P = g.predicted_covariance
+    Sig = m.C @ P @ m.C.T + R
+    assert np.allclose(g.predictor_gain, (m.A @ P @ m.C.T + S) @ np.linalg.inv(Sig))
+
+
+def test_gains_from_identified_model(plant_factory, rng):
+    m = plant_factory(rng, n_modes=3)
+    g = steady_state_kalman(m)
+    assert g.source == "model"
+    assert np.array_equal(g.predictor_gain, m.K)
+    assert np.array_equal(g.innovation_covariance, m.noise_covariance)
+    assert not g.filter_gain.any()
+    assert not g.predicted_covariance.any()
+
+
+def test_missing_noise_information_is_named(plant_factory, rng):
+    m = plant_factory(rng, n_modes=2, with_kalman=False)
+    with pytest.raises(DimensionError, match="no K and no noise_covariance"):
+        steady_state_kalman(m)
+    with pytest.raises(DimensionError, match="measurement_noise is missing"):
+        steady_state_kalman(m, process_noise=np.eye(m.n_states))
+    with pytest.raises(
+        DimensionError, match=r"process_noise has shape \(2, 2\), expected \(4, 4\)"
+    ):
+        steady_state_kalman(m, process_noise=np.eye(2), measurement_noise=np.eye(3))
+    with pytest.raises(DimensionError, match="measurement_noise is not positive definite"):
+        steady_state_kalman(m, process_noise=np.eye(4), measurement_noise=np.zeros((3, 3)))
+    with pytest.raises(DimensionError, match="process_noise is not positive semi-definite"):
+        steady_state_kalman(m, process_noise=-np.eye(4), measurement_noise=np.eye(3))
+
+
+def test_undetectable_model_has_no_stabilising_gain():
+    A = np.diag([1.2, 0.5])
+    C = np.array([[0.0, 1.0]])  # the unstable pole is invisible
+    m = StateSpaceModel(A, np.ones((2, 1)), C, np.zeros((1, 1)), 0.02)
+    with pytest.raises((NotObservableError, NumericalError)):
+        steady_state_kalman(m, process_noise=np.eye(2), measurement_noise=np.eye(1))
+
+
+def test_divergent_identified_gain_is_refused():
+    m = StateSpaceModel(
+        [[0.9]], [[1.0]], [[1.0]], [[0.0]], 0.02, K=[[-0.5]], noise_covariance=[[1.0]]
+    )
+    with pytest.raises(NumericalError, match="diverge"):
+        KalmanObserver(m)
+
+
+@pytest.mark.parametrize("N", [1, 15, 16, 127, 128, 3001, 9000])
+def test_batch_equals_plain_recursion(plant_factory, rng, N):
+    m = plant_factory(rng, n_modes=6, n_inputs=2, n_outputs=3, n_real=1)
+    u, y = rng.standard_normal((2, N)), rng.standard_normal((3, N))
+    x0 = rng.standard_normal(m.n_states)
+    out = KalmanObserver(m).run(u, y, x0=x0)
+    X, Yh, xN = _plain_recursion(m, m.K, u, y, x0)
+    scale = np.abs(X).max()
+    assert np.abs(out.states - X).max() < 1e-12 * scale
+    assert np.abs(out.outputs - Yh).max() < 1e-12 * np.abs(Yh).max()
+    assert np.abs(out.final_state - xN).max() < 1e-12 * scale
+    assert np.allclose(out.innovations, y - Yh, atol=1e-12 * np.abs(y).max())
+
+
+def test_large_model_uses_the_other_block_sizes(plant_factory, rng):
+    m = plant_factory(rng, n_modes=52, n_inputs=1, n_outputs=2, with_kalman=False)
+    Q, R = 1e-4 * np.eye(m.n_states), 1e-2 * np.eye(2)
+    obs = KalmanObserver(m, process_noise=Q, measurement_noise=R)
+    u, y = rng.standard_normal((1, 700)), rng.standard_normal((2, 700))
+    X, _, _ = _plain_recursion(m, obs.gains.predictor_gain, u, y, np.zeros(m.n_states))
+    assert np.abs(obs.run(u, y).states - X).max() < 1e-11 * np.abs(X).max()
+
+
+def test_observer_recovers_the_innovation_model_states(plant_factory, rng):
+    m = plant_factory(rng, n_modes=4, n_inputs=1, n_outputs=3)
+    u, y, X, e = _simulate_innovation_model(m, rng, 4000)
+    out = KalmanObserver(m).run(u, y)
+    assert np.abs(out.states - X).max() < 1e-9 * np.abs(X).max()
+    assert np.abs(out.innovations - e).max() < 1e-9 * np.abs(e).max()
+    # NIS is chi-square with p dof: mean p, standard error sqrt(2 p / N)
+    assert abs(out.nis.mean() - 3.0) < 5 * np.sqrt(6.0 / 4000)
+    w = np.linalg.solve(la.cholesky(m.noise_covariance, lower=True), out.innovations)
+    assert np.allclose(out.nis, (w**2).sum(axis=0))
+
+
+@hsettings(suppress_health_check=[HealthCheck.function_scoped_fixture], max_examples=10)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_streaming_equals_batch(plant_factory, seed):
+    r = np.random.default_rng(seed)
+    m = plant_factory(r, n_modes=3, n_inputs=1, n_outputs=3)
+    N = 2000
+    u, y = r.standard_normal((1, N)), r.standard_normal((3, N))
+    obs = KalmanObserver(m)
+    batch = obs.run(u, y)
+    parts, i = [], 0
+    while i < N:
+        c = int(r.choice([1, 1, 2, 7, 50, 129, 300]))
+        parts.append(obs.update(u[:, i : i + c], y[:, i : i + c]))
+        i += c
+    for field in ("states", "outputs", "innovations"):
+        got = np.hstack([getattr(p, field) for p in parts])
+        ref = getattr(batch, field)
+        assert np.abs(got - ref).max() <= 1e-12 * np.abs(ref).max()
+    assert np.allclose(np.concatenate([p.nis for p in parts]), batch.nis, rtol=1e-9, atol=1e-12)
+    assert np.allclose(obs.state, batch.final_state, rtol=1e-12, atol=1e-14)
+    obs.reset()
+    assert not obs.state.any()
+
+
+def test_run_does_not_touch_streaming_state(plant_factory, rng):
+    m = plant_factory(rng, n_modes=2)
+    obs = KalmanObserver(m)
+    obs.update(rng.standard_normal((1, 10)), rng.standard_normal((3, 10)))
+    before = obs.state
+    obs.run(rng.standard_normal((1, 50)), rng.standard_normal((3, 50)))
+    assert np.array_equal(obs.state, before)
+
+
+def test_observer_system_matches_control(plant_factory, rng):
+    m = plant_factory(rng, n_modes=3, n_inputs=1, n_outputs=3)
+    osys = observer_system(m)
+    assert (osys.n_inputs, osys.n_outputs, osys.n_states) == (4, 6 + 3, 6)
+    N = 500
+    u, y = rng.standard_normal((1, N)), rng.standard_normal((3, N))
+    r = ct.forced_response(to_control(osys), U=np.vstack([u, y]))
+    out = KalmanObserver(m).run(u, y)
+    ref = np.asarray(r.outputs)
+    assert np.allclose(np.vstack([out.states, out.outputs]), ref, atol=1e-10 * np.abs(ref).max())
+    f = np.linspace(0.0, 20.0, 40)
+    Hct = ct.frequency_response(to_control(osys), 2 * np.pi * f).complex
+    assert np.allclose(bode_matrix(osys, f), Hct, rtol=1e-8, atol=1e-10 * np.abs(Hct).max())
+
+
+def test_bad_signals_are_named(plant_factory, rng):
+    m = plant_factory(rng, n_modes=2, n_inputs=1, n_outputs=3)
+    obs = KalmanObserver(m)
+    u, y = rng.standard_normal((1, 20)), rng.standard_normal((3, 20))
+    with pytest.raises(DimensionError, match=r"y has shape \(2, 20\), expected \(3, n_samples\)"):
+        obs.run(u, y[:2])
+    with pytest.raises(DimensionError, match="u has 19 samples, expected 20"):
+        obs.run(u[:, :19], y)
+    y[1, 7] = np.nan
+    with pytest.raises(DimensionError, match="y has a non-finite sample at channel 1, index 7"):
+        obs.run(u, y)
+    with pytest.raises(DimensionError, match=r"x0 has shape \(3, 1\), expected \(4, 1\)"):
+        KalmanObserver(m, x0=np.zeros(3))
+    u1 = rng.standard_normal(20)  # one input may be given 1-D
+    assert obs.run(u1, rng.standard_normal((3, 20))).states.shape == (4, 20)
