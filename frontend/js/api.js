@@ -167,7 +167,14 @@ function normModeRows(msg) {
       reference_frequency_hz: num(md.reference_frequency_hz ?? md.reference?.frequency_hz),
       reference_damping_ratio: num(md.reference_damping_ratio ?? md.reference?.damping_ratio),
       severity: md.severity || null,
-      limits: md.limits || md.thresholds || null,
+      drift_sigma: num(md.drift_sigma),
+      frequency_sigma_hz: num(md.frequency_sigma_hz),
+      damping_sigma: num(md.damping_sigma),
+      // Alarm limits, {MINOR: [lo, hi], MAJOR: [lo, hi]} per quantity, when the server sends them.
+      limits: {
+        frequency_hz: md.frequency_limits_hz || md.limits?.frequency_hz || null,
+        damping_ratio: md.damping_limits || md.damping_ratio_limits || md.limits?.damping_ratio || null,
+      },
     });
   };
   if (Array.isArray(msg.models)) {

@@ -376,6 +376,7 @@ function onFrame(f) {
         const key = keyOf(r.model, r.index);
         const prev = state.modeRows.get(key);
         state.modeRows.set(key, { ...prev, ...r, t: f.t });
+        if (key === state.selected && JSON.stringify(prev?.limits) !== JSON.stringify(r.limits)) state.dirty.trendFull = true;
         if (f.t !== null) pushPoint(key, f.t, r);
         if (!state.selected) {
           state.selected = key;
@@ -674,23 +675,35 @@ function windowed(b, span) {
   return { series: s, count: n - i0 };
 }
 
-/** Alarm limits for the selected mode, when the server tells them (session.thresholds). */
+/** Alarm limits of a mode, as the server sends them: per sample, or per session. */
 function limitsFor(r) {
-  const th = state.session?.thresholds || state.session?.alarm_limits || null;
   const out = { frequency_hz: [], damping_ratio: [] };
-  if (!th || !r) return out;
-  for (const sev of ["MINOR", "MAJOR"]) {
-    const fr = th.frequency_rel?.[sev] ?? th.frequency?.[sev];
-    if (Number.isFinite(fr) && r.reference_frequency_hz) {
-      out.frequency_hz.push({ severity: sev, lo: r.reference_frequency_hz * (1 - fr), hi: r.reference_frequency_hz * (1 + fr) });
+  if (!r) return out;
+  for (const q of ["frequency_hz", "damping_ratio"]) {
+    const lim = r.limits?.[q];
+    if (!lim) continue;
+    for (const sev of ["MINOR", "MAJOR"]) {
+      const band = lim[sev];
+      if (Array.isArray(band) && band.length === 2) out[q].push({ severity: sev, lo: num(band[0]), hi: num(band[1]) });
     }
-    const dr = th.damping_rel?.[sev] ?? th.damping?.[sev];
-    if (Number.isFinite(dr) && r.reference_damping_ratio) {
-      out.damping_ratio.push({ severity: sev, lo: r.reference_damping_ratio * (1 - dr), hi: r.reference_damping_ratio * (1 + dr) });
+  }
+  const th = state.session?.thresholds || null;
+  if (th) {
+    for (const sev of ["MINOR", "MAJOR"]) {
+      const fr = th.frequency_rel?.[sev];
+      if (!out.frequency_hz.length && Number.isFinite(fr) && r.reference_frequency_hz) {
+        out.frequency_hz.push({ severity: sev, lo: r.reference_frequency_hz * (1 - fr), hi: r.reference_frequency_hz * (1 + fr) });
+      }
+      const dr = th.damping_rel?.[sev];
+      if (!out.damping_ratio.length && Number.isFinite(dr) && r.reference_damping_ratio) {
+        out.damping_ratio.push({ severity: sev, lo: r.reference_damping_ratio * (1 - dr), hi: r.reference_damping_ratio * (1 + dr) });
+      }
     }
   }
   return out;
 }
+
+const num = (x) => (typeof x === "number" && Number.isFinite(x) ? x : null);
 
 function renderTrend(full) {
   const plot = $("#trend-plot");
