@@ -1,5 +1,6 @@
 """modescope recordings: the MCAP layout of the contract, reader, writer, plant simulator."""
 
+from .cli import register_commands
 from .errors import (
     CorruptRecordingError,
     InvalidMessageError,
@@ -12,22 +13,45 @@ from .errors import (
     UnknownSignalError,
 )
 from .reader import Attachment, Recording, TimingIssue, TimingReport, open_recording
+from .simulate import (
+    DemoSet,
+    Plant,
+    PlantMode,
+    Scenario,
+    Simulation,
+    simulate_ambient,
+    simulate_experiment,
+    superattenuator_plant,
+    write_demo,
+    write_simulation,
+)
 from .writer import RecordingWriter
 
 __all__ = [
     "Attachment",
     "CorruptRecordingError",
+    "DemoSet",
     "InvalidMessageError",
     "NotARecordingError",
+    "Plant",
+    "PlantMode",
     "Recording",
     "RecordingError",
     "RecordingWarning",
     "RecordingWriter",
+    "Scenario",
     "SchemaMismatchError",
+    "Simulation",
     "TimingIssue",
     "TimingReport",
     "TimingWarning",
     "TruncatedRecordingError",
     "UnknownSignalError",
     "open_recording",
+    "register_commands",
+    "simulate_ambient",
+    "simulate_experiment",
+    "superattenuator_plant",
+    "write_demo",
+    "write_simulation",
 ]

@@ -1,0 +1,333 @@
+"""The ``simulate``, ``info`` and ``identify`` subcommands of ``modescope``.
+
+Registered into the ``modescope`` parser by :func:`register_commands`; every handler
+returns an exit status and reports errors as one line naming the file and the problem,
+never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from collections.abc import Callable
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+import observer
+
+from .errors import RecordingError
+from .reader import Recording, open_recording
+from .simulate import (
+    INPUT_NAMES,
+    SCENARIOS,
+    Scenario,
+    simulate_ambient,
+    simulate_experiment,
+    superattenuator_plant,
+    write_demo,
+    write_simulation,
+)
+
+__all__ = ["ProgressBar", "register_commands"]
+
+Handler = Callable[[argparse.Namespace], int]
+
+
+class ProgressBar:
+    """A one-line progress bar on a stream, shown once a task has run for ``delay_s``.
+
+    Call it with the fraction done (0..1); :meth:`close` ends the line.
+    """
+
+    def __init__(self, label: str, *, stream: IO[str] | None = None, delay_s: float = 1.0) -> None:
+        self.label = label
+        self.stream = stream if stream is not None else sys.stderr
+        self.delay_s = delay_s
+        self._t0 = time.monotonic()
+        self._last = -1.0
+        self._shown = False
+
+    def __call__(self, fraction: float) -> None:
+        """Show ``fraction`` (0..1) done."""
+        now = time.monotonic()
+        if now - self._t0 < self.delay_s or now - self._last < 0.1:
+            return
+        self._last = now
+        f = min(1.0, max(0.0, float(fraction)))
+        width = 30
+        full = round(f * width)
+        self.stream.write(f"\r{self.label} [{'#' * full}{'.' * (width - full)}] {f * 100:5.1f}%")
+        self.stream.flush()
+        self._shown = True
+
+    def close(self) -> None:
+        """End the bar's line (if it was shown)."""
+        if self._shown:
+            self.stream.write(f"\r{self.label} [{'#' * 30}] 100.0%\n")
+            self.stream.flush()
+            self._shown = False
+
+
+def _fail(command: str, message: str, status: int = 1) -> int:
+    print(f"modescope {command}: error: {message}", file=sys.stderr)
+    return status
+
+
+def _guarded(command: str, fn: Handler) -> Handler:
+    """Run a handler; turn every error into one line on stderr and an exit status."""
+
+    def run(args: argparse.Namespace) -> int:
+        try:
+            return fn(args)
+        except (RecordingError, observer.ObserverError) as exc:
+            return _fail(command, str(exc))
+        except OSError as exc:
+            name = exc.filename if exc.filename is not None else ""
+            return _fail(command, f"{name}: {exc.strerror or exc}" if name else str(exc))
+        except KeyboardInterrupt:
+            return _fail(command, "interrupted", 130)
+        except Exception as exc:  # never a traceback for a user
+            return _fail(command, f"{type(exc).__name__}: {exc}", 70)
+
+    return run
+
+
+def register_commands(subparsers: Any) -> None:
+    """Add ``simulate``, ``info`` and ``identify`` to the ``modescope`` subparsers."""
+    p = subparsers.add_parser(
+        "simulate",
+        help="write simulated recordings (the demo set, an experiment or an ambient session)",
+        description=(
+            "Write recordings of the simulated Virgo superattenuator with their truth "
+            "(NAME.truth.json beside each). Without --kind: the demo set (three 1800 s "
+            "excitations and a 2 h ambient session with an IP temperature drift)."
+        ),
+    )
+    p.add_argument("out", help="output directory (demo) or .mcap file (--kind)")
+    p.add_argument("--kind", choices=["demo", "experiment", "ambient"], default="demo")
+    p.add_argument("--drive", choices=list(INPUT_NAMES), default="xCorr")
+    p.add_argument("--scenario", choices=list(SCENARIOS), default="stationary")
+    p.add_argument("--duration-s", type=float, default=None, help="length (s)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--suspension", default="WE")
+    p.set_defaults(handler=_guarded("simulate", _simulate))
+
+    p = subparsers.add_parser(
+        "info",
+        help="print a recording's summary and any damage found",
+        description="Print each recording's summary; check every record; exit 1 on damage.",
+    )
+    p.add_argument("recordings", nargs="+", metavar="REC.mcap")
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    p.set_defaults(handler=_guarded("info", _info))
+
+    p = subparsers.add_parser(
+        "identify",
+        help="identify a state-space model (N4SID) from recordings",
+        description=(
+            "Identify one model from one or more recordings (identified together, as "
+            "segments) and write the model document (CONTRACT section 2)."
+        ),
+    )
+    p.add_argument("recordings", nargs="+", metavar="REC.mcap")
+    p.add_argument("--inputs", required=True, help="comma-separated, e.g. xCorr")
+    p.add_argument("--outputs", required=True, help="comma-separated, e.g. xLvdt,zLvdt,tyLvdt")
+    p.add_argument("--order", type=int, default=None, help="model order (default: chosen)")
+    p.add_argument("--weighting", choices=["N4SID", "MOESP", "CVA"], default="N4SID")
+    p.add_argument("--horizon", type=int, default=None)
+    p.add_argument("--name", default=None, help="model name")
+    p.add_argument("-o", "--output", required=True, help="model document to write (.json)")
+    p.set_defaults(handler=_guarded("identify", _identify))
+
+
+# --------------------------------------------------------------------------- simulate
+def _simulate(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    bar = ProgressBar("simulate")
+    t0 = time.monotonic()
+    if args.kind == "demo":
+        kw: dict[str, float] = {}
+        if args.duration_s is not None:
+            kw = {"experiment_s": args.duration_s, "ambient_s": 4 * args.duration_s}
+        demo = write_demo(out, seed=args.seed, suspension=args.suspension, **kw)
+        paths = [*demo.all_recordings(), *demo.truth.values(), demo.plant_truth]
+    else:
+        if out.suffix != ".mcap":
+            return _fail("simulate", f"{out}: with --kind {args.kind}, give a .mcap file name")
+        plant = superattenuator_plant(args.seed)
+        if args.kind == "experiment":
+            sim = simulate_experiment(
+                plant, args.drive, args.duration_s or 1800.0, seed=args.seed + 1
+            )
+            text = f"open-loop excitation of {args.drive}"
+        else:
+            sim = simulate_ambient(
+                plant,
+                args.duration_s or 7200.0,
+                scenario=Scenario(args.scenario),
+                seed=args.seed + 1,
+            )
+            text = f"ambient session, scenario {args.scenario}"
+        out.parent.mkdir(parents=True, exist_ok=True)
+        paths = list(write_simulation(sim, out, suspension=args.suspension, description=text))
+    bar.close()
+    for p in paths:
+        print(p)
+    print(f"wrote {len(paths)} files in {time.monotonic() - t0:.1f} s", file=sys.stderr)
+    return 0
+
+
+# --------------------------------------------------------------------------- info
+def _iso(t_ns: int) -> str:
+    return datetime.fromtimestamp(t_ns / 1e9, tz=UTC).isoformat(timespec="milliseconds")
+
+
+def _summary(rec: Recording) -> dict[str, Any]:
+    return {
+        "path": str(rec.path),
+        "suspensions": list(rec.suspensions),
+        "signals": list(rec.signals),
+        "topics": list(rec.topics),
+        "sample_rate_hz": rec.sample_rate_hz,
+        "start": _iso(rec.start_ns) if rec.start_ns else None,
+        "start_ns": rec.start_ns,
+        "duration_s": rec.duration_s,
+        "messages": rec.message_count,
+        "metadata": dict(rec.metadata),
+        "attachments": [
+            {"name": a.name, "media_type": a.media_type, "size": a.size} for a in rec.attachments
+        ],
+        "complete": rec.complete,
+    }
+
+
+def _info(args: argparse.Namespace) -> int:
+    status = 0
+    reports = []
+    for name in args.recordings:
+        path = Path(name)
+        try:
+            rec = open_recording(path)
+            damage = rec.check()
+        except RecordingError as exc:
+            damage = exc
+            rec = open_recording(path, salvage=True)
+        summary = _summary(rec)
+        if damage is not None:
+            status = 1
+            summary["damage"] = str(damage)
+            summary["damage_kind"] = type(damage).__name__
+            summary["salvageable_messages"] = rec.message_count
+        timing = rec.timing_report() if rec.signals else None
+        summary["timing"] = "timing: regular" if timing is None or timing.ok else str(timing)
+        summary["alarms"] = len(rec.alarms()) if damage is None else None
+        reports.append(summary)
+        if not args.json:
+            _print_info(summary)
+    if args.json:
+        print(json.dumps(reports if len(reports) > 1 else reports[0], indent=1))
+    return status
+
+
+def _print_info(s: dict[str, Any]) -> None:
+    print(f"{s['path']}")
+    print(f"  suspensions   {', '.join(s['suspensions']) or '-'}")
+    print(f"  signals       {', '.join(s['signals']) or '-'}")
+    print(f"  topics        {', '.join(s['topics']) or '-'}")
+    fs = s["sample_rate_hz"]
+    print(f"  sample rate   {fs:g} Hz" if math.isfinite(fs) else "  sample rate   unknown")
+    print(f"  start         {s['start'] or '-'}")
+    print(f"  duration      {s['duration_s']:.3f} s ({s['messages']} messages)")
+    for k, v in s["metadata"].items():
+        if k not in ("suspension", "sample_rate_hz"):
+            print(f"  {k:<13} {v}")
+    for a in s["attachments"]:
+        print(f"  attachment    {a['name']} ({a['media_type']}, {a['size']} bytes)")
+    if s["alarms"]:
+        print(f"  alarms        {s['alarms']} transitions logged")
+    print(f"  {s['timing']}")
+    if "damage" in s:
+        print(f"  DAMAGED       {s['damage_kind']}: {s['damage']}")
+        print(f"  salvage       {s['salvageable_messages']} complete messages before the damage")
+    else:
+        print("  check         every record sound")
+
+
+# --------------------------------------------------------------------------- identify
+def _names(text: str, what: str) -> list[str]:
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise RecordingError(f"--{what} names no signal")
+    return names
+
+
+def _identify(args: argparse.Namespace) -> int:
+    n4sid = getattr(observer, "n4sid", None)
+    to_doc = getattr(observer, "model_to_document", None)
+    mode_table = getattr(observer, "mode_table", None)
+    if n4sid is None or to_doc is None:
+        return _fail("identify", "this installation's observer has no n4sid/model_to_document")
+    inputs = _names(args.inputs, "inputs")
+    outputs = _names(args.outputs, "outputs")
+    out = Path(args.output)
+    us: list[np.ndarray[Any, Any]] = []
+    ys: list[np.ndarray[Any, Any]] = []
+    fs: float | None = None
+    suspensions: list[str] = []
+    bar = ProgressBar("reading")
+    for k, name in enumerate(args.recordings):
+        rec = open_recording(name)
+        missing = [s for s in inputs + outputs if s not in rec.signals]
+        if missing:
+            raise RecordingError(
+                f"{name}: no signal {', '.join(missing)} (signals: {', '.join(rec.signals)})"
+            )
+        if fs is None:
+            fs = rec.sample_rate_hz
+        elif abs(rec.sample_rate_hz - fs) > 1e-9 * fs:
+            raise RecordingError(
+                f"{name}: sampled at {rec.sample_rate_hz:g} Hz, the first recording at {fs:g} Hz"
+            )
+        _, data = rec.read(inputs + outputs)
+        if np.isnan(data).any():
+            raise RecordingError(
+                f"{name}: the signals do not share timestamps (NaN after aligning)"
+            )
+        us.append(data[: len(inputs)])
+        ys.append(data[len(inputs) :])
+        suspensions.extend(s for s in rec.suspensions if s not in suspensions)
+        bar((k + 1) / len(args.recordings))
+    bar.close()
+    if fs is None:
+        return _fail("identify", "no recording given")
+    bar = ProgressBar("identify")
+    result = n4sid(
+        us if len(us) > 1 else us[0],
+        ys if len(ys) > 1 else ys[0],
+        dt_s=1.0 / fs,
+        order=args.order,
+        horizon=args.horizon,
+        weighting=args.weighting,
+        input_names=inputs,
+        output_names=outputs,
+        progress=bar,
+    )
+    bar.close()
+    model = result.model
+    suspension = suspensions[0] if len(suspensions) == 1 else ",".join(suspensions) or "unknown"
+    name = args.name or f"{suspension} {', '.join(inputs)} -> {', '.join(outputs)}"
+    doc = to_doc(model, suspension=suspension, name=name)
+    out.write_text(json.dumps(doc, indent=1) + "\n")
+    print(f"order {result.order}: {result.order_reason}")
+    if mode_table is not None:
+        print(f"{'mode':>4} {'frequency_hz':>13} {'damping_ratio':>14}")
+        for m in mode_table(model):
+            print(f"{m.index:>4} {m.frequency_hz:>13.5f} {m.damping_ratio:>14.5f}")
+    print(f"wrote {out}")
+    return 0

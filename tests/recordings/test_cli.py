@@ -1,0 +1,138 @@
+"""The simulate / info / identify subcommands, in-process and as a real subprocess."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from conftest import write_recording
+
+import observer
+from recordings import open_recording
+from server.cli import main
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_simulate_experiment_then_info(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "exp.mcap"
+    rc = main(
+        ["simulate", str(out), "--kind", "experiment", "--drive", "zCorr", "--duration-s", "20"]
+    )
+    assert rc == 0
+    assert out.exists()
+    truth = json.loads((tmp_path / "exp.truth.json").read_text())
+    assert truth["excitation"] == "zCorr"
+    capsys.readouterr()
+    assert main(["info", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "signals       xCorr, zCorr, tyCorr, xLvdt, zLvdt, tyLvdt" in text
+    assert "duration      20.000 s (2000 messages)" in text
+    assert "every record sound" in text
+
+
+def test_simulate_ambient_scenario(tmp_path: Path) -> None:
+    out = tmp_path / "amb.mcap"
+    args = ["simulate", str(out), "--kind", "ambient", "--scenario", "dead_sensor"]
+    assert main([*args, "--duration-s", "30"]) == 0
+    truth = json.loads((tmp_path / "amb.truth.json").read_text())
+    assert truth["scenario"]["name"] == "dead_sensor"
+    assert open_recording(out).duration_s == pytest.approx(30.0)
+
+
+def test_info_reports_damage_and_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    good = tmp_path / "g.mcap"
+    write_recording(good, 300)
+    bad = tmp_path / "b.mcap"
+    bad.write_bytes(good.read_bytes()[:6000])
+    rc = main(["info", "--json", str(good), str(bad)])
+    assert rc == 1
+    reports = json.loads(capsys.readouterr().out)
+    assert "damage" not in reports[0]
+    assert reports[1]["damage_kind"] == "TruncatedRecordingError"
+    assert "ends at byte 6000" in reports[1]["damage"]
+    assert 0 < reports[1]["salvageable_messages"] < 600
+
+
+def test_errors_are_one_line_without_traceback(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["info", str(tmp_path / "missing.mcap")]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("modescope info: error: ")
+    assert "missing.mcap" in err
+    assert "Traceback" not in err
+    rec = tmp_path / "r.mcap"
+    write_recording(rec, 100)
+    rc = main(["identify", str(rec), "--inputs", "xCorr", "--outputs", "fooLvdt", "-o", "m.json"])
+    assert rc == 1
+    err = capsys.readouterr().err
+    assert "r.mcap: no signal fooLvdt" in err or "n4sid" in err
+
+
+def test_real_subprocess_of_the_console_script(tmp_path: Path) -> None:
+    rec = tmp_path / "r.mcap"
+    write_recording(rec, 100)
+    exe = Path(sys.executable).with_name("modescope")
+    proc = subprocess.run(
+        [str(exe), "info", "--json", str(rec)], capture_output=True, text=True, check=False
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["sample_rate_hz"] == 50.0
+    proc = subprocess.run(
+        [str(exe), "info", str(tmp_path / "nope.mcap")], capture_output=True, text=True, check=False
+    )
+    assert proc.returncode == 1
+    assert "Traceback" not in proc.stderr
+
+
+@pytest.mark.skipif(not hasattr(observer, "n4sid"), reason="observer.n4sid has not landed")
+def test_identify_writes_a_model_document(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    paths = []
+    for drive in ("xCorr", "zCorr"):
+        p = tmp_path / f"{drive}.mcap"
+        assert (
+            main(
+                [
+                    "simulate",
+                    str(p),
+                    "--kind",
+                    "experiment",
+                    "--drive",
+                    drive,
+                    "--duration-s",
+                    "120",
+                ]
+            )
+            == 0
+        )
+        paths.append(str(p))
+    out = tmp_path / "model.json"
+    rc = main(
+        [
+            "identify",
+            *paths,
+            "--inputs",
+            "xCorr,zCorr",
+            "--outputs",
+            "xLvdt,zLvdt,tyLvdt",
+            "--order",
+            "12",
+            "-o",
+            str(out),
+        ]
+    )
+    assert rc == 0, capsys.readouterr().err
+    doc = json.loads(out.read_text())
+    assert doc["format"] == "modescope.model/1"
+    assert doc["suspension"] == "WE"
+    assert doc["inputs"] == ["xCorr", "zCorr"]
+    assert len(doc["A"]) == 12
+    text = capsys.readouterr().out
+    assert "order 12" in text
+    assert "frequency_hz" in text
