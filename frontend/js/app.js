@@ -34,6 +34,7 @@ const state = {
   health: new Map(),
   focusModel: null, // model for the HSV and Fig. 6 panels
   bodeQuantity: "magnitude",
+  trendTracked: false,
   dirty: { history: false, table: true, trend: true, trendFull: true, bode: true, modal: true, hsv: true, alarms: true, models: true },
   last: {},
   seeking: false,
@@ -207,6 +208,7 @@ async function joinLive(id) {
     return;
   }
   state.session = { ...s, joined: true };
+  state.dirty.alarms = true;
   renderSession();
   state.conn = connectSession(s.id, { onFrame, onState: setConn });
   refreshAlarms();
@@ -237,6 +239,7 @@ async function startSession() {
     return;
   }
   state.session = { ...s, models: s.models.length ? s.models : models };
+  state.dirty.alarms = true;
   $("#models-in-session").textContent = state.session.models.map(modelName).join(", ");
   if (state.session.models.length) state.focusModel = state.session.models[0];
   renderSession();
@@ -732,8 +735,11 @@ function renderTrend(full) {
   const span = Number(view);
   const b = state.buffers.get(key) || { t_s: [], amplitude: [], frequency_hz: [], damping_ratio: [] };
   const { series, count } = windowed(b, span);
-  if (full || !plot.data || plot.data.length < 3) {
+  const tracked = series.frequency_hz.some((v) => v !== null) && series.damping_ratio.some((v) => v !== null);
+  // The empty frequency/damping panels were centred on the reference: redraw once values come.
+  if (full || !plot.data || plot.data.length < 3 || (!state.trendTracked && r.frequency_hz !== null)) {
     drawTrend(plot, series, { ref, limits: limitsFor(r), title });
+    state.trendTracked = tracked;
     state.pending.delete(key);
   } else {
     const p = state.pending.get(key);

@@ -108,12 +108,17 @@ export function drawTrend(el, series, { ref = {}, limits = {}, title = "" } = {}
       hline(yref, lim.hi, c, "dash", null);
     }
   }
+  // Until the tracker has a value, centre the empty panels on the reference.
+  const around = (key, ref, rel) => {
+    const has = series[key].some((v) => v !== null && Number.isFinite(v));
+    return !has && Number.isFinite(ref) && ref ? [ref * (1 - rel), ref * (1 + rel)] : undefined;
+  };
   const layout = baseLayout({
     grid: { rows: 3, columns: 1, pattern: "coupled", roworder: "top to bottom" },
     xaxis: axis({ title: { text: "session time / s", standoff: 4 } }),
     yaxis: axis({ title: { text: "amplitude" }, exponentformat: "e" }),
-    yaxis2: axis({ title: { text: "f / Hz" } }),
-    yaxis3: axis({ title: { text: "ζ" } }),
+    yaxis2: axis({ title: { text: "f / Hz" }, range: around("frequency_hz", ref.frequency_hz, 0.05) }),
+    yaxis3: axis({ title: { text: "ζ" }, range: around("damping_ratio", ref.damping_ratio, 0.5) }),
     shapes,
     annotations: title ? [...annotations] : annotations,
     uirevision: title, // keep the user's zoom while the same mode is shown
@@ -170,8 +175,10 @@ export function drawBode(el, inputs, outputs, cells, quantity) {
         traces.push({ type: "scatter", mode: quantity === "coherence" ? "lines" : "markers", x: cell.measured_freq_hz || cell.freq_hz, y: meas, xaxis: xa, yaxis: ya, marker: { size: 3, color: COLORS.measured }, line: { color: COLORS.coherence, width: 1.2 }, name: `measured ${inp}→${out}`, hovertemplate: "%{x:.3g} Hz: %{y:.4g}<extra>measured</extra>" });
       }
       layout[k === 1 ? "xaxis" : `xaxis${k}`] = axis({ type: "log", dtick: 1, automargin: false, title: i === nr - 1 ? { text: `${out} · f / Hz`, standoff: 2 } : undefined, exponentformat: "power" });
+      const span = ylog ? spanDecades([...(cell.model || []), ...(cell.measured || [])]) : 0;
       layout[k === 1 ? "yaxis" : `yaxis${k}`] = axis({
         type: ylog ? "log" : "linear",
+        dtick: span > 1.5 ? 1 : undefined,
         automargin: false,
         exponentformat: "power",
         range: quantity === "coherence" ? [0, 1.02] : undefined,

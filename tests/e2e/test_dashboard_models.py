@@ -5,8 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
-
-from .conftest import Page, Server, model_document
+from e2e_support import Page, Server, model_document
 
 pytestmark = pytest.mark.e2e
 

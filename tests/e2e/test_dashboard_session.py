@@ -1,0 +1,162 @@
+"""A replay in the browser: trends grow, pause holds them, seek moves the clock, a drift alarms."""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+from e2e_support import Page, Server, model_document, write_ambient_recording
+
+pytestmark = pytest.mark.e2e
+
+FREQS_HZ = (0.5, 1.3)
+DAMPING = (0.02, 0.03)
+
+
+@dataclass(frozen=True)
+class Setup:
+    model: str
+    steady: str  # recording at the reference
+    drift: str  # recording whose first mode steps up in frequency
+
+
+def _upload_recording(server: Server, path: Path) -> str:
+    with path.open("rb") as f:
+        r = server.http.post(
+            "/api/recordings", files={"file": (path.name, f, "application/octet-stream")}
+        )
+    assert r.status_code == 201, r.text
+    return str(r.json()["id"])
+
+
+@pytest.fixture(scope="module")
+def setup(server: Server, tmp_path_factory: pytest.TempPathFactory) -> Setup:
+    doc = model_document(FREQS_HZ, DAMPING, name="e2e session model")
+    r = server.http.post("/api/models", json=doc)
+    assert r.status_code == 201, r.text
+    model = str(r.json()["id"])
+    d = tmp_path_factory.mktemp("recordings")
+    steady = write_ambient_recording(
+        d / "steady.mcap", freqs_hz=FREQS_HZ, damping=DAMPING, duration_s=1200.0
+    )
+    drift = write_ambient_recording(
+        d / "drift.mcap",
+        freqs_hz=FREQS_HZ,
+        damping=DAMPING,
+        duration_s=900.0,
+        drift_from_s=150.0,
+        drift_rel=0.08,
+        seed=2,
+    )
+    return Setup(model, _upload_recording(server, steady), _upload_recording(server, drift))
+
+
+def _start(page: Page, setup: Setup, recording: str, speed: str) -> str:
+    """Start a session from the session bar with only the e2e model ticked."""
+    p = page.page
+    p.wait_for_selector(
+        f"[data-testid=source-select] option[value='{recording}']", state="attached"
+    )
+    p.select_option("[data-testid=source-select]", recording)
+    p.select_option("[data-testid=speed-select]", speed)
+    for box in p.locator("[data-testid=model-list] tr[data-model] input[type=checkbox]").all():
+        model = box.locator("xpath=ancestor::tr").get_attribute("data-model")
+        box.set_checked(model == setup.model)
+    p.click("[data-testid=start]")
+    p.wait_for_selector("[data-testid=connection]:text('connected')")
+    return str(p.evaluate("() => window.modescope.sessionId()"))
+
+
+def _points(page: Page) -> int:
+    return int(page.page.get_attribute("[data-testid=trend-plot]", "data-points") or 0)
+
+
+def _position(page: Page) -> float:
+    return float(page.page.get_attribute("[data-testid=clock]", "data-position") or "nan")
+
+
+@pytest.fixture
+def tab(dashboard: Page) -> Iterator[Page]:
+    yield dashboard
+    # Free the two cores: stop whatever session the test started.
+    if dashboard.page.is_enabled("[data-testid=stop]"):
+        dashboard.page.click("[data-testid=stop]")
+
+
+def test_trends_grow_pause_holds_and_seek_moves_the_clock(
+    tab: Page, setup: Setup, server: Server
+) -> None:
+    p = tab.page
+    sid = _start(tab, setup, setup.steady, "10")
+    # One row per mode of the model, with the model's reference frequency.
+    rows = p.locator(f"[data-testid=mode-table] tr[data-model='{setup.model}']")
+    rows.nth(len(FREQS_HZ) - 1).wait_for()
+    assert rows.count() == len(FREQS_HZ)
+    p.wait_for_function(
+        "() => Number(document.querySelector('[data-testid=trend-plot]').dataset.points) >= 3"
+    )
+    first = _points(tab)
+    p.wait_for_function(
+        "(n) => Number(document.querySelector('[data-testid=trend-plot]').dataset.points) > n",
+        arg=first + 2,
+    )
+    grown = _points(tab)
+    assert grown > first
+    # What the figure shows is what the counter says (Plotly's own data).
+    drawn = p.evaluate("() => document.querySelector('[data-testid=trend-plot]').data[0].x.length")
+    assert drawn >= grown - 1
+    tab.screenshot("playing")
+
+    # Pause (space bar): the trend and the clock stop.
+    p.locator("body").press("Space")
+    p.wait_for_selector("[data-testid=session-state]:text('paused')")
+    time.sleep(0.5)  # let frames in flight land
+    held_points, held_pos = _points(tab), _position(tab)
+    time.sleep(2.0)
+    assert _points(tab) == held_points
+    assert _position(tab) == held_pos
+    assert server.http.get(f"/api/sessions/{sid}").json()["state"] == "paused"
+
+    # Seek forward with the arrow key: the clock moves by the step and the server agrees.
+    p.locator("body").press("ArrowRight")
+    p.wait_for_function(
+        "(x) => Number(document.querySelector('[data-testid=clock]').dataset.position) >= x",
+        arg=held_pos + 59.0,
+    )
+    server_pos = server.http.get(f"/api/sessions/{sid}").json()["position_s"]
+    assert server_pos == pytest.approx(held_pos + 60.0, abs=1.0)
+    tab.screenshot("paused-after-seek")
+    assert [e for e in tab.errors if "Failed to load resource" not in e] == []
+
+
+def test_drift_fires_an_alarm_that_can_be_acknowledged(
+    tab: Page, setup: Setup, server: Server
+) -> None:
+    p = tab.page
+    sid = _start(tab, setup, setup.drift, "100")
+    firing = p.locator(
+        "[data-testid=alarm-active] li[data-state=firing]:has-text('e2e session model')"
+    )
+    firing.first.wait_for(timeout=90_000)
+    li = firing.first
+    alarm_id = li.get_attribute("data-alarm")
+    severity = li.get_attribute("data-severity")
+    assert severity in ("MINOR", "MAJOR")
+    # The mode row carries the alarm's colour and severity too.
+    assert p.locator(f"[data-testid=mode-table] tr[data-severity={severity}]").count() >= 1
+    tab.screenshot("firing")
+
+    li.locator("[data-testid=ack]").click()
+    p.fill("[data-testid=alarm-reason]", "e2e: known temperature drift")
+    p.click("[data-testid=alarm-confirm]")
+    p.locator(f"[data-testid=alarm-active] li[data-alarm='{alarm_id}'].acked").wait_for()
+    alarms = server.http.get(f"/api/sessions/{sid}/alarms").json()
+    mine = [a for a in alarms if a["id"] == alarm_id]
+    assert mine
+    assert mine[0]["acknowledged"] is True
+    tab.screenshot("acknowledged")
+    assert json.dumps(tab.errors).count("uncaught") == 0
