@@ -17,7 +17,10 @@ steps): ``L1`` outputs of a block are one row of a GEMM over the block's boundar
 and its ``L1`` inputs, the boundary states at a stride of ``L1`` come from a second
 lifting over ``L2`` blocks, and only one ``n x n`` step per ``L1 * L2`` samples is left to
 Python. Every term is a product of powers of ``A - KC``, so the result equals the plain
-recursion to rounding (tested to 1e-12 relative).
+recursion to rounding (tested to 1e-12 relative). When ``A - KC`` has a well-conditioned
+eigenbasis the boundary states are carried in modal coordinates instead (one complex
+first-order recursion per mode, solved by per-mode Toeplitz products and ``lfilter``),
+which removes the ``n x n`` products of the second level.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as la
+import scipy.signal as sig
 from numpy.typing import ArrayLike
 
 from .errors import DimensionError, NotObservableError, NumericalError
@@ -276,6 +280,12 @@ class ObserverOutput:
         freedom when the model is right).
     final_state : (n,) array
         ``x^[N]``, the prediction for the sample after the last one.
+
+    Notes
+    -----
+    ``states`` and ``outputs`` are transposed views of one sample-major ``(N, n + p)``
+    buffer (the layout the lifted GEMMs write without a transposing copy); use
+    ``np.ascontiguousarray`` where row-contiguous memory matters.
     """
 
     states: FloatArray
@@ -306,13 +316,13 @@ class _LiftedEngine:
         self.FT, self.GT, self.HT, self.JT = F.T.copy(), G.T.copy(), H.T.copy(), J.T.copy()
         HG = [H @ Fp[j] @ G for j in range(L1)]
         # level 1: row [x_b, v_b0 .. v_b(L1-1)] -> outputs (o, j) of the block
-        W1 = np.zeros((n + mt * L1, q, L1))
+        W1 = np.zeros((n + mt * L1, L1, q))
         for j in range(L1):
-            W1[:n, :, j] = (H @ Fp[j]).T
+            W1[:n, j, :] = (H @ Fp[j]).T
             for i in range(j):
-                W1[n + i * mt : n + (i + 1) * mt, :, j] = HG[j - 1 - i].T
-            W1[n + j * mt : n + (j + 1) * mt, :, j] += J.T
-        self.W1 = W1.reshape(n + mt * L1, q * L1)
+                W1[n + i * mt : n + (i + 1) * mt, j, :] = HG[j - 1 - i].T
+            W1[n + j * mt : n + (j + 1) * mt, j, :] += J.T
+        self.W1 = W1.reshape(n + mt * L1, L1 * q)
         self.Gam1T = np.vstack([(Fp[L1 - 1 - i] @ G).T for i in range(L1)])
         self.FL1T = Fp[L1].T.copy()
         # level 2: row [s_B, v over M samples] -> boundary states of its L2 level-1 blocks
@@ -326,20 +336,16 @@ class _LiftedEngine:
         self.GamT = np.vstack([FG[M - 1 - i].T for i in range(M)])
         self.FMT = Fp[M].T.copy()
 
-    def _level1(self, Y: FloatArray, out: FloatArray, chunk: int = 512) -> None:
-        """Rows ``Y`` = [boundary state, L1 inputs] -> ``out`` (q, len(Y) * L1)."""
-        q, L1 = self.q, self.L1
-        view = out.reshape(q, Y.shape[0], L1)
-        for c in range(0, Y.shape[0], chunk):
-            tmp = Y[c : c + chunk] @ self.W1
-            view[:, c : c + chunk, :] = tmp.reshape(-1, q, L1).transpose(1, 0, 2)
+    def _level1(self, Y: FloatArray, out: FloatArray) -> None:
+        """Rows ``Y`` = [boundary state, L1 inputs] -> ``out`` (len(Y) * L1, q), C-contiguous."""
+        np.matmul(Y, self.W1, out=out.reshape(Y.shape[0], self.L1 * self.q))
 
     def run(self, V: FloatArray, x0: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """``V`` (N, mt) C-contiguous, ``x0`` (n,) -> outputs (q, N), next state (n,)."""
+        """``V`` (N, mt) C-contiguous, ``x0`` (n,) -> outputs (N, q), next state (n,)."""
         n, mt, q, L1, L2 = self.n, self.mt, self.q, self.L1, self.L2
         M = L1 * L2
         N = V.shape[0]
-        out = np.empty((q, N))
+        out = np.empty((N, q))
         x = np.array(x0, dtype=np.float64)
         nB = N // M
         pos = 0
@@ -355,7 +361,7 @@ class _LiftedEngine:
             Y = np.empty((nB * L2, n + mt * L1))
             Y[:, :n] = (Z @ self.W2).reshape(nB * L2, n)
             Y[:, n:] = V[: nB * M].reshape(nB * L2, mt * L1)
-            self._level1(Y, out[:, : nB * M])
+            self._level1(Y, out[: nB * M])
             pos = nB * M
         nb1 = (N - pos) // L1
         if nb1:
@@ -366,7 +372,7 @@ class _LiftedEngine:
             for b in range(nb1):
                 Y[b, :n] = x
                 x = x @ self.FL1T + g[b]
-            self._level1(Y, out[:, pos : pos + nb1 * L1])
+            self._level1(Y, out[pos : pos + nb1 * L1])
             pos += nb1 * L1
         if pos < N:
             Vt = V[pos:]
@@ -375,8 +381,142 @@ class _LiftedEngine:
             for k in range(N - pos):
                 X[k] = x
                 x = x @ self.FT + gv[k]
-            out[:, pos:] = (X @ self.HT + Vt @ self.JT).T
+            out[pos:] = X @ self.HT + Vt @ self.JT
         return out, x
+
+
+class _ModalEngine:
+    """The same recursion with the block-boundary states in the eigenbasis of ``F``.
+
+    Level 1 is the dense lifted GEMM of :class:`_LiftedEngine`, but fed with the modal
+    coordinates ``c`` (``x = Re(W_h c)``, one complex coordinate per real pole or pole
+    pair), so the boundary states at a stride of ``L1`` cost ``O(n)`` per block instead of
+    ``O(n^2)``: ``c[b+1] = mu c[b] + h[b]`` with ``mu = lambda^L1`` is solved by a per-mode
+    Toeplitz product over ``L2`` blocks and one first-order ``lfilter`` per mode over the
+    super-blocks. Used only when the eigenvector basis is well conditioned (the rounding
+    error grows with its condition number); the tail falls back to the dense engine.
+    """
+
+    def __init__(
+        self,
+        F: FloatArray,
+        G: FloatArray,
+        H: FloatArray,
+        J: FloatArray,
+        lam: np.ndarray,
+        Wh: np.ndarray,
+        Wih: np.ndarray,
+        L1: int,
+        L2: int,
+        dense: _LiftedEngine,
+    ) -> None:
+        n, mt = G.shape
+        q = H.shape[0]
+        r = lam.size
+        self.n, self.mt, self.q, self.r, self.L1, self.L2 = n, mt, q, r, L1, L2
+        self.dense = dense
+        self.Wh, self.Wih = Wh, Wih
+        WG = Wih @ G  # (r, mt) complex: modal drive of each input
+        lp = lam[:, None] ** np.arange(max(L1, L2) + 1)[None, :]  # (r, .) powers
+        # level 1 rows: [Re c_0, Im c_0, ..., v_b0 .. v_b(L1-1)] -> outputs (o, j)
+        W1 = np.zeros((2 * r + mt * L1, L1, q))
+        HW = H @ Wh  # (q, r)
+        Fp = _powers(F, L1)
+        for j in range(L1):
+            M = HW * lp[None, :, j]  # H F^j W_h = H W_h Lambda^j
+            W1[0 : 2 * r : 2, j, :] = M.real.T
+            W1[1 : 2 * r : 2, j, :] = -M.imag.T
+            for i in range(j):
+                W1[2 * r + i * mt : 2 * r + (i + 1) * mt, j, :] = (H @ Fp[j - 1 - i] @ G).T
+            W1[2 * r + j * mt : 2 * r + (j + 1) * mt, j, :] += J.T
+        self.W1 = W1.reshape(2 * r + mt * L1, L1 * q)
+        # drive of a level-1 block: h_b = sum_i lambda^(L1-1-i) WG v_(b,i), as interleaved re/im
+        Ph = np.zeros((mt * L1, r), dtype=np.complex128)
+        for i in range(L1):
+            Ph[i * mt : (i + 1) * mt, :] = (WG * lp[:, L1 - 1 - i : L1 - i]).T
+        self.Ph = np.empty((mt * L1, 2 * r))
+        self.Ph[:, 0::2], self.Ph[:, 1::2] = Ph.real, Ph.imag
+        mu = lam**L1
+        mp = mu[:, None] ** np.arange(L2 + 1)[None, :]  # (r, L2 + 1)
+        T2 = np.zeros((r, L2, L2), dtype=np.complex128)  # c_loc[j] = sum_{i<j} mu^(j-1-i) h_i
+        for j in range(L2):
+            for i in range(j):
+                T2[:, i, j] = mp[:, j - 1 - i]
+        self.T2 = T2
+        self.mu_pow = mp[:, :L2]  # (r, L2)
+        self.e_w = mp[:, L2 - 1 :: -1][:, :L2].copy()  # mu^(L2-1-i), i = 0..L2-1
+        self.nu = mp[:, L2]  # mu^L2 per mode
+
+    def run(self, V: FloatArray, x0: FloatArray) -> tuple[FloatArray, FloatArray]:
+        mt, q, r, L1, L2 = self.mt, self.q, self.r, self.L1, self.L2
+        N = V.shape[0]
+        M = L1 * L2
+        nB = N // M
+        if nB < 2:
+            return self.dense.run(V, x0)
+        nb = nB * L2
+        Vb = V[: nB * M].reshape(nb, mt * L1)
+        h = np.ascontiguousarray(Vb @ self.Ph).view(np.complex128)  # (nb, r)
+        hB = h.reshape(nB, L2, r).transpose(2, 0, 1)  # (r, nB, L2)
+        c_loc = np.matmul(hB, self.T2)  # (r, nB, L2), zero start in each super-block
+        e = np.einsum("kbi,ki->kb", hB, self.e_w)  # (r, nB)
+        c0 = self.Wih @ x0
+        cB = np.empty((r, nB), dtype=np.complex128)
+        c_end = np.empty(r, dtype=np.complex128)
+        for k in range(r):
+            nu = self.nu[k]
+            yk, _ = sig.lfilter([1.0], [1.0, -nu], e[k], zi=[nu * c0[k]])
+            cB[k, 0] = c0[k]
+            cB[k, 1:] = yk[:-1]
+            c_end[k] = yk[-1]
+        c_loc += cB[:, :, None] * self.mu_pow[:, None, :]  # boundary states (r, nB, L2)
+        Y = np.empty((nb, 2 * r + mt * L1))
+        # interleaved (Re, Im) columns: write the complex states through a complex view
+        Y[:, : 2 * r].view(np.complex128).reshape(nB, L2, r)[...] = c_loc.transpose(1, 2, 0)
+        Y[:, 2 * r :] = Vb
+        out = np.empty((N, q))
+        np.matmul(Y, self.W1, out=out[: nB * M].reshape(nb, L1 * q))
+        x = np.real(self.Wh @ c_end)
+        if nB * M < N:
+            tail, x = self.dense.run(np.ascontiguousarray(V[nB * M :]), x)
+            out[nB * M :] = tail
+        return out, x
+
+
+def _modal_engine(
+    F: FloatArray,
+    G: FloatArray,
+    H: FloatArray,
+    J: FloatArray,
+    L1: int,
+    L2: int,
+    dense: _LiftedEngine,
+) -> _ModalEngine | None:
+    """Build a modal engine when ``F`` has a well-conditioned eigenbasis, else None."""
+    n = F.shape[0]
+    if n == 0:
+        return None
+    try:
+        lam, W = la.eig(F)
+    except (la.LinAlgError, ValueError):
+        return None
+    W = W / np.linalg.norm(W, axis=0)
+    cond = float(np.linalg.cond(W))
+    if not np.isfinite(cond) or cond > MODAL_MAX_CONDITION:
+        return None
+    keep = np.flatnonzero(lam.imag >= 0)
+    if 2 * np.count_nonzero(lam.imag > 0) + np.count_nonzero(lam.imag == 0) != n:
+        return None
+    Wi = np.linalg.inv(W)
+    Wh = W[:, keep] * np.where(lam[keep].imag > 0, 2.0, 1.0)
+    return _ModalEngine(F, G, H, J, lam[keep], Wh, Wi[keep], L1, L2, dense)
+
+
+MODAL_L1, MODAL_L2 = 8, 16
+
+#: Largest eigenvector condition number of ``A - K C`` for the modal engine (rounding
+#: error about ``cond * 1e-16``); above it the dense lifted engine is used.
+MODAL_MAX_CONDITION = 1e4
 
 
 def _signal_block(name: str, x: ArrayLike | None, rows: int, n_samples: int | None) -> FloatArray:
@@ -414,6 +554,12 @@ class KalmanObserver:
         Passed to :func:`steady_state_kalman`.
     x0 : (n,) array_like, optional
         Initial prediction ``x^[0]``; default zero.
+    engine : {"auto", "modal", "dense"}
+        How :meth:`run` evaluates the recursion (both exact to rounding): ``"dense"``
+        two-level block lifting with dense powers of ``A - KC``; ``"modal"`` the same
+        level-1 lifting with the block-boundary states in the eigenbasis of ``A - KC``
+        (about twice as fast; refused when that basis has a condition number above
+        ``1e4``); ``"auto"`` (default) the modal engine when allowed, else dense.
 
     Notes
     -----
@@ -431,7 +577,10 @@ class KalmanObserver:
         measurement_noise: ArrayLike | None = None,
         cross_covariance: ArrayLike | None = None,
         x0: ArrayLike | None = None,
+        engine: str = "auto",
     ) -> None:
+        if engine not in ("auto", "modal", "dense"):
+            raise DimensionError(f"engine must be 'auto', 'modal' or 'dense', got {engine!r}")
         self.model = model
         self.gains = (
             steady_state_kalman(
@@ -451,7 +600,16 @@ class KalmanObserver:
             )
         F, G, H, J = _observer_matrices(model, self.gains.predictor_gain)
         L1, L2 = (16, 8) if n <= 100 else (8, 4)
-        self._engine = _LiftedEngine(F, G, H, J, L1, L2)
+        dense = _LiftedEngine(F, G, H, J, L1, L2)
+        self._engine: _LiftedEngine | _ModalEngine = dense
+        if engine in ("auto", "modal") and n <= 100:
+            modal = _modal_engine(F, G, H, J, MODAL_L1, MODAL_L2, dense)
+            if modal is not None:
+                self._engine = modal
+            elif engine == "modal":
+                raise NumericalError(
+                    "A - K C has no well-conditioned eigenbasis: use engine='dense'"
+                )
         Sig = self.gains.innovation_covariance
         try:
             Lc = la.cholesky(0.5 * (Sig + Sig.T), lower=True)
@@ -523,12 +681,12 @@ class KalmanObserver:
         V[:, :m] = U.T
         V[:, m:] = Y.T
         out, x_next = self._engine.run(V, x0)
-        est = out[n:]
+        est = out[:, n:].T
         e = Y - est
         w = self._whiten @ e
         nis = np.einsum("pk,pk->k", w, w)
         return ObserverOutput(
-            states=out[:n],
+            states=out[:, :n].T,
             outputs=est,
             innovations=e,
             nis=nis,

@@ -125,18 +125,34 @@ def test_divergent_identified_gain_is_refused():
         KalmanObserver(m)
 
 
-@pytest.mark.parametrize("N", [1, 15, 16, 127, 128, 3001, 9000])
-def test_batch_equals_plain_recursion(plant_factory, rng, N):
+@pytest.mark.parametrize("engine", ["dense", "modal"])
+@pytest.mark.parametrize("N", [1, 15, 16, 127, 128, 255, 256, 3001, 9000])
+def test_batch_equals_plain_recursion(plant_factory, rng, N, engine):
     m = plant_factory(rng, n_modes=6, n_inputs=2, n_outputs=3, n_real=1)
     u, y = rng.standard_normal((2, N)), rng.standard_normal((3, N))
     x0 = rng.standard_normal(m.n_states)
-    out = KalmanObserver(m).run(u, y, x0=x0)
+    out = KalmanObserver(m, engine=engine).run(u, y, x0=x0)
     X, Yh, xN = _plain_recursion(m, m.K, u, y, x0)
     scale = np.abs(X).max()
     assert np.abs(out.states - X).max() < 1e-12 * scale
     assert np.abs(out.outputs - Yh).max() < 1e-12 * np.abs(Yh).max()
     assert np.abs(out.final_state - xN).max() < 1e-12 * scale
     assert np.allclose(out.innovations, y - Yh, atol=1e-12 * np.abs(y).max())
+
+
+def test_ill_conditioned_observer_falls_back_to_the_dense_engine(rng):
+    # A - K C (K = 0) is a near-Jordan block: its eigenvector basis has cond ~1e9
+    A = np.array([[0.9, 1.0], [0.0, 0.9 + 1e-9]])
+    m = StateSpaceModel(
+        A, [[0.0], [1.0]], [[1.0, 0.0]], [[0.0]], 0.02, K=[[0.0]] * 2, noise_covariance=[[1.0]]
+    )
+    with pytest.raises(NumericalError, match="well-conditioned eigenbasis"):
+        KalmanObserver(m, engine="modal")
+    u, y = rng.standard_normal((1, 2000)), rng.standard_normal((1, 2000))
+    X, _, _ = _plain_recursion(m, m.K, u, y, np.zeros(2))
+    assert np.abs(KalmanObserver(m).run(u, y).states - X).max() < 1e-12 * np.abs(X).max()
+    with pytest.raises(DimensionError, match="engine must be"):
+        KalmanObserver(m, engine="fast")
 
 
 def test_large_model_uses_the_other_block_sizes(plant_factory, rng):

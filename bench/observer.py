@@ -1,0 +1,255 @@
+"""Observer throughput, side by side with the anchors, in one run with interleaved repetitions.
+
+Problem (issue 2's floor): a 30-state observer of a lightly damped 15-mode plant (1 excitation,
+3 LVDTs), 4 inputs [u, y1..y3] -> 33 outputs [x^ (30), y^ (3)], 90,000 samples (1800 s at 50 Hz).
+K from the DARE (process noise through the actuator plus a small floor, 1 % LVDT noise).
+
+Methods, all on the same data, interleaved rep by rep:
+  ours_batch         observer.KalmanObserver.run (exact two-level block lifting)
+  ours_stream_1s     KalmanObserver.update on 50-sample chunks (1 s), state carried
+  numpy_loop         plain per-sample recursion (the reference for the errors)
+  scipy_dlsim        scipy.signal.dlsim on the observer system
+  control_forced     control.forced_response on the observer system
+  nfoursid_kalman    nfoursid.kalman.Kalman.step (anchors env, subprocess; 1,000 samples)
+  filterpy_kf        filterpy KalmanFilter predict+update (anchors env, subprocess; 10,000 samples)
+
+Prints samples/s per method, our ratio against each anchor, and the max error relative to the plain
+recursion (max |out - ref| / max |ref|). Usage: .venv/bin/python bench/observer.py [--reps 5]
+[--threads N]  (--threads sets OPENBLAS/OMP threads for this process only).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ap = argparse.ArgumentParser()
+ap.add_argument("--reps", type=int, default=5)
+ap.add_argument("--threads", type=int, default=None)
+ap.add_argument("--no-anchors", action="store_true")
+ap.add_argument("--json", type=str, default=None, help="write the results here")
+args, _unknown = ap.parse_known_args()
+if args.threads:
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = str(args.threads)
+
+import numpy as np  # noqa: E402
+import scipy.linalg as la  # noqa: E402
+import scipy.signal as sig  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from observer import KalmanObserver, StateSpaceModel, observer_system  # noqa: E402
+
+ANCHOR_PY = ROOT / "bench" / ".anchors" / "bin" / "python"
+FS_HZ, N, N_MODES = 50.0, 90_000, 15
+
+
+def plant(
+    seed: int = 2011,
+) -> tuple[StateSpaceModel, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A Virgo-IP-like 15-mode plant (0.03-5 Hz, damping 0.5-5 %), ZOH at 50 Hz, and its data."""
+    rng = np.random.default_rng(seed)
+    f = np.geomspace(0.03, 5.0, N_MODES) * rng.uniform(0.97, 1.03, N_MODES)
+    zeta = rng.uniform(0.005, 0.05, N_MODES)
+    blocks = []
+    for fi, zi in zip(f, zeta, strict=True):
+        w = 2 * np.pi * fi
+        s, wd = -zi * w, w * np.sqrt(1 - zi**2)
+        blocks.append(np.array([[s, wd], [-wd, s]]))
+    Ac = la.block_diag(*blocks)
+    n = Ac.shape[0]
+    Bc = rng.standard_normal((n, 1))
+    C = rng.standard_normal((3, n)) / np.sqrt(n)
+    aug = np.zeros((n + 1, n + 1))
+    aug[:n, :n], aug[:n, n:] = Ac, Bc
+    E = la.expm(aug / FS_HZ)
+    A, B = E[:n, :n], E[:n, n:]
+    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))  # mix: the model is not modal
+    A, B, C = Q.T @ A @ Q, Q.T @ B, C @ Q
+    D = np.zeros((3, 1))
+    u = rng.standard_normal((1, N))
+    x = np.zeros(n)
+    w = 0.05 * rng.standard_normal((1, N))
+    Y = np.empty((3, N))
+    for k in range(N):
+        Y[:, k] = C @ x
+        x = A @ x + B[:, 0] * (u[0, k] + w[0, k])
+    noise_std = 0.01 * Y.std(axis=1)
+    y = Y + noise_std[:, None] * rng.standard_normal((3, N))
+    Qn = 0.05**2 * (B @ B.T) + 1e-8 * np.eye(n)
+    Rn = np.diag(noise_std**2)
+    return StateSpaceModel(A, B, C, D, 1 / FS_HZ), u, y, Qn, Rn
+
+
+m, u, y, Qn, Rn = plant()
+obs = KalmanObserver(m, process_noise=Qn, measurement_noise=Rn)
+K = obs.gains.predictor_gain
+osys = observer_system(m, obs.gains)
+F, G, H, J = osys.A, osys.B, osys.C, osys.D
+V = np.vstack([u, y])  # (4, N)
+n, q = m.n_states, osys.n_outputs
+print(
+    f"problem: {n} states, {osys.n_inputs} inputs, {q} outputs, {N} samples; "
+    f"rho(A-KC) = {obs.gains.observer_spectral_radius:.6f}",
+    flush=True,
+)
+
+
+def numpy_loop() -> np.ndarray:
+    X = np.empty((n, N))
+    x = np.zeros(n)
+    for k in range(N):
+        X[:, k] = x
+        x = F @ x + G @ V[:, k]
+    return H @ X + J @ V
+
+
+def ours_batch() -> np.ndarray:
+    o = obs.run(u, y)
+    return np.vstack([o.states, o.outputs])
+
+
+def ours_stream() -> np.ndarray:
+    obs.reset()
+    step = int(FS_HZ)
+    parts = [obs.update(u[:, i : i + step], y[:, i : i + step]) for i in range(0, N, step)]
+    return np.vstack([np.hstack([p.states for p in parts]), np.hstack([p.outputs for p in parts])])
+
+
+def scipy_dlsim() -> np.ndarray:
+    _, yo, _ = sig.dlsim((F, G, H, J, m.dt_s), V.T)
+    return np.asarray(yo).T
+
+
+try:
+    import control as ct
+
+    csys = ct.ss(F, G, H, J, m.dt_s)
+
+    def control_forced() -> np.ndarray:
+        return np.asarray(ct.forced_response(csys, U=V).outputs)
+
+except ImportError:  # pragma: no cover
+    control_forced = None  # type: ignore[assignment]
+
+ANCHOR_SCRIPT = r"""
+import json, sys, time, warnings
+import numpy as np
+warnings.filterwarnings("ignore")
+d = np.load(sys.argv[1])
+A, B, C, D, Q, R, u, y = (d[k] for k in ("A", "B", "C", "D", "Q", "R", "u", "y"))
+n = A.shape[0]
+res = {}
+try:
+    from nfoursid.kalman import Kalman
+    from nfoursid.state_space import StateSpace
+    Nd = 1000
+    cov = np.block([[R, np.zeros((3, n))], [np.zeros((n, 3)), Q]])
+    t0 = time.perf_counter()
+    kf = Kalman(StateSpace(A, B, C, D), cov)
+    for k in range(Nd):
+        kf.step(y[:, k:k + 1], u[:, k:k + 1])
+    t = time.perf_counter() - t0
+    res["nfoursid_kalman"] = {"samples": Nd, "time_s": t,
+        "P_max": float(np.abs(kf.p_predicteds[-1]).max())}
+except Exception as e:
+    res["nfoursid_kalman"] = {"error": f"{type(e).__name__}: {e}"}
+try:
+    from filterpy.kalman import KalmanFilter
+    Nf = 10000
+    t0 = time.perf_counter()
+    kf = KalmanFilter(dim_x=n, dim_z=3, dim_u=1)
+    kf.F, kf.H, kf.B, kf.Q, kf.R = A, C, B, Q, R
+    for k in range(Nf):
+        kf.predict(u=u[:, k])
+        kf.update(y[:, k])
+    t = time.perf_counter() - t0
+    res["filterpy_kf"] = {"samples": Nf, "time_s": t, "P_max": float(np.abs(kf.P).max())}
+except Exception as e:
+    res["filterpy_kf"] = {"error": f"{type(e).__name__}: {e}"}
+print(json.dumps(res))
+"""
+
+tmpdir = tempfile.mkdtemp(prefix="bench_observer_")
+data_path = os.path.join(tmpdir, "problem.npz")
+np.savez(data_path, A=m.A, B=m.B, C=m.C, D=m.D, Q=Qn, R=Rn, u=u, y=y)
+script_path = os.path.join(tmpdir, "anchor.py")
+Path(script_path).write_text(ANCHOR_SCRIPT)
+
+
+def anchors() -> dict[str, dict[str, float]]:
+    out = subprocess.run(
+        [str(ANCHOR_PY), script_path, data_path], capture_output=True, text=True, timeout=600
+    )
+    if out.returncode:
+        return {"anchors": {"error": out.stderr.strip()[-300:]}}
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+methods = {"ours_batch": ours_batch, "ours_stream_1s": ours_stream, "numpy_loop": numpy_loop}
+methods["scipy_dlsim"] = scipy_dlsim
+if control_forced is not None:
+    methods["control_forced"] = control_forced
+use_anchors = ANCHOR_PY.exists() and not args.no_anchors
+times: dict[str, list[float]] = {k: [] for k in methods}
+ext: dict[str, list[dict[str, float]]] = {}
+outs: dict[str, np.ndarray] = {}
+ours_batch()  # warm-up (allocations, BLAS threads)
+for rep in range(args.reps):
+    for name, fn in methods.items():
+        if name == "numpy_loop" and rep >= 2:
+            continue  # ~1 s each; two repetitions are enough for the reference
+        t0 = time.perf_counter()
+        outs[name] = fn()
+        times[name].append(time.perf_counter() - t0)
+    if use_anchors and rep < 2:
+        for k, v in anchors().items():
+            ext.setdefault(k, []).append(v)
+
+ref = outs["numpy_loop"]
+scale = float(np.abs(ref).max())
+rows: dict[str, dict[str, float | str | None]] = {}
+for name, ts in times.items():
+    t = float(np.median(ts))
+    err = float(np.abs(outs[name] - ref).max()) / scale
+    rows[name] = {"samples_per_s": N / t, "median_s": t, "max_rel_err": err, "reps": len(ts)}
+for name, vals in ext.items():
+    good = [v for v in vals if "time_s" in v]
+    if not good:
+        rows[name] = {"error": str(vals[0].get("error"))}
+        continue
+    t = float(np.median([v["time_s"] for v in good]))
+    rows[name] = {
+        "samples_per_s": good[0]["samples"] / t,
+        "median_s": t,
+        "max_rel_err": None,
+        "reps": len(good),
+        "note": f"{int(good[0]['samples'])} samples, P max {good[0].get('P_max', float('nan')):.3g}",
+    }
+
+ours = rows["ours_batch"]["samples_per_s"]
+assert isinstance(ours, float)
+print(f"\n{'method':18s} {'samples/s':>14s} {'ours_batch x':>13s} {'max rel err':>12s}  note")
+for name, r in rows.items():
+    if "error" in r:
+        print(f"{name:18s} {'error':>14s}  {r['error']}")
+        continue
+    sps = r["samples_per_s"]
+    assert isinstance(sps, float)
+    err = r["max_rel_err"]
+    err_s = f"{err:.2e}" if isinstance(err, float) else "-"
+    print(f"{name:18s} {sps:14,.0f} {ours / sps:13.1f} {err_s:>12s}  {r.get('note', '')}")
+floor = 10e6
+print(
+    f"\nfloor: ours_batch {ours / 1e6:.2f} M samples/s vs 10 M ({'met' if ours >= floor else 'NOT met'}), "
+    f"error {rows['ours_batch']['max_rel_err']:.2e} vs 1e-9"
+)
+if args.json:
+    Path(args.json).write_text(json.dumps(rows, indent=1))
