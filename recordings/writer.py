@@ -281,11 +281,17 @@ class RecordingWriter:
             if self._in_chunk >= self._samples_per_chunk:
                 self.flush()
 
-    def attach_model(self, document: Mapping[str, Any], *, name: str = "model.json") -> None:
+    def attach_model(
+        self,
+        document: Mapping[str, Any],
+        *,
+        name: str = "model.json",
+        create_time_ns: int | None = None,
+    ) -> None:
         """Attach the observer model document (CONTRACT section 2) the session ran with.
 
         Stored as an MCAP attachment of media type ``application/json`` so that a replay
-        is reproducible.
+        is reproducible; ``create_time_ns`` defaults to now.
 
         Raises
         ------
@@ -297,7 +303,7 @@ class RecordingWriter:
             data = orjson.dumps(document, option=orjson.OPT_SERIALIZE_NUMPY)
         except TypeError as exc:
             raise SchemaMismatchError(f"model document {name!r} is not JSON: {exc}") from None
-        now = time.time_ns()
+        now = time.time_ns() if create_time_ns is None else int(create_time_ns)
         self._mcap.add_attachment(
             create_time=now,
             log_time=self.end_ns if self.end_ns is not None else now,

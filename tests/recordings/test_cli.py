@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import write_recording
+from rec_helpers import write_recording
 
 import observer
 from recordings import open_recording

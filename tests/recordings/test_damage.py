@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import SIGNALS, T0_NS, write_recording
 from mcap.reader import make_reader
 from mcap.writer import Writer
+from rec_helpers import SIGNALS, T0_NS, write_recording
 
 from recordings import (
     CorruptRecordingError,

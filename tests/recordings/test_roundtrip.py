@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import SIGNALS, T0_NS, make_signals, write_recording
 from mcap.reader import make_reader
+from rec_helpers import SIGNALS, T0_NS, make_signals, write_recording
 
 from recordings import (
     RecordingWriter,

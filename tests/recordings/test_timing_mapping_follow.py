@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import orjson
 import pytest
-from conftest import SIGNALS, T0_NS, make_signals
 from mcap.writer import Writer
+from rec_helpers import SIGNALS, T0_NS, make_signals
 
 from recordings import (
     RecordingWriter,
