@@ -283,8 +283,8 @@ class ObserverOutput:
 
     Notes
     -----
-    ``states`` and ``outputs`` are transposed views of one sample-major ``(N, n + p)``
-    buffer (the layout the lifted GEMMs write without a transposing copy); use
+    ``states``, ``outputs`` and ``innovations`` are transposed views of one sample-major
+    ``(N, n + 2 p)`` buffer (the layout the lifted GEMMs write without a transposing copy); use
     ``np.ascontiguousarray`` where row-contiguous memory matters.
     """
 
@@ -599,6 +599,9 @@ class KalmanObserver:
                 f"expected {(n, p)}"
             )
         F, G, H, J = _observer_matrices(model, self.gains.predictor_gain)
+        # the engines also emit the innovations e = y - C x - D u as p extra outputs
+        H = np.vstack([H, -model.C])
+        J = np.vstack([J, np.hstack([-model.D, np.eye(p)])])
         L1, L2 = (16, 8) if n <= 100 else (8, 4)
         dense = _LiftedEngine(F, G, H, J, L1, L2)
         self._engine: _LiftedEngine | _ModalEngine = dense
@@ -615,7 +618,8 @@ class KalmanObserver:
             Lc = la.cholesky(0.5 * (Sig + Sig.T), lower=True)
         except la.LinAlgError:
             raise DimensionError("innovation_covariance is not positive definite") from None
-        self._whiten = la.solve_triangular(Lc, np.eye(p), lower=True)
+        Lw = la.solve_triangular(Lc, np.eye(p), lower=True)
+        self._sinv = Lw.T @ Lw  # S^-1 for the NIS
         self._x0 = self._initial(x0)
         self._x = self._x0.copy()
 
@@ -681,14 +685,12 @@ class KalmanObserver:
         V[:, :m] = U.T
         V[:, m:] = Y.T
         out, x_next = self._engine.run(V, x0)
-        est = out[:, n:].T
-        e = Y - est
-        w = self._whiten @ e
-        nis = np.einsum("pk,pk->k", w, w)
+        E = out[:, n + p :]
+        nis = np.einsum("kp,kp->k", E @ self._sinv, E)
         return ObserverOutput(
             states=out[:, :n].T,
-            outputs=est,
-            innovations=e,
+            outputs=out[:, n : n + p].T,
+            innovations=E.T,
             nis=nis,
             final_state=x_next,
         )
