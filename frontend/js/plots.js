@@ -178,7 +178,7 @@ export function drawBode(el, inputs, outputs, cells, quantity) {
       const span = ylog ? spanDecades([...(cell.model || []), ...(cell.measured || [])]) : 0;
       layout[k === 1 ? "yaxis" : `yaxis${k}`] = axis({
         type: ylog ? "log" : "linear",
-        dtick: span > 1.5 ? 1 : undefined,
+        dtick: span > 1.5 ? 1 : "D2",
         automargin: false,
         exponentformat: "power",
         range: quantity === "coherence" ? [0, 1.02] : undefined,
@@ -222,7 +222,7 @@ export function drawHsv(el, values, order, label) {
     traces,
     baseLayout({
       xaxis: axis({ title: { text: label || "index" }, rangemode: "tozero" }),
-      yaxis: axis({ type: "log", exponentformat: "power", dtick: spanDecades(values) > 2 ? 1 : undefined, title: { text: "singular value" } }),
+      yaxis: axis({ type: "log", exponentformat: "power", dtick: spanDecades(values) > 2 ? 1 : "D2", title: { text: "singular value" } }),
       shapes,
       annotations,
     }),
