@@ -444,7 +444,7 @@ class _ModalEngine:
                 T2[:, i, j] = mp[:, j - 1 - i]
         self.T2 = T2
         self.mu_pow = mp[:, :L2]  # (r, L2)
-        self.e_w = mp[:, L2 - 1 :: -1][:, :L2].copy()  # mu^(L2-1-i), i = 0..L2-1
+        self.mu = mu
         self.nu = mp[:, L2]  # mu^L2 per mode
 
     def run(self, V: FloatArray, x0: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -459,7 +459,8 @@ class _ModalEngine:
         h = np.ascontiguousarray(Vb @ self.Ph).view(np.complex128)  # (nb, r)
         hB = h.reshape(nB, L2, r).transpose(2, 0, 1)  # (r, nB, L2)
         c_loc = np.matmul(hB, self.T2)  # (r, nB, L2), zero start in each super-block
-        e = np.einsum("kbi,ki->kb", hB, self.e_w)  # (r, nB)
+        # drive of a whole super-block: sum_i mu^(L2-1-i) h_i = mu c_loc[L2-1] + h[L2-1]
+        e = self.mu[:, None] * c_loc[:, :, L2 - 1] + hB[:, :, L2 - 1]  # (r, nB)
         c0 = self.Wih @ x0
         cB = np.empty((r, nB), dtype=np.complex128)
         c_end = np.empty(r, dtype=np.complex128)
