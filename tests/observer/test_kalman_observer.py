@@ -239,3 +239,24 @@ def test_bad_signals_are_named(plant_factory, rng):
         KalmanObserver(m, x0=np.zeros(3))
     u1 = rng.standard_normal(20)  # one input may be given 1-D
     assert obs.run(u1, rng.standard_normal((3, 20))).states.shape == (4, 20)
+
+
+@hsettings(suppress_health_check=[HealthCheck.function_scoped_fixture], max_examples=12)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n_modes=st.integers(1, 10),
+    n_real=st.integers(0, 3),
+    n_inputs=st.integers(0, 3),
+    N=st.integers(1, 1500),
+)
+def test_batch_equals_plain_recursion_property(plant_factory, seed, n_modes, n_real, n_inputs, N):
+    r = np.random.default_rng(seed)
+    m = plant_factory(r, n_modes=n_modes, n_real=n_real, n_inputs=n_inputs, n_outputs=2)
+    u, y = r.standard_normal((n_inputs, N)), r.standard_normal((2, N))
+    x0 = r.standard_normal(m.n_states)
+    X, Yh, xN = _plain_recursion(m, m.K, u, y, x0)
+    for engine in ("auto", "dense"):
+        out = KalmanObserver(m, engine=engine).run(u if n_inputs else None, y, x0=x0)
+        assert np.abs(out.states - X).max() <= 1e-11 * np.abs(X).max()
+        assert np.abs(out.outputs - Yh).max() <= 1e-11 * max(np.abs(Yh).max(), 1e-300)
+        assert np.abs(out.final_state - xN).max() <= 1e-11 * np.abs(X).max()
