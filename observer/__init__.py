@@ -30,15 +30,26 @@ from .kalman import (
     steady_state_kalman,
 )
 from .modal import continuous_pole, modal_form, mode_table
+from .tracking import (
+    Calibration,
+    ModeEstimate,
+    calibrate,
+    damping_uncertainty,
+    drift_score,
+    frequency_uncertainty,
+    track_modes,
+)
 from .types import ModalModel, Mode, StateSpaceModel
 
 __all__ = [
+    "Calibration",
     "DimensionError",
     "IdentificationError",
     "KalmanGains",
     "KalmanObserver",
     "ModalModel",
     "Mode",
+    "ModeEstimate",
     "ModelDocumentError",
     "NotObservableError",
     "NumericalError",
@@ -48,8 +59,12 @@ __all__ = [
     "StateSpaceModel",
     "TransferFunctionEstimate",
     "bode_matrix",
+    "calibrate",
     "continuous_pole",
     "controllability_gramian",
+    "damping_uncertainty",
+    "drift_score",
+    "frequency_uncertainty",
     "from_control",
     "hankel_singular_values",
     "load_model_file",
@@ -64,5 +79,6 @@ __all__ = [
     "steady_state_kalman",
     "summarize_model",
     "to_control",
+    "track_modes",
     "transfer_function_estimate",
 ]

@@ -11,6 +11,7 @@ import recordings
 from .clock import Clock, SystemClock
 from .models import ModelStore
 from .recordings import RecordingStore
+from .sessions import SessionManager
 
 __all__ = ["Hub"]
 
@@ -37,12 +38,25 @@ class Hub:
             root / "recordings", max_upload_bytes=settings.max_upload_bytes
         )
         self.demo_state: dict[str, Any] = {"state": "off", "progress": 0.0, "detail": None}
+        self.sessions = SessionManager(self)
 
     async def start(self) -> None:
         """Start background services (called by the app's lifespan)."""
 
     async def stop(self) -> None:
         """Stop sessions and workers."""
+        await self.sessions.close()
+
+    def alarm_list(self, session_id: str) -> list[Any]:
+        """Alarms of a running session, or the persisted ones of a stopped session."""
+        if session_id in self.sessions.sessions:
+            return self.sessions.get(session_id).alarms.list()
+        stored = self.sessions.alarm_db.load(session_id)
+        if not stored:
+            from .errors import NotFoundError
+
+            raise NotFoundError(f"no session with id {session_id!r}")
+        return stored
 
     def health(self) -> dict[str, Any]:
         """Return the body of ``GET /api/health``."""
@@ -60,6 +74,6 @@ class Hub:
             "status": "ok",
             "version": version,
             "demo": dict(self.demo_state),
-            "sessions": 0,
+            "sessions": len(self.sessions.sessions),
             "observer_features": feats,
         }

@@ -83,6 +83,10 @@ def parse_upload(data: bytes, filename: str) -> tuple[StateSpaceModel, dict[str,
         For content that does not describe a valid model.
     """
     name = filename.lower()
+    if not name.endswith((".json", ".mat", ".npz")):
+        raise UnsupportedMediaError(
+            f"{filename!r} is not a model file: upload a .json document, a MATLAB .mat or an .npz"
+        )
     if name.endswith(".json"):
         try:
             doc = json.loads(data)

@@ -1,0 +1,279 @@
+"""Per-mode frequency and damping tracking over sliding windows, and drift statistics.
+
+Each mode of a reference model is tracked on its own narrow view of the data: the outputs
+are projected on the mode's shape (a spatial matched filter), low-passed and
+decimated to about ``oversample`` samples per period, and an
+autoregressive model is fitted by least squares (Ljung 1999, *System Identification*,
+2nd ed., sec. 7.3, p. 203). The AR poles inside the band are matched one-to-one to the
+reference modes that fall inside it (``scipy.optimize.linear_sum_assignment``), so two
+nearby modes never claim the same pole.
+
+From ``T`` seconds of a mode of frequency ``f`` and damping ratio ``zeta`` driven by broad-band
+noise, the frequency is known to about ``sigma_f / f = sqrt(zeta / (2 pi f T))`` and the
+damping to about ``sigma_zeta / zeta = sqrt(1 / (2 pi f T zeta))`` (Gersch 1974, "On the
+achievable accuracy of structural system parameter estimates", J. Sound Vib. 34, 63-79,
+p. 70). These limits are what :func:`track_modes` reports as uncertainty; drift thresholds
+are calibrated from the estimates' observed spread over a reference period
+(:func:`calibrate`), which includes the estimator's own excess.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.optimize
+import scipy.signal
+from numpy.typing import ArrayLike, NDArray
+
+from .errors import DimensionError
+
+__all__ = [
+    "Calibration",
+    "ModeEstimate",
+    "calibrate",
+    "damping_uncertainty",
+    "drift_score",
+    "frequency_uncertainty",
+    "track_modes",
+]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ModeEstimate:
+    """One mode's tracked frequency and damping over one window.
+
+    Attributes
+    ----------
+    index : int
+        The reference mode's index.
+    frequency_hz, damping_ratio : float
+        The estimate; NaN when no pole could be matched.
+    frequency_sigma_hz, damping_sigma : float
+        One-sigma uncertainty (the broad-band-excitation limit for the window length).
+    duration_s : float
+        Window length the estimate comes from.
+    """
+
+    index: int
+    frequency_hz: float
+    damping_ratio: float
+    frequency_sigma_hz: float
+    damping_sigma: float
+    duration_s: float
+
+    @property
+    def valid(self) -> bool:
+        """True when a pole was matched."""
+        return math.isfinite(self.frequency_hz) and math.isfinite(self.damping_ratio)
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Centre and spread of a tracked quantity over a reference period.
+
+    ``baseline`` is the median, ``spread`` a robust standard deviation (1.4826 MAD, never
+    below ``floor``), ``n`` the number of estimates used.
+    """
+
+    baseline: float
+    spread: float
+    n: int
+
+
+def frequency_uncertainty(frequency_hz: float, damping_ratio: float, duration_s: float) -> float:
+    """Return the one-sigma frequency uncertainty ``f sqrt(zeta / (2 pi f T))`` in Hz."""
+    f = float(frequency_hz)
+    z = max(float(damping_ratio), 1e-6)
+    if not (f > 0 and duration_s > 0):
+        return math.nan
+    return f * math.sqrt(z / (2 * math.pi * f * duration_s))
+
+
+def damping_uncertainty(frequency_hz: float, damping_ratio: float, duration_s: float) -> float:
+    """Return the one-sigma damping-ratio uncertainty ``zeta sqrt(1 / (2 pi f T zeta))``."""
+    f = float(frequency_hz)
+    z = max(float(damping_ratio), 1e-6)
+    if not (f > 0 and duration_s > 0):
+        return math.nan
+    return z * math.sqrt(1.0 / (2 * math.pi * f * duration_s * z))
+
+
+def _projection(shapes: NDArray[np.complex128] | None, i: int, p: int) -> FloatArray:
+    if shapes is None:
+        w = np.ones(p)
+    else:
+        s = np.asarray(shapes[i], dtype=np.complex128)
+        k = int(np.argmax(np.abs(s)))
+        w = (s * np.exp(-1j * np.angle(s[k]))).real if np.abs(s[k]) > 0 else np.ones(p)
+    nrm = float(np.linalg.norm(w))
+    return w / nrm if nrm > 0 else np.ones(p) / math.sqrt(p)
+
+
+def _ar_poles(x: FloatArray, order: int) -> NDArray[np.complex128]:
+    """Poles of a least-squares AR(order) fit of ``x`` (Ljung 1999, eq. 7.34, p. 204)."""
+    n = x.size
+    if n <= 3 * order:
+        return np.zeros(0, dtype=np.complex128)
+    X = np.column_stack([x[order - j - 1 : n - j - 1] for j in range(order)])
+    a, *_ = np.linalg.lstsq(X, x[order:], rcond=None)
+    return np.roots(np.concatenate(([1.0], -a))).astype(np.complex128)
+
+
+def track_modes(
+    y: ArrayLike,
+    fs_hz: float,
+    reference_hz: ArrayLike,
+    reference_damping: ArrayLike,
+    *,
+    shapes: ArrayLike | None = None,
+    ar_order: int = 8,
+    oversample: float = 6.0,
+    band: float = 1.6,
+    only: Sequence[int] | None = None,
+) -> tuple[ModeEstimate, ...]:
+    """Estimate each reference mode's frequency and damping from one window of outputs.
+
+    Parameters
+    ----------
+    y : (p, N) array
+        Output samples of the window (``p`` channels).
+    fs_hz : float
+        Sample rate.
+    reference_hz, reference_damping : (n_modes,) arrays
+        The model's mode frequencies (Hz) and damping ratios; the search for each mode is
+        centred there.
+    shapes : (n_modes, p) complex array, optional
+        Mode shapes at the outputs; the outputs are projected on each. Default: the sum.
+    ar_order : int
+        Order of the autoregressive fit per mode.
+    oversample : float
+        Decimate to about this many samples per period of the mode.
+    band : float
+        Poles are searched in ``[f / band, f * band]``.
+    only : sequence of int, optional
+        Estimate only these modes (the others still compete for poles in the matching).
+
+    Returns
+    -------
+    tuple of ModeEstimate
+        One per reference mode (or per entry of ``only``), in that order; NaN where
+        nothing matched.
+
+    Raises
+    ------
+    DimensionError
+        On a wrong shape or non-finite samples.
+    """
+    Y = np.asarray(y, dtype=np.float64)
+    if Y.ndim != 2:
+        raise DimensionError(f"y must be (p, N), got an array of shape {Y.shape}")
+    if not np.all(np.isfinite(Y)):
+        raise DimensionError("y holds non-finite samples")
+    f_ref = np.atleast_1d(np.asarray(reference_hz, dtype=np.float64))
+    z_ref = np.atleast_1d(np.asarray(reference_damping, dtype=np.float64))
+    if f_ref.shape != z_ref.shape:
+        raise DimensionError(f"reference_damping has shape {z_ref.shape}, expected {f_ref.shape}")
+    S = None if shapes is None else np.asarray(shapes, dtype=np.complex128)
+    if S is not None and S.shape != (f_ref.size, Y.shape[0]):
+        raise DimensionError(f"shapes has shape {S.shape}, expected {(f_ref.size, Y.shape[0])}")
+    fs = float(fs_hz)
+    T = Y.shape[1] / fs
+    out = []
+    wanted = range(f_ref.size) if only is None else [int(k) for k in only]
+    for i in wanted:
+        if not 0 <= i < f_ref.size:
+            raise DimensionError(f"only names mode {i}, but there are {f_ref.size} modes")
+        f0, z0 = float(f_ref[i]), float(z_ref[i])
+        est = _track_one(Y, fs, i, f0, z0, f_ref, z_ref, S, ar_order, oversample, band)
+        f, z = est
+        fz = z if math.isfinite(z) else float(z0)
+        ff = f if math.isfinite(f) else float(f0)
+        out.append(
+            ModeEstimate(
+                index=i,
+                frequency_hz=f,
+                damping_ratio=z,
+                frequency_sigma_hz=frequency_uncertainty(ff, fz, T),
+                damping_sigma=damping_uncertainty(ff, fz, T),
+                duration_s=T,
+            )
+        )
+    return tuple(out)
+
+
+def _track_one(
+    Y: FloatArray,
+    fs: float,
+    i: int,
+    f0: float,
+    z0: float,
+    f_ref: FloatArray,
+    z_ref: FloatArray,
+    S: NDArray[np.complex128] | None,
+    ar_order: int,
+    oversample: float,
+    band: float,
+) -> tuple[float, float]:
+    nan = (math.nan, math.nan)
+    if not (0 < f0 < 0.45 * fs):
+        return nan
+    x = _projection(S, i, Y.shape[0]) @ Y
+    q = max(1, int(fs / (oversample * f0)))
+    fs_d = fs / q
+    lo, hi = f0 / band, min(f0 * band, 0.45 * fs_d)
+    if not lo < hi:
+        return nan
+    # A steep anti-alias low-pass far above the mode and a gentle high-pass far below it:
+    # a narrow band-pass would put its own poles next to the mode's and bias the AR fit.
+    sos = np.vstack(
+        [
+            scipy.signal.butter(8, 0.4 * fs_d, btype="lowpass", fs=fs, output="sos"),
+            scipy.signal.butter(2, f0 / 4, btype="highpass", fs=fs, output="sos"),
+        ]
+    )
+    xf = scipy.signal.sosfiltfilt(sos, x - x.mean())[::q]
+    poles = _ar_poles(xf, ar_order)
+    poles = poles[(poles.imag > 1e-9) & (np.abs(poles) < 1.0) & (np.abs(poles) > 0)]
+    if poles.size == 0:
+        return nan
+    s = np.log(poles) * fs_d
+    fc = np.abs(s) / (2 * np.pi)
+    zc = -s.real / np.abs(s)
+    keep = (fc > lo) & (fc < hi) & (zc > 0) & (zc < 0.5)
+    fc, zc = fc[keep], zc[keep]
+    if fc.size == 0:
+        return nan
+    in_band = np.flatnonzero((f_ref > lo) & (f_ref < hi))
+    if i not in in_band:
+        in_band = np.append(in_band, i)
+    # cost: log-frequency distance in units of the band's width, plus a damping term
+    cost = np.abs(np.log(fc[None, :] / f_ref[in_band, None])) / math.log(band)
+    cost = cost + 0.1 * np.abs(np.log(zc[None, :] / np.maximum(z_ref[in_band, None], 1e-4)))
+    rows, cols = scipy.optimize.linear_sum_assignment(cost)
+    for r, c in zip(rows, cols, strict=True):
+        if in_band[r] == i:
+            return float(fc[c]), float(zc[c])
+    return nan
+
+
+def calibrate(values: Sequence[float] | ArrayLike, *, floor: float = 0.0) -> Calibration:
+    """Return the median and robust spread of ``values`` (NaN entries are ignored)."""
+    v = np.asarray(values, dtype=np.float64).ravel()
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return Calibration(math.nan, math.nan, 0)
+    med = float(np.median(v))
+    mad = float(np.median(np.abs(v - med))) * 1.4826
+    return Calibration(med, max(mad, float(floor)), int(v.size))
+
+
+def drift_score(value: float, calibration: Calibration) -> float:
+    """Return ``(value - baseline) / spread``: the drift in units of the reference spread."""
+    if not (calibration.spread > 0) or not math.isfinite(value):
+        return math.nan
+    return (float(value) - calibration.baseline) / calibration.spread

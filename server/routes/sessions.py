@@ -1,0 +1,141 @@
+"""``/api/sessions``: start a replay, state, control, stop, alarms, trends."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from fastapi import APIRouter, Body, Depends, Query, Request, Response
+
+from ..auth import require_token
+from ..messages import AlarmInfo
+from ..schemas import (
+    AckRequest,
+    ControlRequest,
+    SessionRequest,
+    SessionState,
+    ShelveRequest,
+    Trends,
+)
+from ..services.hub import Hub
+from ..services.sessions import trend_points
+
+router = APIRouter(prefix="/api/sessions", tags=["sessions"])
+
+
+def _hub(request: Request) -> Hub:
+    hub: Hub = request.app.state.hub
+    return hub
+
+
+@router.post(
+    "",
+    status_code=201,
+    summary="Start a replay",
+    dependencies=[Depends(require_token)],
+    responses={401: {}, 404: {}, 409: {}, 422: {}},
+)
+async def create_session(body: SessionRequest, request: Request) -> SessionState:
+    """Replay ``recording`` through ``models`` at ``speed`` (1 = real time, 0 = fastest)."""
+    sess = await _hub(request).sessions.create_replay(
+        body.recording, body.models, speed=body.speed, loop=body.loop, start_s=body.start_s
+    )
+    return SessionState(**sess.state_dict())
+
+
+@router.get("", summary="List sessions")
+async def list_sessions(request: Request) -> list[SessionState]:
+    """Every running session (replays and live ones)."""
+    return [SessionState(**s.state_dict()) for s in _hub(request).sessions.sessions.values()]
+
+
+@router.get("/{session_id}", summary="Session state", responses={404: {}})
+async def get_session(session_id: str, request: Request) -> SessionState:
+    """Return the state, position, duration and speed of a session."""
+    return SessionState(**_hub(request).sessions.get(session_id).state_dict())
+
+
+@router.post(
+    "/{session_id}/control",
+    summary="Play, pause, seek or change speed",
+    dependencies=[Depends(require_token)],
+    responses={401: {}, 404: {}, 409: {}, 422: {}},
+)
+async def control_session(session_id: str, body: ControlRequest, request: Request) -> SessionState:
+    """Apply one action of the replay state machine."""
+    sess = _hub(request).sessions.get(session_id)
+    state = await sess.control(body.action, position_s=body.position_s, speed=body.speed)
+    return SessionState(**state)
+
+
+@router.delete(
+    "/{session_id}",
+    status_code=204,
+    summary="Stop a session",
+    dependencies=[Depends(require_token)],
+    responses={401: {}, 404: {}},
+)
+async def delete_session(session_id: str, request: Request) -> Response:
+    """Stop the session and its worker."""
+    await _hub(request).sessions.delete(session_id)
+    return Response(status_code=204)
+
+
+@router.get("/{session_id}/alarms", summary="All alarms so far", responses={404: {}})
+async def list_alarms(session_id: str, request: Request) -> list[AlarmInfo]:
+    """Every alarm of the session, oldest first (persisted across restarts)."""
+    return _hub(request).alarm_list(session_id)
+
+
+@router.post(
+    "/{session_id}/alarms/{alarm_id}/ack",
+    summary="Acknowledge an alarm",
+    dependencies=[Depends(require_token)],
+    responses={401: {}, 404: {}},
+)
+async def ack_alarm(
+    session_id: str,
+    alarm_id: str,
+    request: Request,
+    body: AckRequest | None = Body(None),  # noqa: B008
+) -> AlarmInfo:
+    """Mark the alarm acknowledged (``author`` optional)."""
+    sess = _hub(request).sessions.get(session_id)
+    a = sess.alarms.acknowledge(alarm_id, author=(body.author if body else "operator"))
+    sess.publish_alarm(a)
+    return a
+
+
+@router.post(
+    "/{session_id}/alarms/{alarm_id}/shelve",
+    summary="Shelve an alarm",
+    dependencies=[Depends(require_token)],
+    responses={401: {}, 404: {}, 422: {}},
+)
+async def shelve_alarm(
+    session_id: str, alarm_id: str, body: ShelveRequest, request: Request
+) -> AlarmInfo:
+    """Shelve the alarm for ``duration_s`` of session time, with author and reason."""
+    sess = _hub(request).sessions.get(session_id)
+    a = sess.alarms.shelve(
+        alarm_id, author=body.author, reason=body.reason, until_s=sess.position_s + body.duration_s
+    )
+    sess.publish_alarm(a)
+    return a
+
+
+@router.get("/{session_id}/trends", summary="Trend history", responses={404: {}})
+async def get_trends(
+    session_id: str,
+    request: Request,
+    resolution: Literal["1s", "1m"] = "1m",
+    series: list[str] | None = Query(None),  # noqa: B008
+    max_points: int = Query(3600, ge=1, le=100_000),
+) -> Trends:
+    """Min/mean/max per bin of every series (``<model>/<mode>/frequency_hz``, ...)."""
+    sess = _hub(request).sessions.get(session_id)
+    hist = sess.trends.history(resolution, names=series, max_points=max_points)
+    return Trends(
+        session=session_id,
+        resolution=resolution,
+        series={k: trend_points(v) for k, v in hist.items()},
+    )

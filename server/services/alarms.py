@@ -1,0 +1,373 @@
+"""Drift alarms: an explicit state machine per (model, mode, kind), persisted in SQLite.
+
+Lifecycle (Grafana's): ``pending`` when a score crosses the set threshold, ``firing``
+when it stays above for ``hold_s``, ``resolved`` when it stays below the (lower) clear
+threshold for ``hold_s``; a pending alarm that falls back below clear is resolved without
+having fired (``fired_s`` null). Severity (EPICS): MINOR above ``set_sigma``, MAJOR above
+``major_sigma``, INVALID for no data or a broken observer (NIS non-finite or far off).
+
+Scores are drifts in units of a calibrated spread: during the first ``reference_period_s``
+of a session the tracked values are collected; their median is the baseline and their
+robust spread, never below the physics limit reported with each estimate, is the unit
+(:func:`observer.calibrate`). With Gaussian estimates a window is above 4 sigma with
+probability 6.3e-5 and must stay there for the hold time, so a stationary session raises
+well under one false alarm per mode per day at one independent window per 30 s.
+
+Every change is written to ``alarms.sqlite`` (stdlib ``sqlite3``) under the data dir, so
+the alarms of a session survive a server or worker restart; acknowledge and shelve
+(author, reason, expiry) are stored with them.
+"""
+
+from __future__ import annotations
+
+import math
+import sqlite3
+import threading
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from observer import Calibration, calibrate, drift_score
+
+from ..messages import AlarmInfo
+from .errors import NotFoundError
+
+__all__ = ["AlarmDB", "AlarmEngine", "Thresholds"]
+
+Kind = Literal["frequency", "damping", "observer_health", "no_data"]
+
+_COLUMNS = (
+    "id",
+    "session",
+    "model",
+    "mode",
+    "kind",
+    "state",
+    "severity",
+    "since_s",
+    "fired_s",
+    "value",
+    "reference",
+    "acknowledged",
+    "acknowledged_by",
+    "shelved_until_s",
+    "shelved_by",
+    "shelve_reason",
+    "message",
+)
+
+
+@dataclass(frozen=True)
+class Thresholds:
+    """Set/clear thresholds (in calibrated sigmas), hold time and reference period."""
+
+    set_sigma: float = 4.0
+    clear_sigma: float = 2.5
+    major_sigma: float = 8.0
+    hold_s: float = 60.0
+    reference_period_s: float = 900.0
+    min_reference_points: int = 5
+    health_set: float = 4.0
+    health_clear: float = 2.0
+    health_invalid: float = 50.0
+
+
+class AlarmDB:
+    """The alarm table in SQLite (one connection, guarded by a lock)."""
+
+    def __init__(self, path: Path) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self._lock = threading.Lock()
+        self._db = sqlite3.connect(str(path), check_same_thread=False, isolation_level=None)
+        self._db.execute("PRAGMA journal_mode=WAL")
+        self._db.execute(
+            "CREATE TABLE IF NOT EXISTS alarms (id TEXT PRIMARY KEY, session TEXT, model TEXT,"
+            " mode INTEGER, kind TEXT, state TEXT, severity TEXT, since_s REAL, fired_s REAL,"
+            " value REAL, reference REAL, acknowledged INTEGER, acknowledged_by TEXT,"
+            " shelved_until_s REAL, shelved_by TEXT, shelve_reason TEXT, message TEXT,"
+            " ack_reason TEXT, updated REAL DEFAULT (julianday('now')))"
+        )
+        self._db.execute("CREATE INDEX IF NOT EXISTS by_session ON alarms (session)")
+
+    def save(self, session: str, a: AlarmInfo) -> None:
+        """Insert or update one alarm."""
+        d = a.model_dump()
+        row = [d["id"], session] + [d[c] for c in _COLUMNS[2:]]
+        row = [None if isinstance(v, float) and not math.isfinite(v) else v for v in row]
+        marks = ", ".join("?" * len(_COLUMNS))
+        q = f"INSERT OR REPLACE INTO alarms ({', '.join(_COLUMNS)}) VALUES ({marks})"
+        with self._lock:
+            self._db.execute(q, row)
+
+    def load(self, session: str) -> list[AlarmInfo]:
+        """Every alarm of a session, oldest first."""
+        with self._lock:
+            cur = self._db.execute(
+                f"SELECT {', '.join(_COLUMNS)} FROM alarms WHERE session = ? ORDER BY rowid",
+                (session,),
+            )
+            rows = cur.fetchall()
+        out = []
+        for r in rows:
+            d = dict(zip(_COLUMNS, r, strict=True))
+            d.pop("session")
+            d["acknowledged"] = bool(d["acknowledged"])
+            out.append(AlarmInfo(**d))
+        return out
+
+    def close(self) -> None:
+        """Close the connection."""
+        with self._lock:
+            self._db.close()
+
+
+@dataclass
+class _Track:
+    """State of one (model, mode, kind)."""
+
+    values: list[float] = field(default_factory=list)
+    floors: list[float] = field(default_factory=list)
+    calibration: Calibration | None = None
+    alarm: AlarmInfo | None = None
+    above_since: float | None = None
+    below_since: float | None = None
+
+
+class AlarmEngine:
+    """The alarms of one session."""
+
+    def __init__(self, db: AlarmDB, session: str, thresholds: Thresholds | None = None) -> None:
+        self.db = db
+        self.session = session
+        self.th = thresholds or Thresholds()
+        self._tracks: dict[tuple[str, int | None, str], _Track] = {}
+        self._start_s: float | None = None
+        self.alarms: dict[str, AlarmInfo] = {a.id: a for a in db.load(session)}
+        for a in self.alarms.values():
+            if a.state != "resolved":
+                self._tracks.setdefault((a.model, a.mode, a.kind), _Track()).alarm = a
+
+    # ------------------------------------------------------------------ inputs
+    def observe_mode(
+        self,
+        t_s: float,
+        model: str,
+        mode: int,
+        kind: Literal["frequency", "damping"],
+        value: float,
+        reference: float,
+        sigma: float,
+    ) -> list[AlarmInfo]:
+        """Feed one tracked estimate; return the alarms whose state changed."""
+        if self._start_s is None:
+            self._start_s = t_s
+        tr = self._tracks.setdefault((model, mode, kind), _Track())
+        rel = value / reference - 1.0 if reference else math.nan
+        rel_sigma = sigma / abs(reference) if reference else math.nan
+        if tr.calibration is None:
+            if math.isfinite(rel):
+                tr.values.append(rel)
+                tr.floors.append(rel_sigma)
+            if (
+                t_s - self._start_s >= self.th.reference_period_s
+                and len(tr.values) >= self.th.min_reference_points
+            ):
+                finite = [f for f in tr.floors if math.isfinite(f)]
+                floor = sorted(finite)[len(finite) // 2] if finite else 0.0
+                tr.calibration = calibrate(tr.values, floor=floor)
+            return []
+        if not math.isfinite(rel):
+            return []
+        z = abs(drift_score(rel, tr.calibration))
+        sev = "MAJOR" if z >= self.th.major_sigma else "MINOR"
+        msg = (
+            f"{kind} of mode {mode} of model {model} is {value:.6g} against {reference:.6g} "
+            f"({z:.1f} sigma from the reference period)"
+        )
+        return self._step(
+            tr,
+            t_s,
+            model,
+            mode,
+            kind,
+            z,
+            self.th.set_sigma,
+            self.th.clear_sigma,
+            sev,
+            value,
+            reference,
+            msg,
+        )
+
+    def observe_health(self, t_s: float, model: str, nis_per_output: float) -> list[AlarmInfo]:
+        """Feed the mean NIS per output of one block; return changed alarms."""
+        if self._start_s is None:
+            self._start_s = t_s
+        tr = self._tracks.setdefault((model, None, "observer_health"), _Track())
+        if tr.calibration is None:
+            if math.isfinite(nis_per_output):
+                tr.values.append(nis_per_output)
+            if t_s - self._start_s >= min(self.th.reference_period_s, 300.0) and tr.values:
+                tr.calibration = calibrate(tr.values)
+            if math.isfinite(nis_per_output):
+                return []
+        base = tr.calibration.baseline if tr.calibration else 1.0
+        base = base if base > 0 else 1.0
+        ratio = nis_per_output / base if math.isfinite(nis_per_output) else math.inf
+        sev = "INVALID" if ratio >= self.th.health_invalid else "MINOR"
+        msg = f"observer of model {model}: NIS {ratio:.2g} times its reference level"
+        return self._step(
+            tr,
+            t_s,
+            model,
+            None,
+            "observer_health",
+            ratio,
+            self.th.health_set,
+            self.th.health_clear,
+            sev,
+            nis_per_output,
+            base,
+            msg,
+        )
+
+    def observe_data(self, t_s: float, present: bool) -> list[AlarmInfo]:
+        """Record whether a block had data; a gap raises an INVALID ``no_data`` alarm."""
+        tr = self._tracks.setdefault(("*", None, "no_data"), _Track())
+        score = 0.0 if present else math.inf
+        return self._step(
+            tr,
+            t_s,
+            "*",
+            None,
+            "no_data",
+            score,
+            0.5,
+            0.5,
+            "INVALID",
+            0.0 if not present else 1.0,
+            1.0,
+            "no data from the session's source",
+        )
+
+    # ------------------------------------------------------------------ state machine
+    def _step(
+        self,
+        tr: _Track,
+        t: float,
+        model: str,
+        mode: int | None,
+        kind: Kind,
+        score: float,
+        set_at: float,
+        clear_at: float,
+        severity: str,
+        value: float,
+        reference: float,
+        message: str,
+    ) -> list[AlarmInfo]:
+        a = tr.alarm
+        changed: AlarmInfo | None = None
+        val = value if math.isfinite(value) else None
+        if a is None or a.state == "resolved":
+            if score > set_at:
+                tr.above_since = t
+                tr.below_since = None
+                a = AlarmInfo(
+                    id=uuid.uuid4().hex[:12],
+                    model=model,
+                    mode=mode,
+                    kind=kind,
+                    state="pending",
+                    severity=severity,  # type: ignore[arg-type,unused-ignore]
+                    since_s=t,
+                    fired_s=None,
+                    value=val,
+                    reference=reference,
+                    message=message,
+                )
+                changed = a
+        elif a.state == "pending":
+            if score < clear_at:
+                changed = a.model_copy(update={"state": "resolved", "since_s": t, "value": val})
+            elif score > set_at and t - a.since_s >= self.th.hold_s:
+                changed = a.model_copy(
+                    update={
+                        "state": "firing",
+                        "since_s": t,
+                        "fired_s": t,
+                        "value": val,
+                        "severity": severity,
+                        "message": message,
+                    }
+                )
+        elif a.state == "firing":
+            if score < clear_at:
+                if tr.below_since is None:
+                    tr.below_since = t
+                if t - tr.below_since >= self.th.hold_s:
+                    changed = a.model_copy(update={"state": "resolved", "since_s": t, "value": val})
+            else:
+                tr.below_since = None
+                if severity != a.severity and (severity != "MINOR" or score < set_at * 2):
+                    changed = a.model_copy(
+                        update={"severity": severity, "value": val, "message": message}
+                    )
+        if changed is None:
+            return []
+        if changed.shelved_until_s is not None and t >= changed.shelved_until_s:
+            changed = changed.model_copy(
+                update={"shelved_until_s": None, "shelved_by": None, "shelve_reason": None}
+            )
+        tr.alarm = changed
+        self.alarms[changed.id] = changed
+        self.db.save(self.session, changed)
+        return [changed]
+
+    # ------------------------------------------------------------------ operator actions
+    def get(self, alarm_id: str) -> AlarmInfo:
+        """Return one alarm; NotFoundError when unknown."""
+        a = self.alarms.get(alarm_id)
+        if a is None:
+            raise NotFoundError(f"session {self.session} has no alarm {alarm_id!r}")
+        return a
+
+    def _replace(self, a: AlarmInfo) -> AlarmInfo:
+        self.alarms[a.id] = a
+        for tr in self._tracks.values():
+            if tr.alarm is not None and tr.alarm.id == a.id:
+                tr.alarm = a
+        self.db.save(self.session, a)
+        return a
+
+    def acknowledge(self, alarm_id: str, *, author: str) -> AlarmInfo:
+        """Mark an alarm acknowledged by ``author``."""
+        a = self.get(alarm_id)
+        return self._replace(a.model_copy(update={"acknowledged": True, "acknowledged_by": author}))
+
+    def shelve(self, alarm_id: str, *, author: str, reason: str, until_s: float) -> AlarmInfo:
+        """Shelve an alarm until session time ``until_s`` (author and reason kept)."""
+        a = self.get(alarm_id)
+        return self._replace(
+            a.model_copy(
+                update={"shelved_until_s": until_s, "shelved_by": author, "shelve_reason": reason}
+            )
+        )
+
+    def list(self) -> list[AlarmInfo]:
+        """Every alarm so far, oldest first."""
+        return list(self.alarms.values())
+
+    def calibrations(self) -> dict[str, dict[str, Any]]:
+        """Return the reference-period calibration of every tracked quantity."""
+        out = {}
+        for (model, mode, kind), tr in self._tracks.items():
+            if tr.calibration is not None:
+                c = tr.calibration
+                out[f"{model}/{mode}/{kind}"] = {
+                    "baseline": c.baseline,
+                    "spread": c.spread,
+                    "n": c.n,
+                }
+        return out

@@ -1,0 +1,452 @@
+"""The per-session numerics: observers, tracking, health, Bode, over a stream of blocks.
+
+A :class:`Pipeline` is plain synchronous code with no asyncio and no I/O besides reading
+its recording, so it runs unchanged in a worker process (:mod:`server.services.worker`)
+or, in tests, in a thread. ``advance(target_s)`` processes every whole block up to
+``target_s`` and returns plain-dict events (picklable) for the session to publish.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy.signal
+from numpy.typing import NDArray
+
+import observer
+from observer import StateSpaceModel, track_modes
+
+from . import backend
+from .errors import InvalidInputError
+from .sources import SignalSource, open_source
+
+__all__ = ["ModelRuntime", "Pipeline", "PipelineConfig", "Ring"]
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """What a worker needs to rebuild a session's numerics from scratch."""
+
+    session_id: str
+    source_path: str | None
+    models: tuple[tuple[str, dict[str, Any]], ...]
+    sample_rate_hz: float = 0.0
+    block_s: float = 0.2
+    fast_block_s: float = 10.0
+    tracking_window_s: float = 1800.0
+    tracking_min_window_s: float = 120.0
+    tracking_periods: float = 150.0
+    tracking_step_s: float = 30.0
+    bode_every_s: float = 120.0
+    health_window_s: float = 60.0
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+class Ring:
+    """A fixed-capacity ring buffer of ``(n_channels, capacity)`` samples."""
+
+    def __init__(self, n_channels: int, capacity: int) -> None:
+        self.buf = np.zeros((n_channels, max(1, capacity)))
+        self.count = 0
+        self._w = 0
+
+    def push(self, x: FloatArray) -> None:
+        """Append ``x`` (n_channels, n)."""
+        cap = self.buf.shape[1]
+        n = x.shape[1]
+        if n >= cap:
+            self.buf[:] = x[:, -cap:]
+            self._w = 0
+        else:
+            end = self._w + n
+            if end <= cap:
+                self.buf[:, self._w : end] = x
+            else:
+                k = cap - self._w
+                self.buf[:, self._w :] = x[:, :k]
+                self.buf[:, : n - k] = x[:, k:]
+            self._w = end % cap
+        self.count = min(cap, self.count + n)
+
+    def last(self, n: int) -> FloatArray:
+        """Return the most recent ``min(n, count)`` samples, oldest first."""
+        n = min(n, self.count)
+        cap = self.buf.shape[1]
+        idx = (np.arange(self._w - n, self._w)) % cap
+        return self.buf[:, idx]
+
+    def clear(self) -> None:
+        """Forget everything."""
+        self.count = 0
+        self._w = 0
+
+
+class _Stage:
+    """Causal anti-alias filter and decimation by ``q``, streaming, plus a ring of output."""
+
+    def __init__(self, n_channels: int, fs_in: float, q: int, keep_s: float) -> None:
+        self.q = q
+        self.fs = fs_in / q
+        self.sos = (
+            scipy.signal.butter(8, 0.4 * self.fs, btype="lowpass", fs=fs_in, output="sos")
+            if q > 1
+            else None
+        )
+        self.n = n_channels
+        self.zi: FloatArray | None = None
+        self.phase = 0
+        self.ring = Ring(n_channels, int(keep_s * self.fs) + 1)
+
+    def push(self, x: FloatArray) -> FloatArray:
+        if self.sos is None:
+            self.ring.push(x)
+            return x
+        if self.zi is None:
+            self.zi = np.zeros((self.sos.shape[0], self.n, 2))
+        y, self.zi = scipy.signal.sosfilt(self.sos, x, axis=1, zi=self.zi)
+        out = y[:, self.phase :: self.q]
+        self.phase = (self.phase - x.shape[1]) % self.q
+        self.ring.push(out)
+        return np.asarray(out)
+
+    def reset(self) -> None:
+        self.zi = None
+        self.phase = 0
+        self.ring.clear()
+
+
+@dataclass
+class ModelRuntime:
+    """One model's observer state inside a pipeline."""
+
+    model_id: str
+    model: StateSpaceModel
+    stream: backend.KalmanStream
+    Tinv: FloatArray
+    refs: tuple[backend.ModeRef, ...]
+    in_idx: list[int]
+    out_idx: list[int]
+    innovations: Ring
+    last_track_s: dict[int, float] = field(default_factory=dict)
+    estimates: dict[int, dict[str, float]] = field(default_factory=dict)
+
+
+class Pipeline:
+    """Observers, tracking and health for one session (replay or live)."""
+
+    def __init__(self, cfg: PipelineConfig) -> None:
+        self.cfg = cfg
+        self.source: SignalSource | None = (
+            open_source(Path(cfg.source_path)) if cfg.source_path else None
+        )
+        fs = self.source.sample_rate_hz if self.source else cfg.sample_rate_hz
+        if not fs > 0:
+            raise InvalidInputError("a session needs a positive sample rate")
+        self.fs = float(fs)
+        self.models: list[ModelRuntime] = []
+        names: list[str] = []
+        parsed = [(mid, backend.model_from_document(doc)) for mid, doc in cfg.models]
+        for _, m in parsed:
+            for s in (*m.input_names, *m.output_names):
+                if s not in names:
+                    names.append(s)
+        if self.source is not None:
+            missing = [s for s in names if s not in self.source.signals]
+            if missing:
+                raise InvalidInputError(
+                    f"the recording lacks the signals {', '.join(missing)} that the models need"
+                )
+        self.signals = names
+        for mid, m in parsed:
+            if abs(m.sample_rate_hz - self.fs) > 1e-6 * self.fs:
+                raise InvalidInputError(
+                    f"model {mid} runs at {m.sample_rate_hz:g} Hz, the data at {self.fs:g} Hz"
+                )
+            T, refs = backend.modal_transform(m)
+            self.models.append(
+                ModelRuntime(
+                    model_id=mid,
+                    model=m,
+                    stream=backend.kalman_stream(m),
+                    Tinv=np.asarray(np.linalg.inv(T), dtype=np.float64),
+                    refs=tuple(r for r in refs if len(r.states) == 2),
+                    in_idx=[names.index(s) for s in m.input_names],
+                    out_idx=[names.index(s) for s in m.output_names],
+                    innovations=Ring(m.n_outputs, int(cfg.health_window_s * self.fs)),
+                )
+            )
+        keep = cfg.tracking_window_s + 10.0
+        q1 = max(1, round(self.fs / 10.0))
+        self.stage1 = _Stage(len(names), self.fs, q1, keep)
+        self.stage2 = _Stage(len(names), self.stage1.fs, 10, keep)
+        self.position_s = 0.0
+        self._live: list[FloatArray] = []
+        self._live_n = 0
+        self._last_bode_s = -math.inf
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def duration_s(self) -> float | None:
+        """Length of the recording, None for a live session."""
+        return None if self.source is None else float(self.source.duration_s)
+
+    def info(self) -> dict[str, Any]:
+        """Return static facts about the session, and the per-model static frames."""
+        return {
+            "sample_rate_hz": self.fs,
+            "duration_s": self.duration_s,
+            "suspension": self.source.suspension if self.source else "",
+            "signals": self.signals,
+            "models": [self._static(rt) for rt in self.models],
+        }
+
+    def _static(self, rt: ModelRuntime) -> dict[str, Any]:
+        m = rt.model
+        f_hi = 0.45 * self.fs
+        freq = np.logspace(math.log10(max(1e-3, f_hi / 2000)), math.log10(f_hi), 240)
+        H = _bode(m, freq)
+        Hm = _bode_modal(m, rt.Tinv, freq)
+        return {
+            "model": rt.model_id,
+            "hsv": backend.hankel_singular_values(m).tolist(),
+            "freq_hz": freq.tolist(),
+            "inputs": list(m.input_names),
+            "outputs": list(m.output_names),
+            "H": H,
+            "H_modal": Hm,
+            "modes": [
+                {
+                    "index": r.index,
+                    "frequency_hz": r.frequency_hz,
+                    "damping_ratio": r.damping_ratio,
+                }
+                for r in rt.refs
+            ],
+        }
+
+    # ------------------------------------------------------------------ driving
+    def seek(self, position_s: float) -> None:
+        """Jump to ``position_s``: observers restart from zero, buffers are emptied."""
+        dur = self.duration_s
+        self.position_s = max(0.0, min(float(position_s), dur if dur is not None else math.inf))
+        for rt in self.models:
+            rt.stream.reset()
+            rt.innovations.clear()
+            rt.last_track_s.clear()
+        self.stage1.reset()
+        self.stage2.reset()
+        self._last_bode_s = -math.inf
+
+    def feed(self, signals: dict[str, list[float]]) -> None:
+        """Append live samples (every signal the models need, equal lengths)."""
+        missing = [s for s in self.signals if s not in signals]
+        if missing:
+            raise InvalidInputError(f"the ingest frame lacks the signals {', '.join(missing)}")
+        arrs = [np.asarray(signals[s], dtype=np.float64) for s in self.signals]
+        n = {a.size for a in arrs}
+        if len(n) != 1 or any(a.ndim != 1 for a in arrs):
+            raise InvalidInputError("every signal of an ingest frame must have the same length")
+        block = np.vstack(arrs)
+        self._live.append(block)
+        self._live_n += block.shape[1]
+
+    def advance(self, target_s: float, *, fast: bool = False) -> list[dict[str, Any]]:
+        """Process whole blocks up to ``target_s`` (or every fed sample when live)."""
+        events: list[dict[str, Any]] = []
+        block_s = self.cfg.fast_block_s if fast else self.cfg.block_s
+        nb = max(1, round(block_s * self.fs))
+        if self.source is None:
+            if not self._live:
+                return events
+            data = np.hstack(self._live)
+            self._live, self._live_n = [], 0
+            for k in range(0, data.shape[1], nb):
+                events.extend(self._block(data[:, k : k + nb]))
+            return events
+        dur = float(self.source.duration_s)
+        target = min(float(target_s), dur)
+        while self.position_s + nb / self.fs <= target + 1e-9 or (
+            target >= dur - 1e-9 and self.position_s < dur - 0.5 / self.fs
+        ):
+            stop = min(self.position_s + nb / self.fs, dur)
+            _, data = self.source.read(self.signals, self.position_s, stop)
+            if data.shape[1] == 0:
+                self.position_s = stop
+                events.append({"kind": "no_data", "t": stop})
+                continue
+            events.extend(self._block(data))
+            self.position_s = stop
+        return events
+
+    # ------------------------------------------------------------------ numerics
+    def _block(self, data: FloatArray) -> list[dict[str, Any]]:
+        n = data.shape[1]
+        t_end = self.position_s + n / self.fs if self.source is not None else self.position_s
+        if self.source is None:
+            t_end = self.position_s + n / self.fs
+            self.position_s = t_end
+        bad = ~np.isfinite(data)
+        events: list[dict[str, Any]] = []
+        if bad.mean() > 0.5:
+            return [{"kind": "no_data", "t": t_end}]
+        if bad.any():
+            data = np.where(bad, 0.0, data)
+        self.stage2.push(self.stage1.push(data))
+        for rt in self.models:
+            u = data[rt.in_idx]
+            y = data[rt.out_idx]
+            X, E, nis = rt.stream.update(u, y)
+            rt.innovations.push(E)
+            Z = rt.Tinv @ X
+            amp = [float(np.sqrt(np.mean(Z[r.states[0]] ** 2))) for r in rt.refs]
+            vel = [float(np.sqrt(np.mean(Z[r.states[1]] ** 2))) for r in rt.refs]
+            events.append(
+                {
+                    "kind": "block",
+                    "t": t_end,
+                    "model": rt.model_id,
+                    "amplitude": amp,
+                    "velocity": vel,
+                    "nis": float(np.mean(nis)),
+                    "n": int(n),
+                    "p": rt.model.n_outputs,
+                    "whiteness": _whiteness(rt.innovations.last(rt.innovations.count)),
+                    "whiteness_n": rt.innovations.count,
+                }
+            )
+            events.extend(self._track(rt, t_end))
+        if t_end - self._last_bode_s >= self.cfg.bode_every_s:
+            self._last_bode_s = t_end
+            events.extend(self._measured_bode(t_end))
+        return events
+
+    def _mode_window(self, f_hz: float) -> float:
+        c = self.cfg
+        return float(
+            min(c.tracking_window_s, max(c.tracking_min_window_s, c.tracking_periods / f_hz))
+        )
+
+    def _track(self, rt: ModelRuntime, t: float) -> list[dict[str, Any]]:
+        due: list[int] = []
+        for k, r in enumerate(rt.refs):
+            win = self._mode_window(r.frequency_hz)
+            step = max(self.cfg.tracking_step_s, win / 20)
+            if t - rt.last_track_s.get(k, -math.inf) >= step:
+                due.append(k)
+        if not due:
+            return []
+        f_ref = np.array([r.frequency_hz for r in rt.refs])
+        z_ref = np.array([r.damping_ratio for r in rt.refs])
+        shapes = np.array([r.shape for r in rt.refs], dtype=np.complex128)
+        out = []
+        for k in due:
+            r = rt.refs[k]
+            stage = self.stage2 if r.frequency_hz * 8 < self.stage2.fs else self.stage1
+            win = self._mode_window(r.frequency_hz)
+            need = int(win * stage.fs)
+            have = stage.ring.count
+            if have < min(need, int(self.cfg.tracking_min_window_s * stage.fs)):
+                continue
+            rt.last_track_s[k] = t
+            Y = stage.ring.last(need)[[self.signals.index(s) for s in rt.model.output_names]]
+            est = track_modes(Y, stage.fs, f_ref, z_ref, shapes=shapes, only=[k])[0]
+            d = {
+                "frequency_hz": est.frequency_hz,
+                "frequency_sigma_hz": est.frequency_sigma_hz,
+                "damping_ratio": est.damping_ratio,
+                "damping_sigma": est.damping_sigma,
+                "window_s": est.duration_s,
+            }
+            rt.estimates[k] = d
+            out.append({"kind": "track", "t": t, "model": rt.model_id, "mode": r.index, **d})
+        return out
+
+    def _measured_bode(self, t: float) -> list[dict[str, Any]]:
+        out: list[dict[str, Any]] = []
+        st = self.stage1
+        if st.ring.count < 60 * st.fs:
+            return out
+        data = st.ring.last(st.ring.count)
+        for rt in self.models:
+            u = data[rt.in_idx]
+            y = data[rt.out_idx]
+            if not np.any(np.std(u, axis=1) > 0):
+                continue
+            nper = int(min(u.shape[1], max(256, 2 ** int(math.log2(max(2, u.shape[1] // 8))))))
+            f, H, coh = _h1(u, y, st.fs, nper)
+            out.append(
+                {
+                    "kind": "bode",
+                    "t": t,
+                    "model": rt.model_id,
+                    "freq_hz": f.tolist(),
+                    "H": [H.real.tolist(), H.imag.tolist()],
+                    "H_model": _bode(rt.model, f),
+                    "coherence": coh.tolist(),
+                }
+            )
+        return out
+
+
+def _whiteness(E: FloatArray, lags: int = 20) -> float:
+    """Largest normalised autocorrelation of the innovations over lags 1..``lags``."""
+    n = E.shape[1]
+    if n < 4 * lags:
+        return math.nan
+    X = E - E.mean(axis=1, keepdims=True)
+    var = np.sum(X * X, axis=1)
+    ok = var > 0
+    if not ok.any():
+        return math.nan
+    X = X[ok]
+    var = var[ok]
+    r = [np.max(np.abs(np.sum(X[:, k:] * X[:, :-k], axis=1) / var)) for k in range(1, lags + 1)]
+    return float(max(r))
+
+
+def _bode(m: StateSpaceModel, freq_hz: FloatArray) -> list[Any]:
+    if backend.has(observer, "bode_matrix"):
+        H = np.asarray(observer.bode_matrix(m, freq_hz))  # type: ignore[attr-defined,unused-ignore]
+    else:
+        z = np.exp(2j * np.pi * freq_hz * m.dt_s)
+        n = m.n_states
+        H = np.empty((m.n_outputs, m.n_inputs, freq_hz.size), dtype=np.complex128)
+        for k, zk in enumerate(z):
+            H[:, :, k] = m.C @ np.linalg.solve(zk * np.eye(n) - m.A, m.B) + m.D
+    return [H.real.tolist(), H.imag.tolist()]
+
+
+def _bode_modal(m: StateSpaceModel, Tinv: FloatArray, freq_hz: FloatArray) -> list[Any]:
+    A = Tinv @ m.A @ np.linalg.inv(Tinv)
+    B = Tinv @ m.B
+    z = np.exp(2j * np.pi * freq_hz * m.dt_s)
+    n = m.n_states
+    H = np.empty((n, m.n_inputs, freq_hz.size), dtype=np.complex128)
+    for k, zk in enumerate(z):
+        H[:, :, k] = np.linalg.solve(zk * np.eye(n) - A, B)
+    return [H.real.tolist(), H.imag.tolist()]
+
+
+def _h1(
+    u: FloatArray, y: FloatArray, fs: float, nperseg: int
+) -> tuple[FloatArray, NDArray[np.complex128], FloatArray]:
+    """Welch H1 estimate ``Syu / Suu`` per input-output pair, and coherence."""
+    m, p = u.shape[0], y.shape[0]
+    f, _ = scipy.signal.welch(u[0], fs=fs, nperseg=nperseg)
+    H = np.zeros((p, m, f.size), dtype=np.complex128)
+    C = np.zeros((p, m, f.size))
+    for j in range(m):
+        _, Suu = scipy.signal.welch(u[j], fs=fs, nperseg=nperseg)
+        for i in range(p):
+            _, Syy = scipy.signal.welch(y[i], fs=fs, nperseg=nperseg)
+            _, Suy = scipy.signal.csd(u[j], y[i], fs=fs, nperseg=nperseg)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                H[i, j] = Suy / Suu
+                C[i, j] = np.abs(Suy) ** 2 / (Suu * Syy)
+    return f, H, np.nan_to_num(C)

@@ -1,0 +1,143 @@
+"""Where a session's :class:`~server.services.pipeline.Pipeline` runs: a worker process.
+
+Each session owns one single-process ``ProcessPoolExecutor`` (spawn start method), so the
+observers never run on the event loop and a crash (even a segfault) of one session's
+worker breaks nothing else. :class:`WorkerHandle` restarts a dead worker, rebuilds the
+pipeline from its config and seeks to where it was; the session counts the restarts and
+tells its clients. With ``mode="thread"`` (tests) the same functions run in a thread.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import multiprocessing
+import os
+from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any, Literal
+
+from .pipeline import Pipeline, PipelineConfig
+
+__all__ = ["WorkerDiedError", "WorkerHandle"]
+
+# Pipelines living in this (worker) process, by session id.
+_PIPELINES: dict[str, Pipeline] = {}
+
+
+def _w_open(cfg: PipelineConfig, position_s: float) -> dict[str, Any]:
+    pipe = Pipeline(cfg)
+    if position_s:
+        pipe.seek(position_s)
+    _PIPELINES[cfg.session_id] = pipe
+    return pipe.info()
+
+
+def _w_advance(sid: str, target_s: float, fast: bool) -> tuple[float, list[dict[str, Any]]]:
+    pipe = _PIPELINES[sid]
+    events = pipe.advance(target_s, fast=fast)
+    return pipe.position_s, events
+
+
+def _w_seek(sid: str, position_s: float) -> float:
+    pipe = _PIPELINES[sid]
+    pipe.seek(position_s)
+    return pipe.position_s
+
+
+def _w_feed(sid: str, signals: dict[str, list[float]]) -> tuple[float, list[dict[str, Any]]]:
+    pipe = _PIPELINES[sid]
+    pipe.feed(signals)
+    events = pipe.advance(0.0)
+    return pipe.position_s, events
+
+
+def _w_close(sid: str) -> None:
+    _PIPELINES.pop(sid, None)
+
+
+def _w_crash() -> None:  # pragma: no cover - runs in the worker, kills it
+    os._exit(3)
+
+
+class WorkerDiedError(RuntimeError):
+    """The worker process died; the handle has restarted it."""
+
+
+class WorkerHandle:
+    """One session's worker: open, advance, seek, feed; restart on death."""
+
+    def __init__(self, cfg: PipelineConfig, *, mode: Literal["process", "thread"]) -> None:
+        self.cfg = cfg
+        self.mode = mode
+        self.position_s = 0.0
+        self.restarts = 0
+        self._ex: Executor | None = None
+        self.info: dict[str, Any] = {}
+
+    def _executor(self) -> Executor:
+        if self._ex is None:
+            if self.mode == "process":
+                self._ex = ProcessPoolExecutor(
+                    max_workers=1, mp_context=multiprocessing.get_context("spawn")
+                )
+            else:
+                self._ex = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pipeline")
+        return self._ex
+
+    async def _call(self, fn: Any, *args: Any) -> Any:
+        loop = asyncio.get_running_loop()
+        try:
+            return await asyncio.wrap_future(self._executor().submit(fn, *args), loop=loop)
+        except BrokenProcessPool:
+            await self._restart()
+            raise WorkerDiedError("the session's worker process died and was restarted") from None
+
+    async def open(self) -> dict[str, Any]:
+        """Build the pipeline in the worker; return its static info."""
+        self.info = await self._call(_w_open, self.cfg, self.position_s)
+        return self.info
+
+    async def _restart(self) -> None:
+        self.restarts += 1
+        old, self._ex = self._ex, None
+        if old is not None:
+            old.shutdown(wait=False, cancel_futures=True)
+        loop = asyncio.get_running_loop()
+        fut = self._executor().submit(_w_open, self.cfg, self.position_s)
+        self.info = await asyncio.wrap_future(fut, loop=loop)
+
+    async def advance(self, target_s: float, *, fast: bool = False) -> list[dict[str, Any]]:
+        """Process up to ``target_s``; return the events."""
+        pos, events = await self._call(_w_advance, self.cfg.session_id, target_s, fast)
+        self.position_s = float(pos)
+        return list(events)
+
+    async def seek(self, position_s: float) -> float:
+        """Jump to ``position_s``."""
+        self.position_s = float(await self._call(_w_seek, self.cfg.session_id, position_s))
+        return self.position_s
+
+    async def feed(self, signals: dict[str, list[float]]) -> list[dict[str, Any]]:
+        """Append live samples and process them."""
+        pos, events = await self._call(_w_feed, self.cfg.session_id, signals)
+        self.position_s = float(pos)
+        return list(events)
+
+    async def crash(self) -> None:
+        """Kill the worker process (tests of the restart path)."""
+        if self.mode == "process":
+            await self._call(_w_crash)
+        else:
+            _PIPELINES.pop(self.cfg.session_id, None)
+            self.restarts += 1
+            self.info = await self._call(_w_open, self.cfg, self.position_s)
+            raise WorkerDiedError("the session's worker was restarted")
+
+    async def close(self) -> None:
+        """Stop the worker."""
+        ex, self._ex = self._ex, None
+        if ex is None:
+            return
+        if self.mode == "thread":
+            _PIPELINES.pop(self.cfg.session_id, None)
+        ex.shutdown(wait=False, cancel_futures=True)
