@@ -375,6 +375,9 @@ export const api = {
  * Open the session's websocket; reconnects with back-off until `close()`.
  * onFrame receives normalised frames; onState receives "connecting" | "open" | "closed".
  */
+/** Websocket frames received, bytes, and ms spent parsing and handling them. */
+export const stats = { frames: 0, bytes: 0, ms: 0 };
+
 export function connectSession(id, { onFrame, onState }) {
   let ws = null;
   let closed = false;
@@ -394,11 +397,14 @@ export function connectSession(id, { onFrame, onState }) {
     };
     ws.onmessage = (ev) => {
       let msg;
+      const t0 = performance.now();
       try {
         msg = JSON.parse(ev.data);
       } catch {
         return;
       }
+      stats.frames += 1;
+      stats.bytes += ev.data.length;
       if (typeof msg.seq === "number") {
         if (lastSeq !== null && msg.seq > lastSeq + 1) gaps += msg.seq - lastSeq - 1;
         lastSeq = msg.seq;
@@ -406,6 +412,7 @@ export function connectSession(id, { onFrame, onState }) {
       const frame = normFrame(msg);
       frame.gaps = gaps;
       onFrame(frame);
+      stats.ms += performance.now() - t0;
     };
     ws.onclose = (ev) => {
       ws = null;

@@ -2,7 +2,7 @@
 // Data arrives through api.js only; figures are redrawn by a throttled render loop so a 100x
 // replay cannot flood the page.
 
-import { api, ApiError, connectSession, mergeSeries } from "./api.js";
+import { api, ApiError, connectSession, mergeSeries, stats as wsStats } from "./api.js";
 import { drawBode, drawHsv, drawMessage, drawModal, drawTrend, extendTrend } from "./plots.js";
 
 const $ = (sel) => document.querySelector(sel);
@@ -796,11 +796,18 @@ function renderBode() {
   drawBode(plot, sortNames(inputs, INPUT_ORDER), sortNames(outputs, OUTPUT_ORDER), cells, q);
 }
 
+function unchanged(plot, key) {
+  if (plot.dataset.drawn === key) return true;
+  plot.dataset.drawn = key;
+  return false;
+}
+
 function renderHsv() {
   const plot = $("#hsv-plot");
   const id = state.focusModel;
   const m = id ? state.models.get(id) : null;
   const live = id ? state.hsv.get(id) : null;
+  if (unchanged(plot, `${id}|${Boolean(m)}|${live?.values?.length ?? 0}|${m?.order}`)) return;
   if (!m && !live) {
     drawHsv(plot, [], null);
     $("#hsv-title").textContent = "";
@@ -822,6 +829,7 @@ function renderModal() {
   const plot = $("#modal-plot");
   const id = state.focusModel;
   const b = id ? state.bode.get(id) : null;
+  if (unchanged(plot, `${id}|${Boolean(state.session)}|${b && b.modal ? b.freq_hz.length : 0}|${state.models.has(id)}`)) return;
   if (!b || !b.modal) {
     drawMessage(plot, state.session ? "Waiting for the modal transfer functions…" : "Start a session to see actuator → mode responses.");
     $("#modal-title").textContent = id ? modelName(id) : "";
@@ -967,11 +975,26 @@ async function startIdentification() {
 
 // ------------------------------------------------------------------ render loop
 
+// A panel that takes long to draw is drawn less often: at most ~20 % of the main thread each.
 function due(name) {
   const now = performance.now();
-  if ((state.last[name] ?? 0) + PERIOD_MS[name] > now) return false;
+  const cost = stats[name]?.last ?? 0;
+  if ((state.last[name] ?? 0) + Math.max(PERIOD_MS[name], 5 * cost) > now) return false;
   state.last[name] = now;
   return true;
+}
+
+// Time spent per panel (ms, count): window.modescope.stats() shows where a busy page goes.
+const stats = {};
+function timed(name, fn) {
+  const t0 = performance.now();
+  fn();
+  const st = stats[name] || (stats[name] = { ms: 0, n: 0, max: 0, last: 0 });
+  const dt = performance.now() - t0;
+  st.last = dt;
+  st.ms += dt;
+  st.n += 1;
+  st.max = Math.max(st.max, dt);
 }
 
 function frame() {
@@ -979,8 +1002,10 @@ function frame() {
   try {
     if (d.table && due("table")) {
       d.table = false;
-      renderTable();
-      renderSession();
+      timed("table", () => {
+        renderTable();
+        renderSession();
+      });
     }
     if (d.history && due("history")) {
       d.history = false;
@@ -990,27 +1015,27 @@ function frame() {
       const full = d.trendFull;
       d.trend = false;
       d.trendFull = false;
-      renderTrend(full);
+      timed("trend", () => renderTrend(full));
     }
     if (d.bode && due("bode")) {
       d.bode = false;
-      renderBode();
+      timed("bode", renderBode);
     }
     if (d.hsv && due("hsv")) {
       d.hsv = false;
-      renderHsv();
+      timed("hsv", renderHsv);
     }
     if (d.modal && due("modal")) {
       d.modal = false;
-      renderModal();
+      timed("modal", renderModal);
     }
     if (d.alarms) {
       d.alarms = false;
-      renderAlarms();
+      timed("alarms", renderAlarms);
     }
     if (d.models) {
       d.models = false;
-      renderModels();
+      timed("models", renderModels);
     }
   } catch (err) {
     console.warn("render", err); // keep the loop alive; a bad frame must not freeze the page
@@ -1127,7 +1152,11 @@ async function main() {
   await Promise.all([loadRecordings(), loadModels()]);
   window.requestAnimationFrame(frame);
   // A read-only handle for operators' consoles and the end-to-end tests.
-  window.modescope = { sessionId: () => state.session?.id ?? null, connection: () => state.connState };
+  window.modescope = {
+    sessionId: () => state.session?.id ?? null,
+    connection: () => state.connState,
+    stats: () => JSON.parse(JSON.stringify({ ...stats, ws: wsStats })),
+  };
   document.body.dataset.ready = "1";
 }
 
