@@ -219,7 +219,13 @@ rows: dict[str, dict[str, float | str | None]] = {}
 for name, ts in times.items():
     t = float(np.median(ts))
     err = float(np.abs(outs[name] - ref).max()) / scale
-    rows[name] = {"samples_per_s": N / t, "median_s": t, "max_rel_err": err, "reps": len(ts)}
+    rows[name] = {
+        "samples_per_s": N / t,
+        "best_samples_per_s": N / min(ts),
+        "median_s": t,
+        "max_rel_err": err,
+        "reps": len(ts),
+    }
 for name, vals in ext.items():
     good = [v for v in vals if "time_s" in v]
     if not good:
@@ -228,6 +234,7 @@ for name, vals in ext.items():
     t = float(np.median([v["time_s"] for v in good]))
     rows[name] = {
         "samples_per_s": good[0]["samples"] / t,
+        "best_samples_per_s": good[0]["samples"] / min(v["time_s"] for v in good),
         "median_s": t,
         "max_rel_err": None,
         "reps": len(good),
@@ -236,7 +243,10 @@ for name, vals in ext.items():
 
 ours = rows["ours_batch"]["samples_per_s"]
 assert isinstance(ours, float)
-print(f"\n{'method':18s} {'samples/s':>14s} {'ours_batch x':>13s} {'max rel err':>12s}  note")
+print(
+    f"\n{'method':18s} {'median samples/s':>17s} {'best':>12s} {'ours_batch x':>13s} "
+    f"{'max rel err':>12s}  note"
+)
 for name, r in rows.items():
     if "error" in r:
         print(f"{name:18s} {'error':>14s}  {r['error']}")
@@ -245,11 +255,20 @@ for name, r in rows.items():
     assert isinstance(sps, float)
     err = r["max_rel_err"]
     err_s = f"{err:.2e}" if isinstance(err, float) else "-"
-    print(f"{name:18s} {sps:14,.0f} {ours / sps:13.1f} {err_s:>12s}  {r.get('note', '')}")
+    best = r["best_samples_per_s"]
+    assert isinstance(best, float)
+    print(
+        f"{name:18s} {sps:17,.0f} {best:12,.0f} {ours / sps:13.1f} {err_s:>12s}  "
+        f"{r.get('note', '')}"
+    )
 floor = 10e6
+best_ours = rows["ours_batch"]["best_samples_per_s"]
+assert isinstance(best_ours, float)
 print(
-    f"\nfloor: ours_batch {ours / 1e6:.2f} M samples/s vs 10 M ({'met' if ours >= floor else 'NOT met'}), "
-    f"error {rows['ours_batch']['max_rel_err']:.2e} vs 1e-9"
+    f"\nfloor: ours_batch median {ours / 1e6:.2f} M, best {best_ours / 1e6:.2f} M samples/s "
+    f"vs 10 M ({'met' if ours >= floor else 'NOT met'} at the median); error "
+    f"{rows['ours_batch']['max_rel_err']:.2e} vs 1e-9; load average {os.getloadavg()[0]:.2f} "
+    f"on {os.cpu_count()} cores"
 )
 if args.json:
     Path(args.json).write_text(json.dumps(rows, indent=1))
