@@ -135,7 +135,7 @@ async function loadRecordings() {
   sel.replaceChildren();
   if (!state.recordings.length && !live.length) sel.append(el("option", { value: "", text: "no recordings yet" }));
   for (const x of live) {
-    sel.append(el("option", { value: `live:${x.id}`, text: `● live ${x.suspension || x.id}` }));
+    sel.append(el("option", { value: `live:${x.id}`, text: `● live ${x.suspension || x.id.replace(/^live-/, "")}` }));
   }
   for (const r of state.recordings) {
     const dur = r.duration_s ? ` · ${fmtClock(r.duration_s)}` : "";
@@ -277,14 +277,14 @@ async function control(action, extra = {}) {
 }
 
 function togglePlay() {
-  if (!state.session) return;
+  if (!state.session || state.session.kind === "live") return;
   if (state.session.state === "playing") control("pause");
   else if (state.session.state === "finished") control("seek", { position_s: 0 }).then(() => control("play"));
   else control("play");
 }
 
 function seekTo(pos) {
-  if (!state.session) return;
+  if (!state.session || state.session.kind === "live") return;
   const dur = state.session.duration_s ?? pos;
   const p = Math.max(0, Math.min(dur, pos));
   state.session.position_s = p;
@@ -305,10 +305,11 @@ function mergeSession(s) {
 function renderSession() {
   const s = state.session;
   const active = Boolean(s);
+  const live = active && (s.kind === "live" || s.state === "live");
   $("#stop-btn").disabled = !active;
-  $("#play-btn").disabled = !active;
+  $("#play-btn").disabled = !active || live;
   const seek = $("#seek");
-  seek.disabled = !active || !s.duration_s;
+  seek.disabled = !active || !s.duration_s || live;
   const st = $("#session-state");
   if (!active) {
     st.textContent = "no session";
@@ -324,7 +325,7 @@ function renderSession() {
   if (s.duration_s) seek.max = String(s.duration_s);
   if (!state.seeking && s.position_s !== null) seek.value = String(s.position_s);
   const pos = state.seeking ? Number(seek.value) : s.position_s;
-  $("#clock").textContent = `${fmtClock(pos)} / ${fmtClock(s.duration_s)}`;
+  $("#clock").textContent = live ? `live ${fmtClock(pos)}` : `${fmtClock(pos)} / ${fmtClock(s.duration_s)}`;
   $("#clock").dataset.position = String(pos ?? "");
   const d = $("#dropped");
   const dropped = Math.max(state.dropped, state.gaps);
