@@ -137,6 +137,8 @@ def test_drift_fires_an_alarm_that_can_be_acknowledged(
     tab: Page, setup: Setup, server: Server
 ) -> None:
     p = tab.page
+    assert not p.is_checked("#cue-toggle")  # the cue is off by default
+    p.check("#cue-toggle")
     sid = _start(tab, setup, setup.drift, "100")
     firing = p.locator(
         "[data-testid=alarm-active] li[data-state=firing]:has-text('e2e session model')"
@@ -146,6 +148,8 @@ def test_drift_fires_an_alarm_that_can_be_acknowledged(
     alarm_id = li.get_attribute("data-alarm")
     severity = li.get_attribute("data-severity")
     assert severity in ("MINOR", "MAJOR")
+    # The title-bar cue names the worst unacknowledged firing severity.
+    p.wait_for_function("(sev) => document.title.includes(sev)", arg=severity)
     # The mode row carries the alarm's colour and severity too.
     assert p.locator(f"[data-testid=mode-table] tr[data-severity={severity}]").count() >= 1
     tab.screenshot("firing")
@@ -158,5 +162,13 @@ def test_drift_fires_an_alarm_that_can_be_acknowledged(
     mine = [a for a in alarms if a["id"] == alarm_id]
     assert mine
     assert mine[0]["acknowledged"] is True
+    # The cue follows acknowledgement: it counts only firing alarms nobody acknowledged.
+    p.wait_for_function(
+        """() => {
+            const n = document.querySelectorAll(
+                "[data-testid=alarm-active] li[data-state=firing]:not(.acked)").length;
+            return n === 0 ? document.title === "modescope" : document.title.includes(`(${n})`);
+        }"""
+    )
     tab.screenshot("acknowledged")
     assert json.dumps(tab.errors).count("uncaught") == 0
