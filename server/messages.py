@@ -83,6 +83,13 @@ class ModeSample(BaseModel):
     damping_ratio: Num = None
     damping_sigma: Num = None
     drift_sigma: Num = Field(None, description="(tracked - reference) / uncertainty.")
+    frequency_limits_hz: dict[str, list[float]] | None = Field(
+        None,
+        description='Alarm set limits, {"MINOR": [lo, hi], "MAJOR": [lo, hi]}, once calibrated.',
+    )
+    damping_limits: dict[str, list[float]] | None = Field(
+        None, description="Alarm set limits of the damping ratio, like frequency_limits_hz."
+    )
 
 
 class ModesMessage(_Frame):

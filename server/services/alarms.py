@@ -20,6 +20,7 @@ the alarms of a session survive a server or worker restart; acknowledge and shel
 
 from __future__ import annotations
 
+import builtins
 import math
 import sqlite3
 import threading
@@ -310,7 +311,8 @@ class AlarmEngine:
                     changed = a.model_copy(update={"state": "resolved", "since_s": t, "value": val})
             else:
                 tr.below_since = None
-                if severity != a.severity and (severity != "MINOR" or score < set_at * 2):
+                # between clear and set the severity stays what it was (hysteresis)
+                if score > set_at and severity != a.severity:
                     changed = a.model_copy(
                         update={"severity": severity, "value": val, "message": message}
                     )
@@ -358,6 +360,22 @@ class AlarmEngine:
     def list(self) -> list[AlarmInfo]:
         """Every alarm so far, oldest first."""
         return list(self.alarms.values())
+
+    def limits(
+        self, model: str, mode: int, kind: str, reference: float
+    ) -> dict[str, builtins.list[float]] | None:
+        """Return the MINOR and MAJOR set limits (in the quantity's unit), once calibrated."""
+        tr = self._tracks.get((model, mode, kind))
+        if tr is None or tr.calibration is None:
+            return None
+        c = tr.calibration
+        out = {}
+        for sev, k in (("MINOR", self.th.set_sigma), ("MAJOR", self.th.major_sigma)):
+            out[sev] = [
+                reference * (1 + c.baseline - k * c.spread),
+                reference * (1 + c.baseline + k * c.spread),
+            ]
+        return out
 
     def calibrations(self) -> dict[str, dict[str, Any]]:
         """Return the reference-period calibration of every tracked quantity."""

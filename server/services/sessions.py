@@ -271,6 +271,8 @@ class Session:
             last = now
             try:
                 async with self._lock:
+                    if self.state != "playing":  # paused while we waited for the lock
+                        continue
                     events = await self.worker.advance(self._target_s, fast=fast)
                     self._handle(events)
             except WorkerDiedError as exc:
@@ -317,7 +319,8 @@ class Session:
         if self.state == "failed":
             raise ConflictError(f"session {self.id} has failed: {self.detail}")
         if action in ("play", "pause"):
-            self._transition(action)
+            async with self._lock:  # no block is processed after a pause is answered
+                self._transition(action)
         elif action == "seek":
             if position_s is None:
                 raise InvalidInputError("seek needs position_s")
@@ -421,6 +424,12 @@ class Session:
                     damping_ratio=e.get("damping_ratio"),
                     damping_sigma=e.get("damping_sigma"),
                     drift_sigma=e.get("drift_sigma"),
+                    frequency_limits_hz=self.alarms.limits(
+                        mid, r["index"], "frequency", r["frequency_hz"]
+                    ),
+                    damping_limits=self.alarms.limits(
+                        mid, r["index"], "damping", r["damping_ratio"]
+                    ),
                 )
             )
         msg = ModesMessage(t=t, model=mid, modes=samples)
