@@ -50,6 +50,7 @@ __all__ = [
     "Scenario",
     "Simulation",
     "chain_matrices",
+    "mode_snr_db",
     "simulate_ambient",
     "simulate_experiment",
     "superattenuator_plant",
@@ -82,11 +83,11 @@ SCENARIOS: Final[tuple[str, ...]] = (
 class PlantParameters:
     """Physical parameters (SI units) of the superattenuator model; defaults are Virgo-like."""
 
-    stage_mass_kg: tuple[float, ...] = (1100.0, 320.0, 220.0, 160.0, 110.0)
-    stage_inertia_kgm2: tuple[float, ...] = (420.0, 45.0, 28.0, 18.0, 11.0)
-    wire_length_x_m: tuple[float, ...] = (1.3, 0.6, 0.3, 0.13)
-    wire_length_z_m: tuple[float, ...] = (1.12, 0.52, 0.26, 0.112)
-    torsion_stiffness_nm_rad: tuple[float, ...] = (150.0, 130.0, 300.0, 800.0)
+    stage_mass_kg: tuple[float, ...] = (500.0, 250.0, 250.0, 250.0, 250.0)
+    stage_inertia_kgm2: tuple[float, ...] = (150.0, 50.0, 50.0, 50.0, 50.0)
+    wire_length_x_m: tuple[float, ...] = (1.0, 0.5, 0.3, 0.2)
+    wire_length_z_m: tuple[float, ...] = (0.86, 0.43, 0.26, 0.17)
+    torsion_stiffness_nm_rad: tuple[float, ...] = (150.0, 200.0, 200.0, 200.0)
     ip_leg_length_m: float = 6.0
     ip_leg_radius_m: float = 0.35
     ip_net_stiffness_n_m: float = 95.0  # flex stiffness left over the anti-spring, per axis
@@ -636,6 +637,50 @@ class Simulation:
         return out
 
 
+def mode_snr_db(
+    plant: Plant,
+    drive: str,
+    excitation_rms: float,
+    band_hz: tuple[float, float] = (0.01, 5.0),
+    *,
+    seed: int = 0,
+    noise_s: float = 600.0,
+) -> FloatArray:
+    """Per mode: how far its resonance stands above the noise in an experiment, dB.
+
+    For mode ``i`` at ``f_i``: the excitation PSD times the squared single-mode response
+    ``|c_i b_i| / (2 zeta_i w_i^2)`` (mass-normalised modal coordinates), over the PSD
+    at ``f_i`` of an unexcited run (ground motion and LVDT noise, Welch), the best output.
+    A mode more than 10 dB above the noise counts as excited (as in the shared bench).
+
+    Returns
+    -------
+    (15,) array
+    """
+    j = INPUT_NAMES.index(drive)
+    fs = plant.sample_rate_hz
+    sos = sig.butter(4, band_hz, btype="bandpass", fs=fs, output="sos")
+    ff = np.linspace(1e-4, fs / 2, 100_000)
+    _, hb = sig.sosfreqz(sos, worN=ff, fs=fs)
+    s_white = excitation_rms**2 / np.trapezoid(np.abs(hb) ** 2, ff)
+    quiet = simulate_experiment(plant, drive, noise_s, seed=seed, excitation_rms=0.0, warmup_s=50)
+    f_n, p_n = sig.welch(quiet.y, fs=fs, nperseg=min(quiet.y.shape[1], 8192), axis=1)
+    _, Phi = la.eigh(plant.K, plant.M)
+    nd = plant.M.shape[0]
+    force = plant.M @ plant.B_c[nd:, j]  # generalized force per unit drive
+    out = np.empty(len(plant.modes))
+    for i, m in enumerate(plant.modes):
+        w = 2 * math.pi * m.frequency_hz
+        _, hu = sig.sosfreqz(sos, worN=[m.frequency_hz], fs=fs)
+        su = s_white * abs(hu[0]) ** 2
+        c = plant.C_y[:, :nd] @ Phi[:, i]
+        b = Phi[:, i] @ force
+        h = np.abs(c * b) / (2 * m.damping_ratio * w * w)
+        noise = np.array([np.interp(m.frequency_hz, f_n, p_n[k]) for k in range(3)])
+        out[i] = 10 * np.log10(np.max(su * h**2 / noise))
+    return out
+
+
 def _plant_truth(plant: Plant) -> dict[str, Any]:
     return {
         "seed": plant.seed,
@@ -664,6 +709,7 @@ def simulate_experiment(
     band_hz: tuple[float, float] = (0.01, 5.0),
     warmup_s: float = 200.0,
     t0_ns: int = DEMO_T0_NS,
+    with_snr: bool = False,
 ) -> Simulation:
     """Simulate one of the paper's open-loop experiments.
 
@@ -678,12 +724,14 @@ def simulate_experiment(
         Length of the record, s (1800 s in the paper).
     seed : int
     excitation_rms : float, optional
-        RMS of the drive (N or N m); by default 0.02 N and 0.006 N m.
+        RMS of the drive (N or N m); by default 0.1 N and 0.03 N m.
     band_hz : (float, float)
     warmup_s : float
         Simulated and dropped first, so the record starts in steady state.
     t0_ns : int
         Time of the first sample.
+    with_snr : bool
+        Put each mode's :func:`mode_snr_db` and ``excited`` flag in the truth.
 
     Returns
     -------
@@ -696,16 +744,19 @@ def simulate_experiment(
     warm = round(warmup_s * fs)
     rng = np.random.default_rng(seed)
     j = INPUT_NAMES.index(drive)
-    level = excitation_rms if excitation_rms is not None else (0.006 if j == 2 else 0.02)
+    level = excitation_rms if excitation_rms is not None else (0.03 if j == 2 else 0.1)
     u = np.zeros((3, n + warm))
     u[j] = level * _excitation(rng, n + warm, fs, band_hz)
     g = _ground(rng, n + warm, plant)
     x, _ = _run(plant.A_d, plant.B_d @ u + plant.G_d @ g, np.zeros(plant.n_states))
     y = plant.C_y @ x - plant.S_g @ g
     y += plant.lvdt_noise[:, None] * rng.standard_normal(y.shape)
+    snr = mode_snr_db(plant, drive, level, band_hz, seed=seed + 7919) if with_snr else None
     truth = {
         "kind": "experiment",
         "excitation": drive,
+        "mode_snr_db": None if snr is None else [float(v) for v in snr],
+        "excited": None if snr is None else [bool(v >= 10.0) for v in snr],
         "excitation_rms": level,
         "band_hz": list(band_hz),
         "seed": seed,
@@ -926,7 +977,9 @@ def write_demo(
     truth: dict[str, Path] = {}
     t0 = DEMO_T0_NS
     for j, drive in enumerate(INPUT_NAMES):
-        sim = simulate_experiment(plant, drive, experiment_s, seed=seed * 100 + 1 + j, t0_ns=t0)
+        sim = simulate_experiment(
+            plant, drive, experiment_s, seed=seed * 100 + 1 + j, t0_ns=t0, with_snr=True
+        )
         rec, tr = write_simulation(
             sim,
             out / f"{suspension}_exc_{drive}.mcap",

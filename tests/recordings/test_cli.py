@@ -73,6 +73,7 @@ def test_errors_are_one_line_without_traceback(
     assert "r.mcap: no signal fooLvdt" in err or "n4sid" in err
 
 
+@pytest.mark.slow  # a fresh interpreter importing the server stack: seconds on a busy machine
 def test_real_subprocess_of_the_console_script(tmp_path: Path) -> None:
     rec = tmp_path / "r.mcap"
     write_recording(rec, 100)

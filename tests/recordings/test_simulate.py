@@ -12,6 +12,7 @@ import scipy.linalg as la
 import scipy.signal as sig
 from scipy.optimize import linear_sum_assignment
 
+import observer
 from recordings import (
     Scenario,
     open_recording,
@@ -20,7 +21,7 @@ from recordings import (
     superattenuator_plant,
     write_demo,
 )
-from recordings.simulate import _run, chain_matrices
+from recordings.simulate import _run, chain_matrices, write_simulation
 
 G = 9.81
 
@@ -175,3 +176,36 @@ def test_write_demo_short(tmp_path: Path) -> None:
     assert data[0].std() > 0
     amb = json.loads(demo.truth[demo.ambient.name].read_text())
     assert amb["scenario"]["name"] == "temperature_drift"
+
+
+def test_experiment_truth_lists_the_excited_modes(plant) -> None:  # type: ignore[no-untyped-def]
+    sim = simulate_experiment(plant, "xCorr", 60, seed=3, with_snr=True)
+    snr = np.array(sim.truth["mode_snr_db"])
+    excited = {m.name for m, e in zip(plant.modes, sim.truth["excited"], strict=True) if e}
+    assert {"IP-x", "chain-x1", "chain-x2"} <= excited  # the driven axis' modes stand out
+    by_name = dict(zip([m.name for m in plant.modes], snr, strict=True))
+    assert by_name["chain-x1"] > by_name["chain-z1"]  # xCorr drives x more than z
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not hasattr(observer, "n4sid"), reason="observer.n4sid has not landed")
+def test_recordings_identify_back_to_the_plant_modes(plant, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """The three experiments, written and read back, identified together (N4SID, order 30):
+    the excited modes come back within 1 % in frequency (the shared bench's criterion)."""
+    us, ys, excited = [], [], np.zeros(len(plant.modes), dtype=bool)
+    for j, drive in enumerate(("xCorr", "zCorr", "tyCorr")):
+        sim = simulate_experiment(plant, drive, 600, seed=11 + j, with_snr=True)
+        path, _ = write_simulation(sim, tmp_path / f"{drive}.mcap", chunk_duration_s=10)
+        _, data = open_recording(path).read(
+            ["xCorr", "zCorr", "tyCorr", "xLvdt", "zLvdt", "tyLvdt"]
+        )
+        us.append(data[:3])
+        ys.append(data[3:])
+        excited |= np.array(sim.truth["excited"])
+    result = observer.n4sid(us, ys, dt_s=plant.dt_s, order=30)
+    ident = np.array([m.frequency_hz for m in observer.mode_table(result.model)])
+    true_f = np.array([m.frequency_hz for m in plant.modes])[excited]
+    cost = np.abs(np.log(ident[:, None] / true_f[None, :]))
+    r, c = linear_sum_assignment(np.minimum(cost, 1.0))
+    found = np.abs(ident[r] / true_f[c] - 1) < 0.01
+    assert found.sum() >= min(8, excited.sum()), (true_f, ident)
