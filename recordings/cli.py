@@ -124,6 +124,7 @@ def register_commands(subparsers: Any) -> None:
         description="Print each recording's summary; check every record; exit 1 on damage.",
     )
     p.add_argument("recordings", nargs="+", metavar="REC.mcap")
+    _mapping_option(p)
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     p.set_defaults(handler=_guarded("info", _info))
 
@@ -136,6 +137,7 @@ def register_commands(subparsers: Any) -> None:
         ),
     )
     p.add_argument("recordings", nargs="+", metavar="REC.mcap")
+    _mapping_option(p)
     p.add_argument("--inputs", required=True, help="comma-separated, e.g. xCorr")
     p.add_argument("--outputs", required=True, help="comma-separated, e.g. xLvdt,zLvdt,tyLvdt")
     p.add_argument("--order", type=int, default=None, help="model order (default: chosen)")
@@ -144,6 +146,26 @@ def register_commands(subparsers: Any) -> None:
     p.add_argument("--name", default=None, help="model name")
     p.add_argument("-o", "--output", required=True, help="model document to write (.json)")
     p.set_defaults(handler=_guarded("identify", _identify))
+
+
+def _mapping_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--map",
+        action="append",
+        default=[],
+        metavar="SIGNAL=TOPIC.FIELD",
+        help="read a foreign recording: e.g. --map xLvdt=/ip/pose.position.x (repeatable)",
+    )
+
+
+def _mapping(args: argparse.Namespace) -> dict[str, str] | None:
+    out: dict[str, str] = {}
+    for item in args.map:
+        name, sep, target = item.partition("=")
+        if not sep or not name.strip() or not target.strip():
+            raise RecordingError(f"--map {item!r}: expected SIGNAL=TOPIC.FIELD")
+        out[name.strip()] = target.strip()
+    return out or None
 
 
 # --------------------------------------------------------------------------- simulate
@@ -212,12 +234,13 @@ def _info(args: argparse.Namespace) -> int:
     reports = []
     for name in args.recordings:
         path = Path(name)
+        mapping = _mapping(args)
         try:
-            rec = open_recording(path)
+            rec = open_recording(path, mapping=mapping)
             damage = rec.check()
         except RecordingError as exc:
             damage = exc
-            rec = open_recording(path, salvage=True)
+            rec = open_recording(path, mapping=mapping, salvage=True)
         summary = _summary(rec)
         if damage is not None:
             status = 1
@@ -282,7 +305,7 @@ def _identify(args: argparse.Namespace) -> int:
     suspensions: list[str] = []
     bar = ProgressBar("reading")
     for k, name in enumerate(args.recordings):
-        rec = open_recording(name)
+        rec = open_recording(name, mapping=_mapping(args))
         missing = [s for s in inputs + outputs if s not in rec.signals]
         if missing:
             raise RecordingError(

@@ -137,3 +137,14 @@ def test_identify_writes_a_model_document(
     text = capsys.readouterr().out
     assert "order 12" in text
     assert "frequency_hz" in text
+
+
+def test_info_reads_a_foreign_recording_with_a_mapping(capsys: pytest.CaptureFixture[str]) -> None:
+    foreign = Path(__file__).resolve().parent / "fixtures" / "foreign.mcap"
+    rc = main(["info", "--json", "--map", "xLvdt=/ext/ip.pose.position.x", str(foreign)])
+    assert rc == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["signals"] == ["xLvdt"]
+    assert report["sample_rate_hz"] == pytest.approx(20.0)
+    assert main(["info", "--map", "xLvdt", str(foreign)]) == 1
+    assert "expected SIGNAL=TOPIC.FIELD" in capsys.readouterr().err
