@@ -794,7 +794,9 @@ function renderBode() {
       });
     });
   }
-  drawBode(plot, sortNames(inputs, INPUT_ORDER), sortNames(outputs, OUTPUT_ORDER), cells, q);
+  // The paper's full 3x3 grid whenever the names are the Virgo ones; missing excitations stay empty.
+  const full = (names, order) => (names.size && [...names].every((n) => order.includes(n)) ? new Set(order) : names);
+  drawBode(plot, sortNames(full(inputs, INPUT_ORDER), INPUT_ORDER), sortNames(full(outputs, OUTPUT_ORDER), OUTPUT_ORDER), cells, q);
 }
 
 function unchanged(plot, key) {

@@ -167,6 +167,11 @@ export function drawBode(el, inputs, outputs, cells, quantity) {
       const xa = k === 1 ? "x" : `x${k}`;
       const ya = k === 1 ? "y" : `y${k}`;
       const cell = cells.get(`${inp}|${out}`) || {};
+      if (!cells.has(`${inp}|${out}`)) {
+        // An empty trace makes Plotly draw the cell's axes.
+        traces.push({ type: "scatter", mode: "lines", x: [0.01, 10], y: [null, null], xaxis: xa, yaxis: ya, hoverinfo: "skip" });
+        layout.annotations.push({ text: `no ${inp} model`, showarrow: false, xref: `${xa} domain`, yref: `${ya} domain`, x: 0.5, y: 0.5, font: { color: COLORS.dim, size: fontPx(0.8) } });
+      }
       if (cell.model && quantity !== "coherence") {
         traces.push({ type: "scatter", mode: "lines", x: cell.freq_hz, y: cell.model, xaxis: xa, yaxis: ya, line: { color: COLORS.accent, width: 1.5 }, name: `model ${inp}→${out}`, hovertemplate: "%{x:.3g} Hz: %{y:.4g}<extra>model</extra>" });
       }
@@ -176,9 +181,11 @@ export function drawBode(el, inputs, outputs, cells, quantity) {
       }
       layout[k === 1 ? "xaxis" : `xaxis${k}`] = axis({ type: "log", dtick: 1, automargin: false, title: i === nr - 1 ? { text: `${out} · f / Hz`, standoff: 2 } : undefined, exponentformat: "power" });
       const span = ylog ? spanDecades([...(cell.model || []), ...(cell.measured || [])]) : 0;
+      const empty = !cells.has(`${inp}|${out}`);
       layout[k === 1 ? "yaxis" : `yaxis${k}`] = axis({
+        showticklabels: !empty,
         type: ylog ? "log" : "linear",
-        dtick: span > 1.5 ? 1 : "D2",
+        dtick: ylog ? (span > 1.5 ? 1 : "D2") : undefined,
         automargin: false,
         exponentformat: "power",
         range: quantity === "coherence" ? [0, 1.02] : undefined,
