@@ -174,3 +174,24 @@ def test_unknown_signal_lists_the_known_ones(small: tuple[Path, dict[str, np.nda
     rec = open_recording(small[0])
     with pytest.raises(UnknownSignalError, match=r"no signal 'xLvdtt' \(signals: xCorr"):
         rec.read(["xLvdtt"])
+
+
+def test_accelerometers_topic_round_trips(tmp_path: Path) -> None:
+    path = tmp_path / "acc.mcap"
+    rng = np.random.default_rng(2)
+    acc = {k: rng.standard_normal(30) for k in ("xAcc", "zAcc", "tyAcc")}
+    with RecordingWriter(path, suspension="NE", sample_rate_hz=50) as w:
+        w.write_block(T0_NS, acc | make_signals(30))
+    rec = open_recording(path)
+    assert "/NE/accelerometers" in rec.topics
+    _, data = rec.read(["tyAcc", "xAcc"])
+    np.testing.assert_array_equal(data, np.stack([acc["tyAcc"], acc["xAcc"]]))
+
+
+def test_blocks_and_read_agree_on_a_window(small: tuple[Path, dict[str, np.ndarray]]) -> None:
+    rec = open_recording(small[0])
+    t_full, full = rec.read(["zLvdt"], start_s=1.5, stop_s=7.25)
+    parts = list(rec.blocks(["zLvdt"], 100, start_s=1.5, stop_s=7.25))
+    np.testing.assert_array_equal(np.concatenate([p[1] for p in parts], axis=1), full)
+    np.testing.assert_array_equal(np.concatenate([p[0] for p in parts]), t_full)
+    assert full.shape[1] == round((7.25 - 1.5) * 50)
