@@ -177,7 +177,7 @@ def _simulate(args: argparse.Namespace) -> int:
         kw: dict[str, float] = {}
         if args.duration_s is not None:
             kw = {"experiment_s": args.duration_s, "ambient_s": 4 * args.duration_s}
-        demo = write_demo(out, seed=args.seed, suspension=args.suspension, **kw)
+        demo = write_demo(out, seed=args.seed, suspension=args.suspension, progress=bar, **kw)
         paths = [*demo.all_recordings(), *demo.truth.values(), demo.plant_truth]
     else:
         if out.suffix != ".mcap":

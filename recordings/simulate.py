@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Final, Literal
@@ -955,6 +956,7 @@ def write_demo(
     experiment_s: float = 1800.0,
     ambient_s: float = 7200.0,
     suspension: str = "WE",
+    progress: Callable[[float], None] | None = None,
 ) -> DemoSet:
     """Write the demo set: the paper's three 1800 s experiments and a drifting ambient session.
 
@@ -969,6 +971,9 @@ def write_demo(
     seed : int
     experiment_s, ambient_s : float
         Lengths, s.
+    suspension : str
+    progress : callable, optional
+        Called with the fraction done (0..1) after each file.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -990,6 +995,8 @@ def write_demo(
         experiments[drive] = rec
         truth[rec.name] = tr
         t0 += round((experiment_s + 600) * 1e9)
+        if progress is not None:
+            progress((j + 1) * experiment_s / (3 * experiment_s + ambient_s))
     sim = simulate_ambient(
         plant,
         ambient_s,
@@ -1012,4 +1019,6 @@ def write_demo(
     truth[amb.name] = tr
     plant_path = out / f"{suspension}_plant.truth.json"
     plant_path.write_text(json.dumps(_plant_truth(plant), indent=1) + "\n")
+    if progress is not None:
+        progress(1.0)
     return DemoSet(experiments, amb, truth, plant_path)

@@ -158,7 +158,10 @@ def test_sensor_scenarios(plant) -> None:  # type: ignore[no-untyped-def]
 
 
 def test_write_demo_short(tmp_path: Path) -> None:
-    demo = write_demo(tmp_path, experiment_s=30, ambient_s=60)
+    seen: list[float] = []
+    demo = write_demo(tmp_path, experiment_s=30, ambient_s=60, progress=seen.append)
+    assert seen == sorted(seen)
+    assert seen[-1] == 1.0
     assert sorted(p.name for p in demo.all_recordings()) == [
         "WE_ambient_temperature_drift.mcap",
         "WE_exc_tyCorr.mcap",
