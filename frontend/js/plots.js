@@ -68,7 +68,8 @@ const TREND_ROWS = [
 export function drawTrend(el, series, { ref = {}, limits = {}, title = "" } = {}) {
   const traces = TREND_ROWS.map((row, i) => ({
     type: "scatter",
-    mode: "lines+markers",
+    // Markers only while few points: 3 x thousands of SVG markers cost a redraw dearly.
+    mode: series.t_s.length > 150 ? "lines" : "lines+markers",
     marker: { size: 3 },
     line: { width: 1.4, color: i === 0 ? COLORS.accent : i === 1 ? COLORS.measured : COLORS.coherence },
     x: series.t_s.slice(),
