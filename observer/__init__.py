@@ -30,6 +30,7 @@ from .kalman import (
     steady_state_kalman,
 )
 from .modal import continuous_pole, modal_form, mode_table
+from .subspace import IdentificationResult, n4sid
 from .tracking import (
     Calibration,
     ModeEstimate,
@@ -45,6 +46,7 @@ __all__ = [
     "Calibration",
     "DimensionError",
     "IdentificationError",
+    "IdentificationResult",
     "KalmanGains",
     "KalmanObserver",
     "ModalModel",
@@ -72,6 +74,7 @@ __all__ = [
     "mode_table",
     "model_from_document",
     "model_to_document",
+    "n4sid",
     "observability",
     "observability_gramian",
     "observer_system",
