@@ -11,7 +11,7 @@ from fastapi.responses import FileResponse, HTMLResponse
 from fastapi.staticfiles import StaticFiles
 
 from .handlers import install_error_handlers
-from .routes import health, models, recordings, sessions, ws
+from .routes import health, identifications, models, recordings, sessions, ws
 from .services.clock import Clock
 from .services.hub import Hub
 from .settings import Settings
@@ -66,7 +66,7 @@ def create_app(settings: Settings | None = None, *, clock: Clock | None = None) 
     app.state.settings = settings
     app.state.hub = hub
     install_error_handlers(app)
-    for mod in (health, models, recordings, sessions, ws):
+    for mod in (health, models, recordings, identifications, sessions, ws):
         app.include_router(mod.router)
     _mount_frontend(app)
     return app

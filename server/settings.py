@@ -41,6 +41,9 @@ class Settings(BaseSettings):
     max_clients_per_session: int = Field(64, gt=0)
     client_queue_frames: int = Field(256, gt=0)
     demo: bool = True
+    demo_speed: float = Field(
+        20.0, ge=0, description="Replay speed of the demo (20: the 15-min reference in 45 s)."
+    )
     worker: Literal["process", "thread"] = "process"
     tick_s: float = Field(0.1, gt=0, description="Wall-clock period of the replay loop.")
     block_s: float = Field(1.0, gt=0, description="Session time per observer block.")

@@ -84,12 +84,12 @@ async def ingest(ws: WebSocket, suspension: str) -> None:
     or ``{"ok": false, "detail": "..."}``.
     """
     hub: Hub = ws.app.state.hub
+    await ws.accept()
     try:
         check_token(hub.settings, ws.headers.get("authorization"))
     except ServiceError as exc:
         await ws.close(code=4401, reason=str(exc)[:120])
         return
-    await ws.accept()
     try:
         while True:
             text = await ws.receive_text()

@@ -9,6 +9,8 @@ import observer
 import recordings
 
 from .clock import Clock, SystemClock
+from .demo import DemoRunner
+from .identify import IdentificationManager
 from .models import ModelStore
 from .recordings import RecordingStore
 from .sessions import SessionManager
@@ -37,14 +39,19 @@ class Hub:
         self.recordings = RecordingStore(
             root / "recordings", max_upload_bytes=settings.max_upload_bytes
         )
-        self.demo_state: dict[str, Any] = {"state": "off", "progress": 0.0, "detail": None}
         self.sessions = SessionManager(self)
+        self.identifications = IdentificationManager(self)
+        self.demo = DemoRunner(self)
 
     async def start(self) -> None:
         """Start background services (called by the app's lifespan)."""
+        if self.settings.demo:
+            self.demo.start()
 
     async def stop(self) -> None:
         """Stop sessions and workers."""
+        await self.demo.stop()
+        await self.identifications.close()
         await self.sessions.close()
 
     def alarm_list(self, session_id: str) -> list[Any]:
@@ -73,7 +80,7 @@ class Hub:
         return {
             "status": "ok",
             "version": version,
-            "demo": dict(self.demo_state),
+            "demo": dict(self.demo.state),
             "sessions": len(self.sessions.sessions),
             "observer_features": feats,
         }

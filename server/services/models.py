@@ -170,8 +170,13 @@ class ModelStore:
         if extra.get("name"):
             doc["name"] = str(extra["name"])
         mid = model_id or uuid.uuid4().hex[:12]
+        ident = {
+            k: extra[k]
+            for k in ("singular_values", "order_reason", "identified_from")
+            if k in extra
+        }
         summary = _finite_json(
-            {**summary, "id": mid, "name": doc.get("name", ""), "suspension": suspension}
+            {**summary, **ident, "id": mid, "name": doc.get("name", ""), "suspension": suspension}
         )
         payload = json.dumps({"document": _finite_json(doc), "summary": summary}).encode()
         with self._lock:

@@ -1,0 +1,49 @@
+"""``/api/identifications``: N4SID jobs on stored recordings, in a worker process."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Depends, Request
+
+from ..auth import require_token
+from ..schemas import IdentificationRequest, IdentificationStatus
+from ..services.hub import Hub
+
+router = APIRouter(prefix="/api/identifications", tags=["identifications"])
+
+
+@router.post(
+    "",
+    status_code=202,
+    summary="Identify a model from recordings",
+    dependencies=[Depends(require_token)],
+    responses={401: {}, 404: {}, 422: {}},
+)
+async def start_identification(
+    body: IdentificationRequest, request: Request
+) -> IdentificationStatus:
+    """Queue an N4SID job; the recordings are identified together (one segment each)."""
+    hub: Hub = request.app.state.hub
+    job = hub.identifications.submit(
+        body.recordings, body.inputs, body.outputs, body.order, body.name
+    )
+    return IdentificationStatus(**job.view())
+
+
+@router.get("/{job_id}", summary="Identification progress", responses={404: {}})
+async def get_identification(job_id: str, request: Request) -> IdentificationStatus:
+    """Return state, progress (0..1), the stored model's id when done, or the error."""
+    hub: Hub = request.app.state.hub
+    return IdentificationStatus(**hub.identifications.get(job_id).view())
+
+
+@router.delete(
+    "/{job_id}",
+    summary="Cancel an identification",
+    dependencies=[Depends(require_token)],
+    responses={401: {}, 404: {}, 409: {}},
+)
+async def cancel_identification(job_id: str, request: Request) -> IdentificationStatus:
+    """Stop a queued or running job (its worker process is terminated)."""
+    hub: Hub = request.app.state.hub
+    job = await hub.identifications.cancel(job_id)
+    return IdentificationStatus(**job.view())

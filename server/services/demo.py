@@ -1,0 +1,131 @@
+"""The embedded demo: simulated recordings, identified models, a looping replay.
+
+On a first start (no ``demo/ready.json`` under the data dir) a background task writes the
+demo set with :func:`recordings.write_demo` (three 1800 s excitations of suspension WE and
+a two-hour ambient session with an IP temperature drift from 900 s on), identifies one
+observer model from the three excitations together with :func:`observer.n4sid` (in a
+worker process), and starts a looping replay of the ambient session (session id
+``demo``). Later starts find ``ready.json`` and only start the replay. ``/api/health``
+answers throughout and reports ``demo.state`` and ``demo.progress``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import logging
+import multiprocessing
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+from .storage import atomic_write_bytes
+
+__all__ = ["DEMO_SESSION", "DemoRunner"]
+
+log = logging.getLogger("modescope.demo")
+
+DEMO_SESSION = "demo"
+
+
+def _write_demo(out_dir: str) -> dict[str, Any]:  # pragma: no cover - worker process
+    import recordings
+
+    from . import backend
+
+    write_demo = backend.api(recordings, "write_demo")
+    demo = write_demo(out_dir, seed=0)
+    return {
+        "experiments": {k: str(v) for k, v in demo.experiments.items()},
+        "ambient": str(demo.ambient),
+    }
+
+
+def _identify(
+    paths: list[str], inputs: list[str], outputs: list[str]
+) -> dict[str, Any]:  # pragma: no cover
+    from .identify import identify_recordings
+
+    return identify_recordings(paths, inputs, outputs, 30)
+
+
+class DemoRunner:
+    """Builds (once) and starts the demo in the background."""
+
+    def __init__(self, hub: Any) -> None:
+        self.hub = hub
+        self.root: Path = hub.settings.data_dir / "demo"
+        self.state: dict[str, Any] = {"state": "off", "progress": 0.0, "detail": None}
+        self.task: asyncio.Task[None] | None = None
+
+    def start(self) -> None:
+        """Start the background task (returns at once)."""
+        self.state = {"state": "starting", "progress": 0.0, "detail": None}
+        self.task = asyncio.create_task(self._run(), name="demo")
+
+    async def stop(self) -> None:
+        """Cancel the background task."""
+        if self.task is not None:
+            self.task.cancel()
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await self.task
+
+    def _set(self, state: str, progress: float, detail: str | None = None) -> None:
+        self.state = {"state": state, "progress": progress, "detail": detail}
+
+    async def _run(self) -> None:
+        try:
+            ready = self.root / "ready.json"
+            if ready.is_file():
+                info = json.loads(ready.read_bytes())
+            else:
+                info = await self._build()
+                atomic_write_bytes(ready, json.dumps(info).encode())
+            self._set("starting replay", 0.95)
+            sess = await self.hub.sessions.create_replay(
+                info["ambient_id"],
+                [info["model_id"]],
+                speed=self.hub.settings.demo_speed,
+                loop=True,
+                sid=DEMO_SESSION,
+            )
+            self._set("running", 1.0, f"session {sess.id}")
+        except asyncio.CancelledError:
+            raise
+        except Exception as exc:
+            log.exception("the demo could not be built")
+            self._set("failed", self.state.get("progress", 0.0), f"{type(exc).__name__}: {exc}")
+
+    async def _build(self) -> dict[str, Any]:
+        loop = asyncio.get_running_loop()
+        self.root.mkdir(parents=True, exist_ok=True)
+        ctx = multiprocessing.get_context("spawn")
+        self._set("simulating the demo recordings", 0.05)
+        rec_dir = self.hub.recordings.root
+        with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as ex:
+            files = await loop.run_in_executor(ex, _write_demo, str(self.root / "files"))
+            ids: dict[str, str] = {}
+            for name, path in [*files["experiments"].items(), ("ambient", files["ambient"])]:
+                src = Path(path)
+                rid = f"demo-{name}"
+                dst = rec_dir / f"{rid}.mcap"
+                src.replace(dst)
+                self.hub.recordings.add_file(dst, name=src.name, demo=True, rid=rid)
+                ids[name] = rid
+            self._set("identifying the observer model (N4SID, order 30)", 0.4)
+            exp = [ids[k] for k in files["experiments"]]
+            paths = [str(self.hub.recordings.path(r)) for r in exp]
+            summ = self.hub.recordings.get(exp[0])
+            from .identify import default_signals
+
+            ins, outs = default_signals(summ["signals"])
+            result = await loop.run_in_executor(ex, _identify, paths, ins, outs)
+        from .models import parse_document
+
+        doc = result["document"]
+        doc["name"] = "WE demo: N4SID from the three excitations"
+        entry = self.hub.models.add(
+            parse_document(doc), suspension=result["suspension"], extra={**doc, **result["extra"]}
+        )
+        return {"ambient_id": ids["ambient"], "model_id": entry.id, "recordings": ids}

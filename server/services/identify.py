@@ -1,0 +1,260 @@
+"""Identification jobs: ``observer.n4sid`` on stored recordings, in a worker process.
+
+Each job runs in its own spawned process and reports progress through a queue; the result
+is stored as a model. Cancelling terminates the process; a crash of the process (even a
+segfault) only fails its job.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import multiprocessing
+import queue as queue_mod
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .errors import ConflictError, InvalidInputError, NotFoundError
+
+__all__ = ["IdentificationManager", "Job", "default_signals", "identify_recordings"]
+
+
+def default_signals(signals: list[str]) -> tuple[list[str], list[str]]:
+    """Return the coil (``*Corr``) and LVDT (``*Lvdt``) signals of a recording."""
+    ins = [s for s in signals if s.split("/")[-1].endswith("Corr")]
+    outs = [s for s in signals if s.split("/")[-1].endswith("Lvdt")]
+    return ins, outs
+
+
+def identify_recordings(
+    paths: list[str],
+    inputs: list[str],
+    outputs: list[str],
+    order: int | None,
+    progress: Any = None,
+) -> dict[str, Any]:
+    """Identify one model from several recordings (segments); return document and extras."""
+    import numpy as np
+
+    import observer
+
+    from . import backend
+    from .sources import open_source
+
+    us, ys = [], []
+    fs = None
+    suspension = ""
+    for p in paths:
+        src = open_source(Path(p))
+        fs = fs or src.sample_rate_hz
+        if abs(src.sample_rate_hz - fs) > 1e-9 * fs:
+            raise InvalidInputError("the recordings have different sample rates")
+        suspension = suspension or src.suspension
+        _, u = src.read(inputs, 0.0, src.duration_s + 1.0)
+        _, y = src.read(outputs, 0.0, src.duration_s + 1.0)
+        ok = np.all(np.isfinite(u), axis=0) & np.all(np.isfinite(y), axis=0)
+        us.append(u[:, ok])
+        ys.append(y[:, ok])
+    assert fs is not None
+    n4sid = backend.api(observer, "n4sid")
+    res = n4sid(
+        us,
+        ys,
+        dt_s=1.0 / fs,
+        order=order,
+        input_names=inputs,
+        output_names=outputs,
+        progress=progress,
+    )
+    doc = backend.model_to_document(res.model, suspension=suspension)
+    extra = {
+        "singular_values": np.asarray(res.singular_values).tolist(),
+        "order_reason": str(res.order_reason),
+        "identified_from": [Path(p).stem for p in paths],
+    }
+    return {"document": doc, "extra": extra, "suspension": suspension}
+
+
+def _job_main(args: dict[str, Any], q: Any) -> None:  # pragma: no cover - child process
+    def progress(f: float) -> None:
+        with contextlib.suppress(Exception):
+            q.put(("progress", float(f)))
+
+    try:
+        out = identify_recordings(
+            args["paths"], args["inputs"], args["outputs"], args["order"], progress
+        )
+        q.put(("done", out))
+    except Exception as exc:
+        q.put(("failed", f"{type(exc).__name__}: {exc}"))
+
+
+@dataclass
+class Job:
+    """One identification job."""
+
+    id: str
+    request: dict[str, Any]
+    state: str = "queued"
+    progress: float = 0.0
+    model: str | None = None
+    error: str | None = None
+    proc: Any = None
+    task: asyncio.Task[None] | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def view(self) -> dict[str, Any]:
+        """Return the body of ``GET /api/identifications/{id}``."""
+        return {
+            "id": self.id,
+            "state": self.state,
+            "progress": self.progress,
+            "model": self.model,
+            "error": self.error,
+            **self.extra,
+        }
+
+
+class IdentificationManager:
+    """Runs jobs one at a time (two cores are shared with the sessions)."""
+
+    def __init__(self, hub: Any) -> None:
+        self.hub = hub
+        self.jobs: dict[str, Job] = {}
+        self._sem = asyncio.Semaphore(1)
+
+    def submit(
+        self,
+        recordings: list[str],
+        inputs: list[str] | None,
+        outputs: list[str] | None,
+        order: int | None,
+        name: str | None = None,
+    ) -> Job:
+        """Validate the request and queue a job."""
+        if order is not None and order > self.hub.settings.max_model_order:
+            raise InvalidInputError(
+                f"order {order} is above this server's limit of {self.hub.settings.max_model_order}"
+            )
+        summaries = [self.hub.recordings.get(r) for r in recordings]
+        common = set(summaries[0]["signals"])
+        for s in summaries[1:]:
+            common &= set(s["signals"])
+        d_in, d_out = default_signals(sorted(common))
+        ins = list(inputs) if inputs else d_in
+        outs = list(outputs) if outputs else d_out
+        missing = [s for s in (*ins, *outs) if s not in common]
+        if missing:
+            raise InvalidInputError(f"not every recording has the signals {', '.join(missing)}")
+        if not ins or not outs:
+            raise InvalidInputError("say which signals are inputs and which are outputs")
+        paths = [str(self.hub.recordings.path(r)) for r in recordings]
+        job = Job(
+            id=uuid.uuid4().hex[:12],
+            request={"paths": paths, "inputs": ins, "outputs": outs, "order": order, "name": name},
+        )
+        self.jobs[job.id] = job
+        job.task = asyncio.create_task(self._run(job))
+        return job
+
+    def get(self, job_id: str) -> Job:
+        """Return a job; NotFoundError when unknown."""
+        job = self.jobs.get(job_id)
+        if job is None:
+            raise NotFoundError(f"no identification with id {job_id!r}")
+        return job
+
+    async def cancel(self, job_id: str) -> Job:
+        """Stop a queued or running job."""
+        job = self.get(job_id)
+        if job.state in ("done", "failed", "cancelled"):
+            raise ConflictError(f"identification {job_id} is already {job.state}")
+        job.state = "cancelled"
+        job.error = "cancelled"
+        if job.proc is not None:
+            with contextlib.suppress(Exception):
+                job.proc.terminate()
+        if job.task is not None:
+            job.task.cancel()
+        return job
+
+    async def wait(self, job_id: str) -> Job:
+        """Wait for a job to end (tests, the demo)."""
+        job = self.get(job_id)
+        if job.task is not None:
+            with contextlib.suppress(asyncio.CancelledError):
+                await job.task
+        return job
+
+    async def _run(self, job: Job) -> None:
+        async with self._sem:
+            if job.state == "cancelled":
+                return
+            ctx = multiprocessing.get_context("spawn")
+            q = ctx.Queue()
+            proc = ctx.Process(target=_job_main, args=(job.request, q), daemon=True)
+            job.proc = proc
+            job.state = "running"
+            proc.start()
+            loop = asyncio.get_running_loop()
+            result: Any = None
+            try:
+                while True:
+                    try:
+                        msg = await loop.run_in_executor(None, q.get, True, 0.2)
+                    except queue_mod.Empty:
+                        if not proc.is_alive():
+                            # drain what the child managed to say before it ended
+                            try:
+                                msg = q.get_nowait()
+                            except queue_mod.Empty:
+                                job.state = "failed"
+                                job.error = (
+                                    f"the identification process died (exit code {proc.exitcode})"
+                                )
+                                return
+                        else:
+                            continue
+                    if msg[0] == "progress":
+                        job.progress = min(1.0, max(job.progress, float(msg[1])))
+                    elif msg[0] == "failed":
+                        job.state, job.error = "failed", str(msg[1])
+                        return
+                    elif msg[0] == "done":
+                        result = msg[1]
+                        break
+            finally:
+                with contextlib.suppress(Exception):
+                    proc.join(timeout=1.0)
+                    if proc.is_alive():
+                        proc.terminate()
+                q.close()
+            self._store(job, result)
+
+    def _store(self, job: Job, result: dict[str, Any]) -> None:
+        from .models import parse_document
+
+        doc = result["document"]
+        if job.request.get("name"):
+            doc["name"] = job.request["name"]
+        try:
+            model = parse_document(doc)
+            entry = self.hub.models.add(
+                model, suspension=result["suspension"], extra={**doc, **result["extra"]}
+            )
+        except Exception as exc:
+            job.state, job.error = "failed", f"the identified model was refused: {exc}"
+            return
+        job.model = entry.id
+        job.progress = 1.0
+        job.state = "done"
+        job.extra = {"order_reason": result["extra"].get("order_reason")}
+
+    async def close(self) -> None:
+        """Stop every running job."""
+        for job in self.jobs.values():
+            if job.state in ("queued", "running"):
+                with contextlib.suppress(Exception):
+                    await self.cancel(job.id)
