@@ -34,7 +34,6 @@ const state = {
   health: new Map(),
   focusModel: null, // model for the HSV and Fig. 6 panels
   bodeQuantity: "magnitude",
-  trendTracked: false,
   dirty: { history: false, table: true, trend: true, trendFull: true, bode: true, modal: true, hsv: true, alarms: true, models: true },
   last: {},
   seeking: false,
@@ -736,18 +735,11 @@ function renderTrend(full) {
   const span = Number(view);
   const b = state.buffers.get(key) || { t_s: [], amplitude: [], frequency_hz: [], damping_ratio: [] };
   const { series, count } = windowed(b, span);
-  const tracked = series.frequency_hz.some((v) => v !== null) && series.damping_ratio.some((v) => v !== null);
-  // The empty frequency/damping panels were centred on the reference: redraw once values come.
-  if (full || !plot.data || plot.data.length < 3 || (!state.trendTracked && r.frequency_hz !== null)) {
+  const p = state.pending.get(key);
+  state.pending.delete(key);
+  // Extend in place; redraw in full when asked, or when a point leaves the panels' ranges.
+  if (full || !plot.data || plot.data.length < 3 || !(p && p.t_s.length ? extendTrend(plot, p, Math.max(count, 2)) : true)) {
     drawTrend(plot, series, { ref, limits: limitsFor(r), title });
-    state.trendTracked = tracked;
-    state.pending.delete(key);
-  } else {
-    const p = state.pending.get(key);
-    if (p && p.t_s.length) {
-      extendTrend(plot, p, Math.max(count, 2));
-      state.pending.delete(key);
-    }
   }
   plot.dataset.points = String(count);
 }

@@ -105,31 +105,62 @@ export function drawTrend(el, series, { ref = {}, limits = {}, title = "" } = {}
   for (const [yref, key] of [["y2", "frequency_hz"], ["y3", "damping_ratio"]]) {
     for (const lim of limits[key] || []) {
       const c = lim.severity === "MAJOR" ? COLORS.major : lim.severity === "INVALID" ? COLORS.invalid : COLORS.minor;
-      hline(yref, lim.lo, c, "dash", lim.severity);
-      hline(yref, lim.hi, c, "dash", null);
+      // A damping ratio below zero is no limit anyone can cross from a stable mode.
+      const lo = key === "damping_ratio" && lim.lo !== null && lim.lo < 0 ? null : lim.lo;
+      hline(yref, lo, c, "dash", null);
+      hline(yref, lim.hi, c, "dash", lim.severity);
     }
   }
-  // Until the tracker has a value, centre the empty panels on the reference.
-  const around = (key, ref, rel) => {
-    const has = series[key].some((v) => v !== null && Number.isFinite(v));
-    return !has && Number.isFinite(ref) && ref ? [ref * (1 - rel), ref * (1 + rel)] : undefined;
-  };
+  // The frequency and damping panels are scaled to the data, the reference and the MINOR
+  // limits (shapes would otherwise stretch them to the widest limit); MAJOR lines beyond stay
+  // off-screen. Until the tracker has a value, the panels centre on the reference.
+  const ranges = {};
+  for (const [key, rel] of [["frequency_hz", 0.05], ["damping_ratio", 0.5]]) {
+    const vals = series[key].filter((v) => v !== null && Number.isFinite(v));
+    const r0 = ref[key];
+    if (!vals.length) {
+      ranges[key] = Number.isFinite(r0) && r0 ? [r0 * (1 - rel), r0 * (1 + rel)] : undefined;
+      continue;
+    }
+    const pts = [...vals];
+    if (Number.isFinite(r0)) pts.push(r0);
+    for (const lim of limits[key] || []) {
+      if (lim.severity !== "MINOR") continue;
+      for (const v of [lim.lo, lim.hi]) if (v !== null && Number.isFinite(v) && !(key === "damping_ratio" && v < 0)) pts.push(v);
+    }
+    let lo = Math.min(...pts);
+    let hi = Math.max(...pts);
+    const pad = Math.max((hi - lo) * 0.1, Math.abs(hi) * 1e-4, 1e-12);
+    lo -= pad;
+    hi += pad;
+    ranges[key] = [lo, hi];
+  }
   const layout = baseLayout({
     grid: { rows: 3, columns: 1, pattern: "coupled", roworder: "top to bottom" },
     xaxis: axis({ title: { text: "session time / s", standoff: 4 } }),
     yaxis: axis({ title: { text: "amplitude" }, exponentformat: "e" }),
-    yaxis2: axis({ title: { text: "f / Hz" }, range: around("frequency_hz", ref.frequency_hz, 0.05) }),
-    yaxis3: axis({ title: { text: "ζ" }, range: around("damping_ratio", ref.damping_ratio, 0.5) }),
+    yaxis2: axis({ title: { text: "f / Hz" }, range: ranges.frequency_hz }),
+    yaxis3: axis({ title: { text: "ζ" }, range: ranges.damping_ratio }),
     shapes,
-    annotations: title ? [...annotations] : annotations,
+    annotations,
     uirevision: title, // keep the user's zoom while the same mode is shown
   });
+  el.dataset.ranges = JSON.stringify(ranges);
   Plotly.react(el, traces, layout, CONFIG);
 }
 
-/** Append points to the three trend panels, keeping at most maxPoints. */
+/**
+ * Append points to the three trend panels, keeping at most maxPoints. Returns false (and
+ * appends nothing) when a point falls outside the fixed frequency/damping ranges: the caller
+ * then redraws the figure in full.
+ */
 export function extendTrend(el, points, maxPoints) {
-  if (!points.t_s.length) return;
+  if (!points.t_s.length) return true;
+  const ranges = JSON.parse(el.dataset.ranges || "{}");
+  for (const key of ["frequency_hz", "damping_ratio"]) {
+    const r = ranges[key];
+    if (r && points[key].some((v) => v !== null && (v < r[0] || v > r[1]))) return false;
+  }
   Plotly.extendTraces(
     el,
     {
@@ -139,6 +170,7 @@ export function extendTrend(el, points, maxPoints) {
     [0, 1, 2],
     maxPoints,
   );
+  return true;
 }
 
 // ------------------------------------------------------------------ Bode matrix
