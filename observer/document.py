@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from .errors import DimensionError, ModelDocumentError, NumericalError
-from .gramians import hankel_singular_values, observability, spectral_radius
+from .gramians import _hsv_of_stable, _observability, spectral_radius
 from .kalman import steady_state_kalman
 from .modal import modal_form
 from .types import FloatArray, StateSpaceModel, as_matrix
@@ -400,12 +400,12 @@ def summarize_model(model: StateSpaceModel) -> dict[str, Any]:
     hsv: list[float] | None = None
     if stable:
         try:
-            hsv = [float(v) for v in hankel_singular_values(model)]
+            hsv = [float(v) for v in _hsv_of_stable(model)]
         except NumericalError as exc:
             warnings.append(f"no Hankel singular values: {exc}")
     else:
         warnings.append(f"the model is not stable (spectral radius {rho:.6g})")
-    rep = observability(model)
+    rep = _observability(model, 1e-9)
     obs_rho: float | None = None
     if model.K is not None:
         obs_rho = (

@@ -145,8 +145,16 @@ def hankel_singular_values(model: StateSpaceModel) -> FloatArray:
     """
     if model.n_states == 0:
         return np.zeros(0)
-    Rc = _psd_factor(controllability_gramian(model))
-    Ro = _psd_factor(observability_gramian(model))
+    _require_stable(model, "controllability")
+    return _hsv_of_stable(model)
+
+
+def _hsv_of_stable(model: StateSpaceModel) -> FloatArray:
+    """Hankel singular values of a model already known to be stable."""
+    if model.n_states == 0:
+        return np.zeros(0)
+    Rc = _psd_factor(_lyapunov(model.A, model.B @ model.B.T, "controllability"))
+    Ro = _psd_factor(_lyapunov(model.A.T, model.C.T @ model.C, "observability"))
     hsv = la.svd(Ro.T @ Rc, compute_uv=False)
     out = np.sort(np.asarray(hsv, dtype=np.float64))[::-1].copy()
     out.setflags(write=False)
@@ -172,7 +180,8 @@ class ObservabilityReport:
         The poles that fail the PBH test.
     pbh_margins : (n,) array
         For each pole, the smallest singular value of ``[zI - A; C]`` relative to the
-        scale of ``[A; C]``: how far each pole is from unobservable.
+        scale of ``[A; C]`` (above order 60: of ``C Q`` with ``Q`` an orthonormal basis of
+        the pole's eigenvectors): how far each pole is from unobservable.
     gramian : str
         ``"infinite"`` (the Lyapunov gramian) or ``"finite n-step"``.
     """
@@ -184,6 +193,38 @@ class ObservabilityReport:
     unobservable_poles: tuple[complex, ...]
     pbh_margins: FloatArray
     gramian: str
+
+
+#: Up to this order the PBH margins come from one SVD per pole; above it from the
+#: eigenvectors (one eigen-decomposition in all), which is O(n^3) instead of O(n^4).
+PBH_SVD_MAX_ORDER = 60
+
+
+def _pbh_margins(A: FloatArray, C: FloatArray) -> tuple[np.ndarray, FloatArray]:
+    """Poles and, per pole, how far ``[zI - A; C]`` is from losing rank (relative)."""
+    n = A.shape[0]
+    scale = max(float(np.linalg.norm(A, 2)), float(np.linalg.norm(C, 2)), 1e-300)
+    if n <= PBH_SVD_MAX_ORDER:
+        poles = la.eigvals(A)
+        margins = np.empty(n)
+        Cc = C.astype(np.complex128)
+        for i, z in enumerate(poles):
+            M = np.vstack([z * np.eye(n) - A, Cc])
+            margins[i] = float(la.svd(M, compute_uv=False)[-1]) / scale
+        return poles, margins
+    # For a diagonalisable A the PBH rank drops at z exactly when C annihilates a vector
+    # of z's eigenspace: margin = sigma_min(C Q) for an orthonormal basis Q of the
+    # eigenvectors of the (numerically) repeated pole z.
+    poles, V = la.eig(A)
+    margins = np.empty(n)
+    tol_z = 1e-8 * max(1.0, float(np.abs(poles).max()))
+    for i, z in enumerate(poles):
+        group = np.flatnonzero(np.abs(poles - z) <= tol_z)
+        Q, _ = np.linalg.qr(V[:, group])
+        margins[i] = float(la.svd(C @ Q, compute_uv=False).min(initial=np.inf)) / scale
+        if group.size > C.shape[0]:
+            margins[i] = 0.0  # more independent modes at one pole than outputs
+    return poles, margins
 
 
 def observability(model: StateSpaceModel, *, tol: float = 1e-9) -> ObservabilityReport:
@@ -207,32 +248,30 @@ def observability(model: StateSpaceModel, *, tol: float = 1e-9) -> Observability
     is that of the infinite observability gramian; otherwise of
     ``sum_{k<n} (A^T)^k C^T C A^k``.
     """
+    return _observability(model, tol)
+
+
+def _observability(model: StateSpaceModel, tol: float) -> ObservabilityReport:
     n = model.n_states
     A, C = model.A, model.C
     if n == 0:
         return ObservabilityReport(True, True, 1.0, 0, (), np.zeros(0), "infinite")
-    poles = la.eigvals(A)
-    scale = max(float(np.linalg.norm(A, 2)), float(np.linalg.norm(C, 2)), 1e-300)
-    margins = np.empty(n)
-    bad: list[complex] = []
-    for i, z in enumerate(poles):
-        M = np.vstack([z * np.eye(n) - A, C.astype(np.complex128)])
-        margins[i] = float(la.svd(M, compute_uv=False)[-1]) / scale
-        if margins[i] < tol:
-            bad.append(complex(z))
+    poles, margins = _pbh_margins(A, C)
+    bad = [complex(z) for z, mg in zip(poles, margins, strict=True) if mg < tol]
     detectable = all(abs(z) < 1.0 - STABILITY_MARGIN for z in bad)
+    stable = float(np.max(np.abs(poles))) < 1.0 - STABILITY_MARGIN
     try:
-        W = observability_gramian(model)
+        if not stable:
+            raise NumericalError("no infinite gramian")
+        W = _lyapunov(A.T, C.T @ C, "observability")
         kind = "infinite"
     except NumericalError:
         W = np.zeros((n, n))
-        Ak = np.eye(n)
+        CA = C.copy()
         for _ in range(n):
-            CA = C @ Ak
             W += CA.T @ CA
-            Ak = A @ Ak
-            nrm = float(np.abs(Ak).max())
-            if nrm > 1e150:
+            CA = CA @ A
+            if float(np.abs(CA).max()) > 1e150:
                 break
         kind = "finite n-step"
     ev = np.clip(la.eigvalsh(0.5 * (W + W.T)), 0.0, None)

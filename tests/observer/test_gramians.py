@@ -114,3 +114,22 @@ def test_observable_plant_report(plant_factory, rng):
     assert rep.condition_number == pytest.approx(ev[-1] / ev[0], rel=1e-6)
     assert rep.pbh_margins.shape == (m.n_states,)
     assert rep.pbh_margins.min() > 1e-9
+
+
+@pytest.mark.parametrize("svd_max", [0, 1000])
+def test_pbh_paths_agree_on_a_large_model(plant_factory, rng, monkeypatch, svd_max):
+    import observer.gramians as gm
+
+    monkeypatch.setattr(gm, "PBH_SVD_MAX_ORDER", svd_max)
+    m = plant_factory(rng, n_modes=36, n_outputs=2, mix=False, with_kalman=False)
+    C = np.array(m.C)
+    C[:, 10:12] = 0.0  # mode 5 (states 10, 11) never reaches the outputs
+    hidden = StateSpaceModel(m.A, m.B, C, m.D, m.dt_s)
+    rep = observability(hidden)
+    assert not rep.observable
+    assert rep.detectable
+    z = np.linalg.eigvals(m.A[10:12, 10:12])
+    assert sorted(rep.unobservable_poles, key=lambda w: w.imag) == pytest.approx(
+        sorted(z, key=lambda w: w.imag)
+    )
+    assert observability(m).observable
