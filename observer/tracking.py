@@ -236,6 +236,8 @@ def _track_one(
             scipy.signal.butter(2, f0 / 4, btype="highpass", fs=fs, output="sos"),
         ]
     )
+    if x.size <= 3 * (2 * sos.shape[0] + 1) or x.size // q <= 3 * ar_order:
+        return nan  # too short a window for the filters and the fit
     xf = scipy.signal.sosfiltfilt(sos, x - x.mean())[::q]
     poles = _ar_poles(xf, ar_order)
     poles = poles[(poles.imag > 1e-9) & (np.abs(poles) < 1.0) & (np.abs(poles) > 0)]

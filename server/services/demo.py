@@ -15,12 +15,11 @@ import asyncio
 import contextlib
 import json
 import logging
-import multiprocessing
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
 from .storage import atomic_write_bytes
+from .worker import run_in_subprocess
 
 __all__ = ["DEMO_SESSION", "DemoRunner"]
 
@@ -98,29 +97,26 @@ class DemoRunner:
             self._set("failed", self.state.get("progress", 0.0), f"{type(exc).__name__}: {exc}")
 
     async def _build(self) -> dict[str, Any]:
-        loop = asyncio.get_running_loop()
         self.root.mkdir(parents=True, exist_ok=True)
-        ctx = multiprocessing.get_context("spawn")
         self._set("simulating the demo recordings", 0.05)
         rec_dir = self.hub.recordings.root
-        with ProcessPoolExecutor(max_workers=1, mp_context=ctx) as ex:
-            files = await loop.run_in_executor(ex, _write_demo, str(self.root / "files"))
-            ids: dict[str, str] = {}
-            for name, path in [*files["experiments"].items(), ("ambient", files["ambient"])]:
-                src = Path(path)
-                rid = f"demo-{name}"
-                dst = rec_dir / f"{rid}.mcap"
-                src.replace(dst)
-                self.hub.recordings.add_file(dst, name=src.name, demo=True, rid=rid)
-                ids[name] = rid
-            self._set("identifying the observer model (N4SID, order 30)", 0.4)
-            exp = [ids[k] for k in files["experiments"]]
-            paths = [str(self.hub.recordings.path(r)) for r in exp]
-            summ = self.hub.recordings.get(exp[0])
-            from .identify import default_signals
+        files = await run_in_subprocess(_write_demo, str(self.root / "files"))
+        ids: dict[str, str] = {}
+        for name, path in [*files["experiments"].items(), ("ambient", files["ambient"])]:
+            src = Path(path)
+            rid = f"demo-{name}"
+            dst = rec_dir / f"{rid}.mcap"
+            src.replace(dst)
+            self.hub.recordings.add_file(dst, name=src.name, demo=True, rid=rid)
+            ids[name] = rid
+        self._set("identifying the observer model (N4SID, order 30)", 0.4)
+        exp = [ids[k] for k in files["experiments"]]
+        paths = [str(self.hub.recordings.path(r)) for r in exp]
+        summ = self.hub.recordings.get(exp[0])
+        from .identify import default_signals
 
-            ins, outs = default_signals(summ["signals"])
-            result = await loop.run_in_executor(ex, _identify, paths, ins, outs)
+        ins, outs = default_signals(summ["signals"])
+        result = await run_in_subprocess(_identify, paths, ins, outs)
         from .models import parse_document
 
         doc = result["document"]

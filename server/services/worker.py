@@ -18,7 +18,7 @@ from typing import Any, Literal
 
 from .pipeline import Pipeline, PipelineConfig
 
-__all__ = ["WorkerDiedError", "WorkerHandle"]
+__all__ = ["WorkerDiedError", "WorkerHandle", "run_in_subprocess"]
 
 # Pipelines living in this (worker) process, by session id.
 _PIPELINES: dict[str, Pipeline] = {}
@@ -141,3 +141,51 @@ class WorkerHandle:
         if self.mode == "thread":
             _PIPELINES.pop(self.cfg.session_id, None)
         ex.shutdown(wait=False, cancel_futures=True)
+
+
+def _child(fn: Any, args: tuple[Any, ...], q: Any) -> None:  # pragma: no cover - child
+    try:
+        q.put(("done", fn(*args)))
+    except BaseException as exc:
+        q.put(("failed", f"{type(exc).__name__}: {exc}"))
+
+
+async def run_in_subprocess(fn: Any, *args: Any) -> Any:
+    """Run ``fn(*args)`` in a fresh spawned process; terminate it if cancelled.
+
+    Raises
+    ------
+    RuntimeError
+        When ``fn`` raised (its message is kept) or the process died.
+    """
+    import queue as queue_mod
+
+    ctx = multiprocessing.get_context("spawn")
+    q = ctx.Queue()
+    proc = ctx.Process(target=_child, args=(fn, args, q), daemon=True)
+    proc.start()
+    loop = asyncio.get_running_loop()
+    try:
+        while True:
+            try:
+                kind, value = await loop.run_in_executor(None, q.get, True, 0.2)
+                break
+            except queue_mod.Empty:
+                if not proc.is_alive():
+                    try:
+                        kind, value = q.get_nowait()
+                        break
+                    except queue_mod.Empty:
+                        raise RuntimeError(
+                            f"the worker process died (exit code {proc.exitcode})"
+                        ) from None
+        if kind == "failed":
+            raise RuntimeError(str(value))
+        return value
+    finally:
+        if proc.is_alive():
+            proc.join(timeout=1.0)
+        if proc.is_alive():
+            proc.terminate()
+            proc.join(timeout=5.0)
+        q.close()

@@ -1,0 +1,50 @@
+"""A session's worker process dies: it is restarted where it was, alarms intact, clients told."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from pathlib import Path
+
+import pytest
+from srv_helpers import model_document, simulate_plant
+
+from server.services.alarms import Thresholds
+from server.services.hub import Hub
+from server.services.models import parse_document
+from server.settings import Settings
+
+
+@pytest.mark.slow
+def test_dead_worker_is_restarted_and_the_session_resumes(tmp_path: Path) -> None:
+    async def main() -> None:
+        s = Settings(data_dir=tmp_path, demo=False, worker="process", block_s=1.0)
+        hub = Hub(s)
+        rec = hub.recordings.add_arrays(
+            suspension="WE", sample_rate_hz=10.0, data=simulate_plant(900, seed=4)
+        )
+        mid = hub.models.add(parse_document(model_document())).id
+        th = Thresholds(reference_period_s=0.0, min_reference_points=1, set_sigma=0.0)
+        sess = await hub.sessions.create_replay(rec["id"], [mid], speed=0, thresholds=th)
+        client = sess.fanout.add()
+        while sess.position_s < 300:
+            await asyncio.sleep(0.05)
+        before = {a.id: a for a in sess.alarms.list()}
+        await sess.control("pause")
+        pos = sess.position_s
+        await sess.crash_worker()
+        assert sess.worker.restarts == 1
+        assert sess.position_s == pytest.approx(pos)
+        await sess.control("play")
+        while sess.state != "finished":
+            await asyncio.sleep(0.05)
+        assert sess.position_s == pytest.approx(900)
+        after = {a.id: a for a in sess.alarms.list()}
+        assert set(before) <= set(after)  # nothing lost with the worker
+        frames = [json.loads(t) for t in client.take(sess.id, sess.position_s)]
+        told = [f for f in frames if f["type"] == "status" and f["worker_restarts"] == 1]
+        assert told
+        assert "restarted" in (told[0]["detail"] or "")
+        await hub.stop()
+
+    asyncio.run(main())
