@@ -1,20 +1,14 @@
-"""Shared plants and the hypothesis profiles of the observer tests."""
+"""Shared plants of the observer tests (hypothesis settings live in each module)."""
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
 
 import numpy as np
 import pytest
 import scipy.linalg as la
-from hypothesis import settings
 
 from observer import StateSpaceModel
-
-settings.register_profile("ci", derandomize=True, max_examples=15, deadline=None)
-settings.register_profile("dev", max_examples=25, deadline=None)
-settings.load_profile("ci" if os.environ.get("CI", "").lower() in {"1", "true"} else "dev")
 
 
 def lightly_damped_plant(

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import control as ct
 import numpy as np
 import pytest
@@ -18,6 +20,14 @@ from observer import (
     observability_gramian,
     spectral_radius,
     to_control,
+)
+
+# deterministic under CI (CI=true), modest everywhere; fixtures here are pure factories
+HYPOTHESIS = hsettings(
+    derandomize=os.environ.get("CI", "").lower() in {"1", "true"},
+    max_examples=15,
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
 )
 
 
@@ -61,7 +71,7 @@ def test_gramians_and_hsv_match_python_control(plant_factory, rng):
     assert np.allclose(hsv, oracle, rtol=1e-6, atol=1e-9 * oracle[0])
 
 
-@hsettings(suppress_health_check=[HealthCheck.function_scoped_fixture])
+@hsettings(HYPOTHESIS)
 @given(seed=st.integers(0, 2**32 - 1), n_modes=st.integers(1, 6))
 def test_hsv_invariant_under_similarity(plant_factory, seed, n_modes):
     r = np.random.default_rng(seed)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import control as ct
 import numpy as np
 import pytest
@@ -20,6 +22,14 @@ from observer import (
     observer_system,
     steady_state_kalman,
     to_control,
+)
+
+# deterministic under CI (CI=true), modest everywhere; fixtures here are pure factories
+HYPOTHESIS = hsettings(
+    derandomize=os.environ.get("CI", "").lower() in {"1", "true"},
+    max_examples=15,
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
 )
 
 
@@ -176,7 +186,7 @@ def test_observer_recovers_the_innovation_model_states(plant_factory, rng):
     assert np.allclose(out.nis, (w**2).sum(axis=0))
 
 
-@hsettings(suppress_health_check=[HealthCheck.function_scoped_fixture], max_examples=10)
+@hsettings(HYPOTHESIS, max_examples=10)
 @given(seed=st.integers(0, 2**32 - 1))
 def test_streaming_equals_batch(plant_factory, seed):
     r = np.random.default_rng(seed)
@@ -241,7 +251,7 @@ def test_bad_signals_are_named(plant_factory, rng):
     assert obs.run(u1, rng.standard_normal((3, 20))).states.shape == (4, 20)
 
 
-@hsettings(suppress_health_check=[HealthCheck.function_scoped_fixture], max_examples=12)
+@hsettings(HYPOTHESIS, max_examples=12)
 @given(
     seed=st.integers(0, 2**32 - 1),
     n_modes=st.integers(1, 10),

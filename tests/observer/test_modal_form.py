@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import control as ct
 import numpy as np
 import pytest
@@ -17,6 +19,14 @@ from observer import (
     modal_form,
     mode_table,
     to_control,
+)
+
+# deterministic under CI (CI=true), modest everywhere; fixtures here are pure factories
+HYPOTHESIS = hsettings(
+    derandomize=os.environ.get("CI", "").lower() in {"1", "true"},
+    max_examples=15,
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
 )
 
 
@@ -149,7 +159,7 @@ def test_mode_shape_at_outputs(plant_factory, rng):
         assert np.allclose(md.shape, mm.model.C[:, i] + 1j * mm.model.C[:, j])
 
 
-@hsettings(suppress_health_check=[HealthCheck.function_scoped_fixture])
+@hsettings(HYPOTHESIS)
 @given(seed=st.integers(0, 2**32 - 1), n_modes=st.integers(1, 8), n_real=st.integers(0, 2))
 def test_modal_form_property(plant_factory, seed, n_modes, n_real):
     r = np.random.default_rng(seed)
