@@ -62,6 +62,7 @@ OPCODE_NAMES: Final = {
 
 _HDR = struct.Struct("<BQ")
 _MSG = struct.Struct("<HIQ")
+_MSG_FULL = struct.Struct("<BQHIQ")  # record header and message header together
 _FOOTER_LEN: Final = 1 + 8 + 8 + 8 + 4  # opcode, length, summary_start, summary_offset_start, crc
 _MAX_DECOMPRESSED: Final = 1 << 32
 
@@ -329,8 +330,57 @@ def walk_chunk(
     Messages of the channels in ``wanted`` are appended to ``wanted[id] = (times, bodies)``;
     schema and channel records are added to ``layout`` when given.
     """
+    if wanted is not None and layout is None:
+        pos, count = _walk_messages(data, wanted)
+        if pos == len(data):
+            return count
+        # a short tail or a damaged record: the careful walk finds and names it
+        return count + _walk_careful(data, path, chunk_offset, wanted, None, pos)
+    return _walk_careful(data, path, chunk_offset, wanted, layout, 0)
+
+
+def _walk_messages(
+    data: bytes, wanted: dict[int, tuple[list[int], list[bytes]]]
+) -> tuple[int, int]:
+    """Fast path: opcode, length and the message header in one unpack per record.
+
+    Returns where it stopped and how many messages it passed; stops (without judging) at
+    the first record it cannot take whole, for the careful walk to examine.
+    """
     n = len(data)
     pos = 0
+    count = 0
+    full = _MSG_FULL.unpack_from
+    get = wanted.get
+    try:
+        while pos < n:
+            op, length, ch, _, t = full(data, pos)
+            nxt = pos + 9 + length
+            if nxt > n:
+                break
+            if op == 0x05:
+                if length < 22:
+                    break
+                count += 1
+                slot = get(ch)
+                if slot is not None:
+                    slot[0].append(t)
+                    slot[1].append(data[pos + 31 : nxt])
+            pos = nxt
+    except struct.error:
+        pass  # fewer than 23 bytes left: the careful walk takes the tail
+    return pos, count
+
+
+def _walk_careful(
+    data: bytes,
+    path: str,
+    chunk_offset: int,
+    wanted: dict[int, tuple[list[int], list[bytes]]] | None,
+    layout: Layout | None,
+    pos: int,
+) -> int:
+    n = len(data)
     count = 0
     hdr = _HDR.unpack_from
     msg = _MSG.unpack_from

@@ -1,10 +1,11 @@
 """Read recordings: the MCAP layout of the contract, or any JSON MCAP through a mapping.
 
 The summary section gives the suspensions, signals, sample rate, start and duration
-without reading a message. Reading walks the chunks in place, and parses the JSON of all
-the messages of a channel in a chunk in one go: for bodies in the writer's exact layout a
-numeric fast path (the keys are stripped and the numbers parsed as one flat JSON array),
-else one ``orjson.loads`` per message, which also locates any bad message exactly.
+without reading a message. Reading walks the chunks in place (one ``struct`` unpack per
+record), parses the bodies with ``orjson`` in one C-level ``map`` per channel and chunk,
+and takes each field as a column with ``itemgetter``, checking its type. (Stripping the
+keys and parsing the numbers as one flat array was measured slower here, and it could
+not tell a reordered body from a good one.)
 """
 
 from __future__ import annotations
@@ -791,41 +792,6 @@ def _loads_one(body: bytes, rec: Recording, topic: str, t_ns: int, chunk_offset:
         ) from None
 
 
-def _fast_numbers(bodies: list[bytes], keys: list[_FieldKey]) -> dict[_FieldKey, FloatArray] | None:
-    """Parse bodies in the writer's exact layout as one flat JSON array of numbers.
-
-    Returns None when any body departs from the layout (the exact path then decides).
-    """
-    names = [k[0] for k in keys if len(k) == 1]
-    if len(names) != len(keys):
-        return None
-    for tl in TOPICS:
-        if set(names) <= set(tl.fields):
-            fields = tl.fields
-            break
-    else:
-        return None
-    n = len(bodies)
-    joined = b",".join(bodies)
-    head = b'{"timestamp":{"sec":'
-    if joined.count(head) != n:
-        return None
-    flat = joined.replace(head, b"").replace(b',"nsec":', b",")
-    flat = flat.replace(b'},"' + fields[0].encode() + b'":', b",")
-    for f in fields[1:]:
-        flat = flat.replace(b',"' + f.encode() + b'":', b",")
-    flat = flat.replace(b"}", b"")
-    try:
-        numbers = np.asarray(orjson.loads(b"[" + flat + b"]"))
-    except ValueError:  # orjson.JSONDecodeError, or nested arrays numpy will not stack
-        return None
-    width = 2 + len(fields)
-    if numbers.dtype.kind not in "fi" or numbers.size != n * width:
-        return None
-    table = numbers.reshape(n, width).astype(np.float64)
-    return {(f,): table[:, 2 + fields.index(f)].copy() for f in names}
-
-
 def _decode(
     bodies: list[bytes],
     keys: list[_FieldKey],
@@ -836,18 +802,18 @@ def _decode(
 ) -> dict[_FieldKey, FloatArray]:
     if not bodies:
         return {k: np.zeros(0) for k in keys}
-    fast = _fast_numbers(bodies, keys)
-    if fast is not None:
-        return fast
-    objs = []
-    for i, b in enumerate(bodies):
-        try:
-            objs.append(orjson.loads(b))
-        except orjson.JSONDecodeError as exc:
-            err: RecordingError = InvalidMessageError(
-                f"{_where(rec, topic, times[i], chunk_offset)} is not valid JSON: {exc}"
-            )
-            raise _BadMessageError(err, i, times[i]) from None
+    try:
+        objs = list(map(orjson.loads, bodies))  # one C-level pass; orjson beats bulk tricks
+    except orjson.JSONDecodeError:
+        for i, b in enumerate(bodies):
+            try:
+                orjson.loads(b)
+            except orjson.JSONDecodeError as exc:
+                err: RecordingError = InvalidMessageError(
+                    f"{_where(rec, topic, times[i], chunk_offset)} is not valid JSON: {exc}"
+                )
+                raise _BadMessageError(err, i, times[i]) from None
+        raise InvalidMessageError(f"{rec.path}: a message on {topic} is not valid JSON") from None
     out: dict[_FieldKey, FloatArray] = {}
     for key in keys:
         getter: Callable[[Any], Any]

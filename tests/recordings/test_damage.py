@@ -241,3 +241,24 @@ def test_random_damage_never_leaks_a_foreign_exception(good, tmp_path: Path) -> 
                 rec.alarms()
             except RecordingError:
                 pass
+
+
+def test_bodies_in_another_key_order_or_spacing_read_correctly(tmp_path: Path) -> None:
+    """Not damage: JSON is JSON; a reordered or spaced body gives the same numbers."""
+    import orjson
+
+    bodies = []
+    for i in range(30):
+        t = T0_NS + i * 100_000_000
+        ts = {"sec": t // 10**9, "nsec": t % 10**9}
+        if i % 3 == 0:
+            obj = {"tyLvdt": 0.5 * i, "zLvdt": -float(i), "timestamp": ts, "xLvdt": float(i)}
+            bodies.append(orjson.dumps(obj, option=orjson.OPT_INDENT_2))
+        else:
+            bodies.append(_body(i, extra="note"))
+    path = tmp_path / "o.mcap"
+    _handmade(path, bodies)
+    _, data = open_recording(path).read(["xLvdt", "zLvdt", "tyLvdt"])
+    np.testing.assert_array_equal(data[0], np.arange(30.0))
+    np.testing.assert_array_equal(data[1], -np.arange(30.0))
+    np.testing.assert_array_equal(data[2], 0.5 * np.arange(30.0))
