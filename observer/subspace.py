@@ -754,11 +754,12 @@ def _dz(th: FloatArray) -> complex:
 
 def _missing_mode(
     sp: list[_Spectra], poles: _Poles, dt: float, lay: _Layout, W: list[FloatArray]
-) -> tuple[float | None, FloatArray, float]:
-    """Frequency of the strongest input coherence left in the residual.
+) -> tuple[list[float], FloatArray, float]:
+    """Frequencies where the residual is still coherent with an input: missed modes.
 
-    Returns that frequency (None when the residual is incoherent with every input),
-    each mode's weighted contribution to the fit, and the cost.
+    Returns the peaks of the smoothed residual-input coherence above 0.3, strongest
+    first and at least 1 % apart, each mode's weighted contribution to the fit, and
+    the cost.
     """
     Phis, fit = _fproject(sp, _lam(poles.s, dt), poles, lay, W)
     contrib = np.zeros(len(lay.in_slices))
@@ -770,7 +771,7 @@ def _missing_mode(
                 part = _ri(Phi[:, cols] @ fit.beta[np.asarray(b.idx[cols])].astype(np.complex128))
                 contrib[k] += float(np.sum((part * w) ** 2))
     contrib = np.sqrt(contrib)
-    best, f_best = 0.3, None
+    peaks: list[tuple[float, float]] = []
     for x, r in zip(sp, fit.res, strict=True):
         n = len(x.zinv)
         rc = r[:n] + 1j * r[n:]
@@ -785,27 +786,87 @@ def _missing_mode(
                 srr = np.convolve(np.abs(rc[:, c]) ** 2, ker, mode="same")
                 with np.errstate(divide="ignore", invalid="ignore"):
                     coh = np.nan_to_num(np.abs(sur) ** 2 / (suu * srr))
-                k = int(np.argmax(coh))
-                if coh[k] > best:
-                    best, f_best = float(coh[k]), float(f[k])
-    return f_best, contrib, float(sum(np.sum(r**2) for r in fit.res))
+                top, _ = sig.find_peaks(coh, height=0.5, distance=width)
+                peaks.extend((float(coh[k]), float(f[k])) for k in top)
+    chosen: list[float] = []
+    for _, fk in sorted(peaks, reverse=True):
+        if all(abs(fk - c) > 0.04 * c for c in chosen):
+            chosen.append(fk)
+    return chosen, contrib, float(sum(np.sum(r**2) for r in fit.res))
 
 
 def _least_needed(
-    sp: list[_Spectra], poles: _Poles, dt: float, W: list[FloatArray], pairs: NDArray[np.intp]
-) -> int:
-    """Find the pair whose removal (residues refitted) raises the cost least."""
+    sp: list[_Spectra], poles: _Poles, dt: float, W: list[FloatArray], count: int
+) -> list[tuple[int, ...]]:
+    """Find the ``count`` state slots whose removal raises the cost least.
+
+    A slot is one pair, or two real poles (the states of one pair). Dropping a group S
+    of columns from a least-squares fit raises the residual sum of squares by
+    ``beta_S^T [(Phi^T Phi)^-1]_SS^-1 beta_S`` (Seber & Lee 2003, *Linear Regression
+    Analysis*, sec. 4.2): one factorisation serves every candidate.
+    """
     m = sp[0].U.shape[0]
-    best, k_best = math.inf, int(pairs[0])
-    for k in pairs:
-        keep = np.ones(len(poles.s), dtype=bool)
-        keep[k] = False
-        sub = _Poles(poles.s[keep], poles.real[keep])
-        _, fit = _fproject(sp, _lam(sub.s, dt), sub, _layout(sub, m, len(sp)), W)
-        c = float(sum(np.sum(r**2) for r in fit.res))
-        if c < best:
-            best, k_best = c, int(k)
-    return k_best
+    lay = _layout(poles, m, len(sp))
+    _, fit = _fproject(sp, _lam(poles.s, dt), poles, lay, W)
+    n = lay.n_cols
+
+    def cols(ks: tuple[int, ...]) -> NDArray[np.intp]:
+        parts = []
+        for k in ks:
+            parts.append(np.arange(lay.in_slices[k].start, lay.in_slices[k].stop))
+            parts += [np.arange(g[k].start, g[k].stop) for g in lay.init_slices]
+        return np.concatenate(parts)
+
+    reals = [int(k) for k in np.nonzero(poles.real)[0]]
+    slots: list[tuple[int, ...]] = [(int(k),) for k in np.nonzero(~poles.real)[0]]
+    slots += [(k,) for k in reals]  # scored alone, then paired below
+    groups = {sl: cols(sl) for sl in slots}
+    rise = dict.fromkeys(groups, 0.0)
+    for j in range(fit.beta.shape[1]):
+        ch = fit.chos[0] if len(fit.chos) == 1 else fit.chos[j]
+        d = fit.scales[0] if len(fit.scales) == 1 else fit.scales[j]
+        Minv = la.cho_solve(ch, np.eye(n))
+        bs = fit.beta[:, j] * d
+        for sl, S in groups.items():
+            bk = bs[S]
+            rise[sl] += float(bk @ np.linalg.solve(Minv[np.ix_(S, S)], bk))
+    real_order = sorted(reals, key=lambda k: rise[(k,)])
+    cand = {sl: r for sl, r in rise.items() if not poles.real[sl[0]]}
+    for a, b in zip(real_order[0::2], real_order[1::2], strict=False):
+        cand[(a, b)] = rise[(a,)] + rise[(b,)]
+    return sorted(cand, key=lambda sl: cand[sl])[:count]
+
+
+def _swap(
+    poles: _Poles, shapes: ComplexArray, out: list[tuple[int, ...]], f_new_hz: list[float]
+) -> tuple[_Poles, ComplexArray, NDArray[np.intp]]:
+    """Replace each slot by a lightly damped pair at a new frequency.
+
+    Returns the new poles, shapes (zero for the new pairs) and the new pairs' indices.
+    """
+    keep = np.ones(len(poles.s), dtype=bool)
+    s_new = poles.s.copy()
+    real = poles.real.copy()
+    added: list[complex] = []
+    for sl, fm in zip(out, f_new_hz, strict=True):
+        w = 2 * math.pi * fm
+        pole = complex(-0.01 * w, w * math.sqrt(1 - 1e-4))
+        if len(sl) == 1:
+            s_new[sl[0]] = pole
+        else:
+            keep[list(sl)] = False
+            added.append(pole)
+    idx_same = [sl[0] for sl in out if len(sl) == 1]
+    s_out = np.concatenate([s_new[keep], np.asarray(added, dtype=np.complex128)])
+    real_out = np.concatenate([real[keep], np.zeros(len(added), dtype=bool)])
+    sh = shapes.copy()
+    sh[:, idx_same] = 0.0
+    sh = np.hstack([sh[:, keep], np.zeros((shapes.shape[0], len(added)), dtype=np.complex128)])
+    new_idx = np.cumsum(keep) - 1
+    changed = [int(new_idx[k]) for k in idx_same] + list(
+        range(int(keep.sum()), int(keep.sum()) + len(added))
+    )
+    return _Poles(s_out.astype(np.complex128), real_out), sh, np.asarray(changed, dtype=np.intp)
 
 
 # --------------------------------------------------------------------------- native rate
@@ -1002,7 +1063,7 @@ def n4sid(
     decimation: int | None = None,
     refine: bool = True,
     max_iterations: int = 10,
-    max_inserted_modes: int = 3,
+    max_inserted_modes: int = 2,
 ) -> IdentificationResult:
     """Identify an innovation-form state-space model from input-output data.
 
@@ -1041,7 +1102,7 @@ def n4sid(
     max_iterations : int
         Levenberg-Marquardt steps per refinement.
     max_inserted_modes : int
-        How many missed modes the refinement may insert.
+        Rounds of missed-mode insertion (up to three modes a round).
 
     Returns
     -------
@@ -1159,27 +1220,33 @@ def n4sid(
         iters += it1
         lay = _layout(poles, m, len(sp))
         for _ in range(max_inserted_modes):
-            f_miss, contrib, cost = _missing_mode(sp, poles, dt, lay, W)
-            pairs = np.nonzero(~poles.real)[0]
-            if f_miss is None or pairs.size == 0:
+            f_all, _, cost = _missing_mode(sp, poles, dt, lay, W)
+            accepted = False
+            # a batch of the strongest coherence peaks first, else the strongest alone
+            for k_try in sorted({min(3, len(f_all), len(poles.s) // 2), 1}, reverse=True):
+                f_miss = f_all[:k_try]
+                if not f_miss:
+                    break
+                out = _least_needed(sp, poles, dt, W, len(f_miss))
+                cand, cand_shapes, changed = _swap(poles, shapes, out, f_miss[: len(out)])
+                trial, it2, c_new = _refine(sp, cand, dt, max(2, max_iterations // 2), s_max, W)
+                iters += it2
+                # Akaike: each swap must pay for a mode's poles, residues and transients
+                n_par = (2 + 2 * m * p + 2 * len(sp) * p) * len(out)
+                if cost - c_new > 2.0 * n_par * cost / sum(w.size for w in W):
+                    accepted = True
+                    break
+            if not accepted:
                 break
-            weakest = _least_needed(sp, poles, dt, W, pairs)
-            s_new = poles.s.copy()
-            w = 2 * math.pi * f_miss
-            s_new[weakest] = complex(-0.01 * w, w * math.sqrt(1 - 1e-4))
-            trial, it2, c_new = _refine(
-                sp, _Poles(s_new, poles.real), dt, max(2, max_iterations // 2), s_max, W
-            )
-            iters += it2
-            # Akaike: a swap must pay for a mode's poles, residues and transients
-            n_par = 2 + 2 * m * p + 2 * len(sp) * p
-            if cost - c_new <= 2.0 * n_par * cost / sum(w.size for w in W):
-                break
-            poles = trial
-            shapes = shapes.copy()
-            shapes[:, weakest] = 0.0
-            s_sub = s_sub.copy()
-            s_sub[weakest] = trial.s[weakest]
+            keep_sub = np.ones(len(poles.s), dtype=bool)
+            for sl in out:
+                if len(sl) == 2:
+                    keep_sub[list(sl)] = False
+            n_added = len(trial.s) - int(keep_sub.sum())
+            s_sub = np.concatenate([s_sub[keep_sub], np.zeros(n_added, dtype=np.complex128)])
+            s_sub[changed] = trial.s[changed]
+            poles, shapes = trial, cand_shapes
+            lay = _layout(poles, m, len(sp))
         # modes the inputs do not excite carry the noise dynamics the subspace step saw
         _, contrib, _ = _missing_mode(sp, poles, dt, lay, W)
         idle = contrib < 1e-3 * max(float(np.max(contrib)), 1e-300)
