@@ -559,8 +559,9 @@ class KalmanObserver:
         How :meth:`run` evaluates the recursion (both exact to rounding): ``"dense"``
         two-level block lifting with dense powers of ``A - KC``; ``"modal"`` the same
         level-1 lifting with the block-boundary states in the eigenbasis of ``A - KC``
-        (about twice as fast; refused when that basis has a condition number above
-        ``1e4``); ``"auto"`` (default) the modal engine when allowed, else dense.
+        (faster: about 4,300 instead of 8,200 flops per sample for the paper's size;
+        refused when that basis has a condition number above ``1e4``); ``"auto"``
+        (default) the modal engine up to 100 states when allowed, else dense.
 
     Notes
     -----
@@ -606,7 +607,7 @@ class KalmanObserver:
         L1, L2 = (16, 8) if n <= 100 else (8, 4)
         dense = _LiftedEngine(F, G, H, J, L1, L2)
         self._engine: _LiftedEngine | _ModalEngine = dense
-        if engine in ("auto", "modal") and n <= 100:
+        if engine == "modal" or (engine == "auto" and n <= 100):
             modal = _modal_engine(F, G, H, J, MODAL_L1, MODAL_L2, dense)
             if modal is not None:
                 self._engine = modal
