@@ -197,7 +197,7 @@ def test_recordings_identify_back_to_the_plant_modes(plant, tmp_path: Path) -> N
     the excited modes come back within 1 % in frequency (the shared bench's criterion)."""
     us, ys, excited = [], [], np.zeros(len(plant.modes), dtype=bool)
     for j, drive in enumerate(("xCorr", "zCorr", "tyCorr")):
-        sim = simulate_experiment(plant, drive, 600, seed=11 + j, with_snr=True)
+        sim = simulate_experiment(plant, drive, 300, seed=11 + j, with_snr=True)
         path, _ = write_simulation(sim, tmp_path / f"{drive}.mcap", chunk_duration_s=10)
         _, data = open_recording(path).read(
             ["xCorr", "zCorr", "tyCorr", "xLvdt", "zLvdt", "tyLvdt"]
