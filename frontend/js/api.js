@@ -352,7 +352,8 @@ export const api = {
     return normModel(await request("POST", "/models", fd, { form: true }));
   },
   listRecordings: async () => asList(await request("GET", "/recordings"), "recordings").map(normRecording),
-  startIdentification: (recordings, order) => request("POST", "/identifications", { recordings, order: order ?? null }),
+  startIdentification: (recordings, order, name) =>
+    request("POST", "/identifications", { recordings, order: order ?? null, ...(name ? { name } : {}) }),
   getIdentification: (id) => request("GET", `/identifications/${encodeURIComponent(id)}`),
   startSession: async ({ recording, models, speed }) => normSession(await request("POST", "/sessions", { recording, models, speed })),
   getSession: async (id) => normSession(await request("GET", `/sessions/${encodeURIComponent(id)}`)),

@@ -926,9 +926,11 @@ async function startIdentification() {
   }
   const orderText = $("#ident-order").value.trim();
   const order = orderText ? Number(orderText) : null;
+  const names = recs.map((id) => state.recordings.find((r) => r.id === id)?.name || id);
+  const name = `N4SID ${order ? `order ${order}` : "auto order"} · ${names.join(" + ")}`;
   let job;
   try {
-    job = await api.startIdentification(recs, order);
+    job = await api.startIdentification(recs, order, name);
   } catch (err) {
     msg.className = "msg error";
     msg.textContent = errorText(err);
@@ -949,11 +951,14 @@ async function startIdentification() {
     }
     $("#ident-progress").value = s.progress ?? 0;
     if (s.state === "done") {
-      msg.className = "msg ok";
-      msg.textContent = `done: model ${s.model}`;
       $("#ident-btn").disabled = false;
-      state.focusModel = s.model;
       await loadModels();
+      state.focusModel = s.model;
+      state.dirty.hsv = true;
+      state.dirty.models = true;
+      const m = state.models.get(String(s.model));
+      msg.className = "msg ok";
+      msg.textContent = m ? `done: ${m.name}, order ${m.order} (${m.order_reason || "chosen"})` : `done: model ${s.model}`;
       return;
     }
     if (s.state === "failed" || s.state === "cancelled") {
