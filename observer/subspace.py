@@ -598,11 +598,16 @@ def _fproject(
     sp: list[_Spectra], lam: ComplexArray, poles: _Poles, lay: _Layout, W: list[FloatArray]
 ) -> tuple[list[ComplexArray], _Fit]:
     Phis, blocks = [], []
+    # one weight per output (the first pass) leaves one projector for every output
+    flat = all(bool(np.all(w == w[:1])) for w in W)
     for g, x in enumerate(sp):
         idx = _active_cols(lay, g, _live_inputs(x.U))
         Phi = _fphi(x, lam, poles, lay, g)[:, idx]
         Phis.append(Phi)
-        blocks.append(_Block(_ri(Phi), idx, _ri(x.Y), W[g]))
+        if flat:
+            blocks.append(_Block(_ri(Phi), idx, _ri(x.Y) * W[g][:1], None))
+        else:
+            blocks.append(_Block(_ri(Phi), idx, _ri(x.Y), W[g]))
     return Phis, _project(blocks, lay.n_cols)
 
 
@@ -688,6 +693,14 @@ def _refine(
     s[pairs] = _s_of(theta)
     _, fit = _fproject(sp, _lam(s, dt), poles, lay, W)
     cost = float(sum(np.sum(r**2) for r in fit.res))
+    # pairs the data do not see (below Akaike's price of a mode) are not moved
+    rows = sum(r.size for r in fit.res)
+    price = 2.0 * (2 + 2 * m * p + 2 * len(sp) * p) * cost / max(rows, 1)
+    rise = _group_rise(fit, {int(k): _mode_columns(lay, int(k)) for k in pairs}, lay.n_cols)
+    live = np.array([rise[int(k)] > price for k in pairs], dtype=bool)
+    theta_all = theta
+    pairs, theta = pairs[live], theta[live]
+    del theta_all
     mu = 1e-4
     it = 0
     lo = np.array([-np.inf, 1e-5])
@@ -741,7 +754,7 @@ def _refine(
                 improved = True
                 break
             mu *= 5
-        if not improved or rel < 2e-6:
+        if not improved or rel < 1e-5:
             break
     return _Poles(s=s, real=poles.real), it, cost
 
@@ -795,6 +808,31 @@ def _missing_mode(
     return chosen, contrib, float(sum(np.sum(r**2) for r in fit.res))
 
 
+def _mode_columns(lay: _Layout, k: int) -> NDArray[np.intp]:
+    """Every column of mode k: its input responses and its transient in each segment."""
+    parts = [np.arange(lay.in_slices[k].start, lay.in_slices[k].stop)]
+    parts += [np.arange(g[k].start, g[k].stop) for g in lay.init_slices]
+    return np.concatenate(parts)
+
+
+def _group_rise(fit: _Fit, groups: dict[Any, NDArray[np.intp]], n: int) -> dict[Any, float]:
+    """Rise of the weighted cost when each column group alone is dropped.
+
+    Dropping a group S of columns from a least-squares fit raises the residual sum of
+    squares by ``beta_S^T [(Phi^T Phi)^-1]_SS^-1 beta_S`` (Seber & Lee 2003, *Linear
+    Regression Analysis*, sec. 4.2): one factorisation serves every candidate.
+    """
+    rise = dict.fromkeys(groups, 0.0)
+    for j in range(len(fit.chos)):
+        ch, d = fit.chos[j], fit.scales[j]
+        Minv = la.cho_solve(ch, np.eye(n))
+        bs = fit.beta * d[:, None] if len(fit.chos) == 1 else (fit.beta[:, j] * d)[:, None]
+        for key, S in groups.items():
+            bk = bs[S]
+            rise[key] += float(np.sum(bk * np.linalg.solve(Minv[np.ix_(S, S)], bk)))
+    return rise
+
+
 def _least_needed(
     sp: list[_Spectra], poles: _Poles, dt: float, W: list[FloatArray], count: int
 ) -> list[tuple[int, ...]]:
@@ -811,25 +849,12 @@ def _least_needed(
     n = lay.n_cols
 
     def cols(ks: tuple[int, ...]) -> NDArray[np.intp]:
-        parts = []
-        for k in ks:
-            parts.append(np.arange(lay.in_slices[k].start, lay.in_slices[k].stop))
-            parts += [np.arange(g[k].start, g[k].stop) for g in lay.init_slices]
-        return np.concatenate(parts)
+        return np.concatenate([_mode_columns(lay, k) for k in ks])
 
     reals = [int(k) for k in np.nonzero(poles.real)[0]]
     slots: list[tuple[int, ...]] = [(int(k),) for k in np.nonzero(~poles.real)[0]]
     slots += [(k,) for k in reals]  # scored alone, then paired below
-    groups = {sl: cols(sl) for sl in slots}
-    rise = dict.fromkeys(groups, 0.0)
-    for j in range(fit.beta.shape[1]):
-        ch = fit.chos[0] if len(fit.chos) == 1 else fit.chos[j]
-        d = fit.scales[0] if len(fit.scales) == 1 else fit.scales[j]
-        Minv = la.cho_solve(ch, np.eye(n))
-        bs = fit.beta[:, j] * d
-        for sl, S in groups.items():
-            bk = bs[S]
-            rise[sl] += float(bk @ np.linalg.solve(Minv[np.ix_(S, S)], bk))
+    rise = _group_rise(fit, {sl: cols(sl) for sl in slots}, n)
     real_order = sorted(reals, key=lambda k: rise[(k,)])
     cand = {sl: r for sl, r in rise.items() if not poles.real[sl[0]]}
     for a, b in zip(real_order[0::2], real_order[1::2], strict=False):
