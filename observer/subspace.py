@@ -698,9 +698,9 @@ def _refine(
     price = 2.0 * (2 + 2 * m * p + 2 * len(sp) * p) * cost / max(rows, 1)
     rise = _group_rise(fit, {int(k): _mode_columns(lay, int(k)) for k in pairs}, lay.n_cols)
     live = np.array([rise[int(k)] > price for k in pairs], dtype=bool)
-    theta_all = theta
     pairs, theta = pairs[live], theta[live]
-    del theta_all
+    if pairs.size == 0:
+        return _Poles(s=s, real=poles.real), 0, cost
     mu = 1e-4
     it = 0
     lo = np.array([-np.inf, 1e-5])
