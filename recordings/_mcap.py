@@ -10,6 +10,7 @@ Reference: the MCAP format specification, https://mcap.dev/spec (records, opcode
 
 from __future__ import annotations
 
+import mmap
 import struct
 import zlib
 from dataclasses import dataclass, field
@@ -25,6 +26,9 @@ from .errors import (
 )
 
 MAGIC: Final = b"\x89MCAP0\r\n"
+
+# The file's bytes: read whole, or memory-mapped so that opening touches only the summary.
+Buffer = bytes | bytearray | memoryview | mmap.mmap
 
 OP_HEADER: Final = 0x01
 OP_FOOTER: Final = 0x02
@@ -76,7 +80,7 @@ class _Cursor:
 
     __slots__ = ("buf", "end", "pos")
 
-    def __init__(self, buf: bytes | memoryview, pos: int, end: int) -> None:
+    def __init__(self, buf: Buffer, pos: int, end: int) -> None:
         self.buf = buf
         self.pos = pos
         self.end = end
@@ -201,7 +205,7 @@ def _where(path: str, offset: int, what: str) -> str:
     return f"{path}: {what} at byte {offset}"
 
 
-def check_magic(buf: bytes | memoryview, path: str) -> None:
+def check_magic(buf: Buffer, path: str) -> None:
     """Raise NotARecordingError unless ``buf`` starts with the MCAP magic."""
     if len(buf) < len(MAGIC) or bytes(buf[: len(MAGIC)]) != MAGIC:
         head = bytes(buf[:8])
@@ -212,7 +216,7 @@ def check_magic(buf: bytes | memoryview, path: str) -> None:
         raise NotARecordingError(f"{path}: not an MCAP file (starts with {head!r})")
 
 
-def read_attachment(buf: bytes | memoryview, path: str, ref: AttachmentRef) -> bytes:
+def read_attachment(buf: Buffer, path: str, ref: AttachmentRef) -> bytes:
     """Return the data of one attachment, its CRC checked."""
     rec_end = _record_end(buf, path, ref.offset, expect=OP_ATTACHMENT)
     cur = _Cursor(buf, ref.offset + 9, rec_end)
@@ -235,7 +239,7 @@ def read_attachment(buf: bytes | memoryview, path: str, ref: AttachmentRef) -> b
     return data
 
 
-def _record_end(buf: bytes | memoryview, path: str, offset: int, *, expect: int) -> int:
+def _record_end(buf: Buffer, path: str, offset: int, *, expect: int) -> int:
     if offset + 9 > len(buf):
         raise CorruptRecordingError(_where(path, offset, "an index points past the end of file"))
     op, length = _HDR.unpack_from(buf, offset)
@@ -253,7 +257,7 @@ def _record_end(buf: bytes | memoryview, path: str, offset: int, *, expect: int)
     return int(end)
 
 
-def chunk_data(buf: bytes | memoryview, path: str, ref: ChunkRef) -> bytes:
+def chunk_data(buf: Buffer, path: str, ref: ChunkRef) -> bytes:
     """Return the decompressed records of one chunk, with its CRC checked.
 
     Raises
@@ -429,7 +433,7 @@ def _walk_careful(
     return count
 
 
-def read_layout(buf: bytes | memoryview, path: str, *, salvage: bool) -> Layout:
+def read_layout(buf: Buffer, path: str, *, salvage: bool) -> Layout:
     """Return the layout of a whole file, from its summary section when that is sound.
 
     Without a footer (a truncated file, or one still being written) the data section is
@@ -446,7 +450,7 @@ def read_layout(buf: bytes | memoryview, path: str, *, salvage: bool) -> Layout:
     return layout
 
 
-def _has_footer(buf: bytes | memoryview) -> bool:
+def _has_footer(buf: Buffer) -> bool:
     size = len(buf)
     if size < len(MAGIC) * 2 + _FOOTER_LEN or bytes(buf[-len(MAGIC) :]) != MAGIC:
         return False
@@ -454,7 +458,7 @@ def _has_footer(buf: bytes | memoryview) -> bool:
     return bool(op == OP_FOOTER and length == 20)
 
 
-def _from_summary(buf: bytes | memoryview, path: str, *, salvage: bool) -> Layout | None:
+def _from_summary(buf: Buffer, path: str, *, salvage: bool) -> Layout | None:
     size = len(buf)
     if size < len(MAGIC) * 2 + _FOOTER_LEN or bytes(buf[-len(MAGIC) :]) != MAGIC:
         return None
@@ -488,9 +492,7 @@ def _from_summary(buf: bytes | memoryview, path: str, *, salvage: bool) -> Layou
         return layout
 
 
-def _summary_records(
-    buf: bytes | memoryview, path: str, layout: Layout, start: int, end: int
-) -> None:
+def _summary_records(buf: Buffer, path: str, layout: Layout, start: int, end: int) -> None:
     pos = start
     meta_offsets: list[int] = []
     while pos < end:
@@ -558,7 +560,7 @@ def _summary_records(
     layout.chunks.sort(key=lambda r: r.offset)
 
 
-def scan(buf: bytes | memoryview, path: str, layout: Layout, *, salvage: bool) -> None:
+def scan(buf: Buffer, path: str, layout: Layout, *, salvage: bool) -> None:
     """Scan the data section from ``layout.scan_offset``, adding to ``layout``.
 
     Stops at the footer (``layout.complete``), at the end of the data written so far, or

@@ -11,6 +11,8 @@ not tell a reordered body from a good one.)
 from __future__ import annotations
 
 import math
+import mmap
+import os
 import time
 import warnings
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -166,9 +168,26 @@ def open_recording(
         When the file cannot be read.
     """
     p = Path(path)
-    buf = p.read_bytes()
+    buf = _map_file(p)
     layout = _mcap.read_layout(buf, str(p), salvage=salvage)
     return Recording(p, buf, layout, mapping=mapping, salvage=salvage)
+
+
+_MAP_BYTES = 128 << 20
+
+
+def _map_file(path: Path) -> _mcap.Buffer:
+    """Return the file's bytes: read whole when small, memory-mapped when large.
+
+    A map means opening touches only the summary's pages; it is kept for large files
+    only because a file truncated in place under a live map faults the process (the
+    writer unlinks before rewriting a path, so its own rewrites are safe).
+    """
+    with path.open("rb") as f:
+        size = os.fstat(f.fileno()).st_size
+        if size < _MAP_BYTES:
+            return f.read()
+        return mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
 
 
 class Recording:
@@ -203,7 +222,7 @@ class Recording:
     def __init__(
         self,
         path: Path,
-        buf: bytes,
+        buf: _mcap.Buffer,
         layout: _mcap.Layout,
         *,
         mapping: Mapping[str, str] | None,
@@ -235,6 +254,24 @@ class Recording:
         self.duration_s = (self.end_ns - self.start_ns) * 1e-9 + (
             period if self.message_count else 0.0
         )
+
+    # ------------------------------------------------------------------ lifetime
+    def close(self) -> None:
+        """Release the file's memory map (reading afterwards raises RecordingError)."""
+        if isinstance(self._buf, mmap.mmap):
+            self._buf.close()
+        self._buf = b""
+        self._closed = True
+
+    def __enter__(self) -> Recording:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _check_open(self) -> None:
+        if getattr(self, "_closed", False):
+            raise RecordingError(f"{self.path}: the recording is closed")
 
     # ------------------------------------------------------------------ description
     def __repr__(self) -> str:
@@ -365,6 +402,7 @@ class Recording:
         CorruptRecordingError
             When its record is damaged.
         """
+        self._check_open()
         for ref in self._layout.attachments:
             if ref.name == name:
                 return _mcap.read_attachment(self._buf, str(self.path), ref)
@@ -409,6 +447,7 @@ class Recording:
 
     # ------------------------------------------------------------------ chunk walking
     def _chunk_refs(self, t_lo: int | None, t_hi: int | None) -> list[_mcap.ChunkRef]:
+        self._check_open()
         return [
             r
             for r in self._layout.chunks

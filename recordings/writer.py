@@ -99,6 +99,8 @@ class RecordingWriter:
         self.sample_rate_hz = fs
         self._samples_per_chunk = max(1, round(chunk_duration_s * fs))
         self._in_chunk = 0
+        # A new inode: readers still mapping an old file of this name keep theirs intact.
+        self.path.unlink(missing_ok=True)
         self._file: IO[bytes] = open(self.path, "wb")  # noqa: SIM115 - closed by close()
         self._mcap = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._mcap.start(profile="", library=LIBRARY)

@@ -195,3 +195,32 @@ def test_blocks_and_read_agree_on_a_window(small: tuple[Path, dict[str, np.ndarr
     np.testing.assert_array_equal(np.concatenate([p[1] for p in parts], axis=1), full)
     np.testing.assert_array_equal(np.concatenate([p[0] for p in parts]), t_full)
     assert full.shape[1] == round((7.25 - 1.5) * 50)
+
+
+def test_recording_closes(small: tuple[Path, dict[str, np.ndarray]]) -> None:
+    from recordings import RecordingError
+
+    with open_recording(small[0]) as rec:
+        _, data = rec.read("xLvdt")
+    np.testing.assert_array_equal(data[0], small[1]["xLvdt"])
+    with pytest.raises(RecordingError, match="closed"):
+        rec.read("xLvdt")
+
+
+def test_large_files_are_memory_mapped(
+    small: tuple[Path, dict[str, np.ndarray]], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import mmap
+
+    from recordings import reader
+
+    monkeypatch.setattr(reader, "_MAP_BYTES", 1)
+    rec = open_recording(small[0])
+    assert isinstance(rec._buf, mmap.mmap)
+    _, data = rec.read("tyLvdt")
+    np.testing.assert_array_equal(data[0], small[1]["tyLvdt"])
+    # rewriting the path while it is mapped leaves the open recording intact
+    write_recording(small[0], 10, seed=9)
+    _, again = rec.read("tyLvdt")
+    np.testing.assert_array_equal(again[0], small[1]["tyLvdt"])
+    rec.close()
