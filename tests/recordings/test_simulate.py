@@ -212,3 +212,22 @@ def test_recordings_identify_back_to_the_plant_modes(plant, tmp_path: Path) -> N
     r, c = linear_sum_assignment(np.minimum(cost, 1.0))
     found = np.abs(ident[r] / true_f[c] - 1) < 0.01
     assert found.sum() >= min(8, excited.sum()), (true_f, ident)
+
+
+def test_damping_change_scenario(plant) -> None:  # type: ignore[no-untyped-def]
+    sc = Scenario("damping_change", start_s=60, ramp_s=60, damping_factor=0.4)
+    sim = simulate_ambient(plant, 180, scenario=sc, seed=2, segment_s=20)
+    first, last = sim.truth["tracks"][0], sim.truth["tracks"][-1]
+    for m in plant.modes:
+        ratio = last["damping_ratio"][m.index] / first["damping_ratio"][m.index]
+        assert ratio == pytest.approx(0.4 if m.name.startswith("IP-") else 1.0, rel=1e-9)
+        assert last["frequency_hz"][m.index] == pytest.approx(m.frequency_hz, rel=1e-12)
+
+
+def test_unknown_scenario_and_drive_are_refused(plant) -> None:  # type: ignore[no-untyped-def]
+    from recordings import RecordingError
+
+    with pytest.raises(RecordingError, match="unknown scenario 'earthquake'"):
+        Scenario("earthquake")
+    with pytest.raises(RecordingError, match="drive must be one of"):
+        simulate_experiment(plant, "yCorr", 10)
