@@ -176,6 +176,14 @@ def open_recording(
 _MAP_BYTES = 128 << 20
 
 
+def _map_growing(path: Path) -> _mcap.Buffer:
+    """Map a file that is being appended to (growth is safe under a map)."""
+    with path.open("rb") as f:
+        if os.fstat(f.fileno()).st_size == 0:
+            return b""
+        return mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+
+
 def _map_file(path: Path) -> _mcap.Buffer:
     """Return the file's bytes: read whole when small, memory-mapped when large.
 
@@ -715,7 +723,7 @@ class Recording:
         size = -1
         start_ns: int | None = None
         while True:
-            buf = self.path.read_bytes()
+            buf = _map_growing(self.path)  # only the new pages are touched
             if len(buf) != size:
                 size = len(buf)
                 idle = 0.0
