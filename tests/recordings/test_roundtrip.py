@@ -224,3 +224,15 @@ def test_large_files_are_memory_mapped(
     _, again = rec.read("tyLvdt")
     np.testing.assert_array_equal(again[0], small[1]["tyLvdt"])
     rec.close()
+
+
+def test_shipped_schema_files_match_the_written_schemas() -> None:
+    """recordings/schemas/*.json (for other tools) are the schemas the writer embeds."""
+    from recordings.schema import TOPICS, alarm_schema, signal_schema
+
+    folder = Path(__file__).resolve().parents[2] / "recordings" / "schemas"
+    expected = {f"{t.schema_name}.json": signal_schema(t) for t in TOPICS}
+    expected["foxglove.Log.json"] = alarm_schema()
+    assert sorted(p.name for p in folder.glob("*.json")) == sorted(expected)
+    for name, schema in expected.items():
+        assert json.loads((folder / name).read_text()) == schema
