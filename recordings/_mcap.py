@@ -13,7 +13,7 @@ from __future__ import annotations
 import mmap
 import struct
 import zlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Final
 
 import zstandard
@@ -64,6 +64,7 @@ OPCODE_NAMES: Final = {
     OP_DATA_END: "DataEnd",
 }
 
+RUN: Final = "\x00records"  # ChunkRef.compression of a run of messages outside chunks
 _HDR = struct.Struct("<BQ")
 _MSG = struct.Struct("<HIQ")
 _MSG_FULL = struct.Struct("<BQHIQ")  # record header and message header together
@@ -265,6 +266,8 @@ def chunk_data(buf: Buffer, path: str, ref: ChunkRef) -> bytes:
     CorruptRecordingError
         On a bad CRC, bad compression data or impossible sizes, naming the chunk's offset.
     """
+    if ref.compression == RUN:
+        return bytes(buf[ref.offset : ref.offset + ref.uncompressed_size])
     rec_end = _record_end(buf, path, ref.offset, expect=OP_CHUNK)
     cur = _Cursor(buf, ref.offset + 9, rec_end)
     try:
@@ -481,6 +484,8 @@ def _from_summary(buf: Buffer, path: str, *, salvage: bool) -> Layout | None:
         layout = Layout(complete=True)
         end = foot if summary_offset_start == 0 else summary_offset_start
         _summary_records(buf, path, layout, summary_start, end)
+        if layout.message_count and not layout.chunks:
+            return None  # an unchunked file: its messages are found by scanning
         return layout
     except CorruptRecordingError as exc:
         if not salvage:
@@ -628,9 +633,29 @@ def scan(buf: Buffer, path: str, layout: Layout, *, salvage: bool) -> None:
                         AttachmentRef(pos, aname, media, log_t, create_t, dsize)
                     )
                 elif op == OP_MESSAGE:
-                    raise CorruptRecordingError(
-                        _where(path, pos, "a message outside any chunk (not a modescope layout)")
-                    )
+                    # An unchunked file: consecutive messages form a run read like a chunk.
+                    cur.u16()
+                    cur.u32()
+                    t = cur.u64()
+                    cur.u64()
+                    last = layout.chunks[-1] if layout.chunks else None
+                    if (
+                        last is not None
+                        and last.compression == RUN
+                        and (last.offset + last.uncompressed_size == pos)
+                    ):
+                        layout.chunks[-1] = replace(
+                            last,
+                            start_ns=min(last.start_ns, t),
+                            end_ns=max(last.end_ns, t),
+                            uncompressed_size=nxt - last.offset,
+                        )
+                    else:
+                        layout.chunks.append(ChunkRef(pos, t, t, RUN, nxt - pos))
+                    layout.message_count = (layout.message_count or 0) + 1
+                    t_lo, t_hi = layout.start_ns, layout.end_ns
+                    layout.start_ns = t if t_lo is None else min(t, t_lo)
+                    layout.end_ns = t if t_hi is None else max(t, t_hi)
                 elif op in (OP_DATA_END, OP_FOOTER):
                     layout.scan_offset = nxt
                     if op == OP_DATA_END and not _has_footer(buf):

@@ -153,3 +153,27 @@ def test_follow_gives_up_on_a_silent_file(tmp_path: Path) -> None:
         out = list(rec.follow("xLvdt", poll_s=1.0, idle_timeout_s=3.0, sleep=calls.append))
     assert sum(b[1].shape[1] for b in out) == 100  # two closed chunks; the third is open
     assert calls == [1.0, 1.0, 1.0]
+
+
+def test_unchunked_foreign_recording(tmp_path: Path) -> None:
+    """MCAP without chunks (a valid layout other tools write) reads like a chunked one."""
+    path = tmp_path / "flat.mcap"
+    rng = np.random.default_rng(8)
+    x = rng.standard_normal(40)
+    with path.open("wb") as f:
+        w = Writer(f, use_chunking=False)
+        w.start()
+        w.add_metadata("modescope.session", {"suspension": "WE", "sample_rate_hz": "10"})
+        sid = w.register_schema("modescope.Lvdt", "jsonschema", b"{}")
+        ch = w.register_channel("/WE/lvdt", "json", sid)
+        for i in range(40):
+            t = T0_NS + i * 100_000_000
+            body = {"timestamp": {"sec": t // 10**9, "nsec": t % 10**9}, "xLvdt": float(x[i])}
+            w.add_message(ch, t, orjson.dumps(body | {"zLvdt": 0.0, "tyLvdt": 0.0}), t, i)
+        w.finish()
+    rec = open_recording(path)
+    assert rec.message_count == 40
+    assert rec.duration_s == pytest.approx(4.0)
+    _, data = rec.read("xLvdt", start_s=1.0)
+    np.testing.assert_array_equal(data[0], x[10:])
+    assert rec.check() is None
