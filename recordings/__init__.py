@@ -11,6 +11,7 @@ from .errors import (
     TimingWarning,
     TruncatedRecordingError,
     UnknownSignalError,
+    UnsupportedRecordingError,
 )
 from .reader import Attachment, Recording, TimingIssue, TimingReport, open_recording
 from .simulate import (
@@ -47,6 +48,7 @@ __all__ = [
     "TimingWarning",
     "TruncatedRecordingError",
     "UnknownSignalError",
+    "UnsupportedRecordingError",
     "open_recording",
     "register_commands",
     "simulate_ambient",

@@ -23,6 +23,7 @@ from .errors import (
     NotARecordingError,
     RecordingError,
     TruncatedRecordingError,
+    UnsupportedRecordingError,
 )
 
 MAGIC: Final = b"\x89MCAP0\r\n"
@@ -296,7 +297,7 @@ def chunk_data(buf: Buffer, path: str, ref: ChunkRef) -> bytes:
     elif compression == "":
         data = bytes(payload)
     else:
-        raise CorruptRecordingError(
+        raise UnsupportedRecordingError(
             f"{path}: {where} uses compression {compression!r}; only zstd and none are read"
         )
     if len(data) != size:

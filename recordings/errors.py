@@ -17,6 +17,7 @@ __all__ = [
     "TimingWarning",
     "TruncatedRecordingError",
     "UnknownSignalError",
+    "UnsupportedRecordingError",
 ]
 
 
@@ -38,6 +39,10 @@ class TruncatedRecordingError(RecordingError, ValueError):
 
 class CorruptRecordingError(RecordingError, ValueError):
     """A record is damaged: bad CRC, bad compression, impossible lengths or offsets."""
+
+
+class UnsupportedRecordingError(RecordingError, ValueError):
+    """The file is sound but uses what this reader does not read (e.g. lz4 chunks)."""
 
 
 class InvalidMessageError(RecordingError, ValueError):

@@ -262,3 +262,19 @@ def test_bodies_in_another_key_order_or_spacing_read_correctly(tmp_path: Path) -
     np.testing.assert_array_equal(data[0], np.arange(30.0))
     np.testing.assert_array_equal(data[1], -np.arange(30.0))
     np.testing.assert_array_equal(data[2], 0.5 * np.arange(30.0))
+
+
+def test_lz4_chunks_are_unsupported_not_corrupt(tmp_path: Path) -> None:
+    from recordings import UnsupportedRecordingError
+
+    path = tmp_path / "lz4.mcap"
+    _handmade(path, [_body(i) for i in range(10)])
+    data = bytearray(path.read_bytes())
+    offsets = _chunk_offsets(path)
+    # the chunk's compression string follows start, end, size, crc: "zstd" -> "lz4!"
+    at = offsets[0] + 9 + 28 + 4
+    assert data[at : at + 4] == b"zstd"
+    data[at : at + 4] = b"lz4!"
+    path.write_bytes(bytes(data))
+    with pytest.raises(UnsupportedRecordingError, match="compression 'lz4!'"):
+        open_recording(path).read("xLvdt")
