@@ -100,13 +100,15 @@ def write_ambient_recording(
     duration_s: float,
     drift_from_s: float | None = None,
     drift_rel: float = 0.0,
+    excitation_rms: float = 0.0,
     seed: int = 1,
 ) -> Path:
     """Write an ambient (no excitation) MCAP recording of the e2e plant.
 
     The plant is :func:`model_document`'s, driven by its innovation noise; from
     ``drift_from_s`` on, the first mode's frequency is ``(1 + drift_rel)`` times the
-    reference (a step drift, as a warming inverted pendulum shifts its resonance).
+    reference (a step drift, as a warming inverted pendulum shifts its resonance). With
+    ``excitation_rms`` > 0, white noise drives ``xCorr`` (an open-loop experiment).
     """
     from recordings import RecordingWriter
 
@@ -118,19 +120,24 @@ def write_ambient_recording(
     rng = np.random.default_rng(seed)
     S = np.array(ref["noise_covariance"])
     e = rng.multivariate_normal(np.zeros(3), S, size=n).T
+    u = excitation_rms * rng.normal(size=n)
     y = np.zeros((3, n))
     x = np.zeros(len(ref["A"]))
     for doc, k0, k1 in ((ref, 0, k_drift), (drifted, k_drift, n)):
-        A, C, K = (np.array(doc[k]) for k in ("A", "C", "K"))
+        A, B, C, K = (np.array(doc[k]) for k in ("A", "B", "C", "K"))
+        b = B[:, 0]
         for k in range(k0, k1):
             y[:, k] = C @ x + e[:, k]
-            x = A @ x + K @ e[:, k]
+            x = A @ x + b * u[k] + K @ e[:, k]
     zeros = np.zeros(n)
-    meta = {"excitation": "none", "description": "e2e ambient, step drift of mode 0"}
+    meta = {
+        "excitation": "xCorr" if excitation_rms > 0 else "none",
+        "description": "e2e plant" + (", step drift of mode 0" if drift_from_s else ""),
+    }
     with RecordingWriter(path, suspension="WE", sample_rate_hz=fs, metadata=meta) as w:
         w.write_block(
             1_700_000_000_000_000_000,
-            {"xCorr": zeros, "zCorr": zeros, "tyCorr": zeros}
+            {"xCorr": u, "zCorr": zeros, "tyCorr": zeros}
             | {"xLvdt": y[0], "zLvdt": y[1], "tyLvdt": y[2]},
         )
     return path

@@ -1,11 +1,12 @@
-"""The dashboard loads cleanly; model uploads show the server's answer."""
+"""The dashboard loads cleanly; model uploads show the server's answer; identification runs."""
 
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
-from e2e_support import Page, Server, model_document
+from e2e_support import Page, Server, model_document, write_ambient_recording
 
 pytestmark = pytest.mark.e2e
 
@@ -77,4 +78,50 @@ def test_valid_upload_by_drag_and_drop_appears_in_the_list(dashboard: Page, serv
         arg=len(mine[0]["hankel_singular_values"]),
     )
     dashboard.screenshot("accepted")
+    assert [e for e in dashboard.errors if "Failed to load resource" not in e] == []
+
+
+def test_identification_from_a_recording_shows_progress_and_the_model(
+    dashboard: Page, server: Server, tmp_path: Path
+) -> None:
+    freqs_hz, damping = (0.5, 1.3), (0.02, 0.03)
+    rec_path = write_ambient_recording(
+        tmp_path / "experiment.mcap",
+        freqs_hz=freqs_hz,
+        damping=damping,
+        duration_s=600.0,
+        excitation_rms=1.0,
+        seed=4,
+    )
+    with rec_path.open("rb") as f:
+        r = server.http.post("/api/recordings", files={"file": ("experiment.mcap", f)})
+    assert r.status_code == 201, r.text
+    rec = r.json()["id"]
+    page = dashboard.page
+    page.reload()  # the recording list is read at load
+    page.wait_for_selector("body[data-ready='1']")
+    page.select_option("[data-testid=ident-recordings]", [rec])
+    page.fill("#ident-order", "4")
+    page.click("[data-testid=ident-start]")
+    page.locator("[data-testid=ident-msg].ok").wait_for(timeout=120_000)
+    assert page.evaluate("document.querySelector('[data-testid=ident-progress]').value") == 1
+    models = server.http.get("/api/models").json()
+    # The dashboard names the identification after its recording and order.
+    mine = [m for m in models if "experiment.mcap" in m["name"] and m["order"] == 4]
+    assert mine, models
+    model = mine[-1]
+    row = page.locator(f"[data-testid=model-list] tr[data-model='{model['id']}']")
+    row.wait_for()
+    assert "4" in row.locator("td").all_inner_texts()
+    # The plant's two modes, found again (tolerance: a 600 s record, damping 2-3 %).
+    found = sorted(m["frequency_hz"] for m in model["modes"])
+    assert found == pytest.approx(list(freqs_hz), rel=0.02)
+    # Fig. 4: the subspace singular values with the chosen order marked between 4 and 5.
+    page.wait_for_function(
+        """() => {
+            const g = document.querySelector("[data-testid=hsv-plot]");
+            return g && g.layout && (g.layout.shapes || []).some((s) => s.x0 === 4.5);
+        }"""
+    )
+    dashboard.screenshot("identified")
     assert [e for e in dashboard.errors if "Failed to load resource" not in e] == []

@@ -127,8 +127,21 @@ def test_trends_grow_pause_holds_and_seek_moves_the_clock(
         "(x) => Number(document.querySelector('[data-testid=clock]').dataset.position) >= x",
         arg=held_pos + 59.0,
     )
-    server_pos = server.http.get(f"/api/sessions/{sid}").json()["position_s"]
+    # The server applies the seek when the control request lands; poll it briefly.
+    deadline = time.monotonic() + 10
+    while True:
+        server_pos = server.http.get(f"/api/sessions/{sid}").json()["position_s"]
+        if abs(server_pos - (held_pos + 60.0)) <= 1.0 or time.monotonic() > deadline:
+            break
+        time.sleep(0.1)
     assert server_pos == pytest.approx(held_pos + 60.0, abs=1.0)
+    # ...and the dashboard's clock shows the server's position, still paused.
+    p.wait_for_function(
+        "(x) => Math.abs(Number(document.querySelector('[data-testid=clock]').dataset.position)"
+        " - x) <= 1",
+        arg=server_pos,
+    )
+    assert p.inner_text("[data-testid=session-state]").startswith("paused")
     tab.screenshot("paused-after-seek")
     assert [e for e in tab.errors if "Failed to load resource" not in e] == []
 
@@ -150,8 +163,8 @@ def test_drift_fires_an_alarm_that_can_be_acknowledged(
     assert severity in ("MINOR", "MAJOR")
     # The title-bar cue names the worst unacknowledged firing severity.
     p.wait_for_function("(sev) => document.title.includes(sev)", arg=severity)
-    # The mode row carries the alarm's colour and severity too.
-    assert p.locator(f"[data-testid=mode-table] tr[data-severity={severity}]").count() >= 1
+    # The mode row carries the alarm's colour and severity too (the table redraws at 4 Hz).
+    p.locator(f"[data-testid=mode-table] tr[data-severity={severity}]").first.wait_for()
     tab.screenshot("firing")
 
     li.locator("[data-testid=ack]").click()
