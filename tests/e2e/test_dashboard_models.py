@@ -81,6 +81,7 @@ def test_valid_upload_by_drag_and_drop_appears_in_the_list(dashboard: Page, serv
     assert [e for e in dashboard.errors if "Failed to load resource" not in e] == []
 
 
+@pytest.mark.slow
 def test_identification_from_a_recording_shows_progress_and_the_model(
     dashboard: Page, server: Server, tmp_path: Path
 ) -> None:

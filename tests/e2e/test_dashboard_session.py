@@ -11,7 +11,8 @@ from pathlib import Path
 import pytest
 from e2e_support import Page, Server, model_document, write_ambient_recording
 
-pytestmark = pytest.mark.e2e
+# A replay takes a few seconds of wall time per test.
+pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 
 FREQS_HZ = (0.5, 1.3)
 DAMPING = (0.02, 0.03)
