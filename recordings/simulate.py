@@ -505,6 +505,17 @@ def _eig(
     return lam, V, Vi
 
 
+def _mm(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Return ``a @ b`` for a small ``a`` and a long ``b`` without BLAS threads.
+
+    On a shared, loaded machine a threaded BLAS spends most of its time contending for
+    cores on these thin products (20 s against 1.2 s single-threaded for a 2 h session);
+    numpy's own einsum loop is single-threaded and steady.
+    """
+    out: FloatArray = np.einsum("ij,jk->ik", a, b)
+    return out
+
+
 def _run(A_d: FloatArray, Bu: FloatArray, x0: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Simulate ``x[k+1] = A_d x[k] + w[k]`` for input ``Bu = B u`` of shape (n, N).
 
@@ -513,7 +524,7 @@ def _run(A_d: FloatArray, Bu: FloatArray, x0: FloatArray) -> tuple[FloatArray, F
     """
     lam, V, Vi = _eig(A_d)
     # real products: numpy's complex-times-real matmul does not use BLAS
-    W = Vi.real @ Bu + 1j * (Vi.imag @ Bu)
+    W = _mm(Vi.real, Bu) + 1j * _mm(Vi.imag, Bu)
     z0 = Vi @ x0
     # v = [z0, w[0], ..., w[N-2]] through 1 / (1 - lam q^-1) gives z[0..N-1]
     v = np.empty_like(W)
@@ -523,7 +534,7 @@ def _run(A_d: FloatArray, Bu: FloatArray, x0: FloatArray) -> tuple[FloatArray, F
     for i in range(lam.size):
         Z[i] = sig.lfilter([1.0], [1.0, -lam[i]], v[i])
     z_end = lam * Z[:, -1] + W[:, -1]
-    X = V.real @ Z.real - V.imag @ Z.imag
+    X = _mm(V.real, np.ascontiguousarray(Z.real)) - _mm(V.imag, np.ascontiguousarray(Z.imag))
     return np.asarray(X, dtype=np.float64), np.asarray((V @ z_end).real, dtype=np.float64)
 
 
@@ -749,8 +760,8 @@ def simulate_experiment(
     u = np.zeros((3, n + warm))
     u[j] = level * _excitation(rng, n + warm, fs, band_hz)
     g = _ground(rng, n + warm, plant)
-    x, _ = _run(plant.A_d, plant.B_d @ u + plant.G_d @ g, np.zeros(plant.n_states))
-    y = plant.C_y @ x - plant.S_g @ g
+    x, _ = _run(plant.A_d, _mm(plant.B_d, u) + _mm(plant.G_d, g), np.zeros(plant.n_states))
+    y = _mm(plant.C_y, x) - _mm(plant.S_g, g)
     y += plant.lvdt_noise[:, None] * rng.standard_normal(y.shape)
     snr = mode_snr_db(plant, drive, level, band_hz, seed=seed + 7919) if with_snr else None
     truth = {
@@ -859,8 +870,8 @@ def simulate_ambient(
                     "damping_ratio": [m.damping_ratio for m in current.modes],
                 }
             )
-        xs, x = _run(current.A_d, current.B_d @ u[:, a:b] + current.G_d @ g[:, a:b], x)
-        y[:, a:b] = current.C_y @ xs - current.S_g @ g[:, a:b]
+        xs, x = _run(current.A_d, _mm(current.B_d, u[:, a:b]) + _mm(current.G_d, g[:, a:b]), x)
+        y[:, a:b] = _mm(current.C_y, xs) - _mm(current.S_g, g[:, a:b])
     y += plant.lvdt_noise[:, None] * rng.standard_normal(y.shape)
     ch = OUTPUT_NAMES.index(sc.channel)
     timeline: list[dict[str, Any]] = []
