@@ -19,6 +19,7 @@ are calibrated from the estimates' observed spread over a reference period
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -114,6 +115,39 @@ def _projection(shapes: NDArray[np.complex128] | None, i: int, p: int) -> FloatA
     return w / nrm if nrm > 0 else np.ones(p) / math.sqrt(p)
 
 
+@functools.lru_cache(maxsize=256)
+def _filters(fs: float, f_lp: float, f_hp: float) -> FloatArray:
+    """Low-pass (order 8) and high-pass (order 2) Butterworth sections, designed once."""
+    sos = np.vstack(
+        [
+            scipy.signal.butter(8, f_lp, btype="lowpass", fs=fs, output="sos"),
+            scipy.signal.butter(2, f_hp, btype="highpass", fs=fs, output="sos"),
+        ]
+    )
+    return sos
+
+
+def _ssi_poles(X: FloatArray, n: int, rows: int) -> NDArray[np.complex128]:
+    """Poles of covariance-driven stochastic subspace identification (SSI-cov).
+
+    Output correlations ``R_k`` (k >= 1, so white measurement noise drops out) fill a
+    block Toeplitz matrix whose SVD gives the observability matrix; its shift invariance
+    gives ``A`` (Peeters & De Roeck 1999, "Reference-based stochastic subspace
+    identification for output-only modal analysis", MSSP 13, 855-878, eqs. 8-12, p. 859).
+    """
+    p, N = X.shape
+    lags = 2 * rows
+    R = [X[:, k:] @ X[:, : N - k].T / (N - k) for k in range(1, lags + 1)]
+    H = np.block([[R[r + c] for c in range(rows)] for r in range(rows)])
+    U, sv, _ = np.linalg.svd(H)
+    n = min(n, int(np.count_nonzero(sv > sv[0] * 1e-12)), (rows - 1) * p)
+    if n < 2:
+        return np.zeros(0, dtype=np.complex128)
+    Obs = U[:, :n] * np.sqrt(sv[:n])
+    A = np.linalg.lstsq(Obs[:-p], Obs[p:], rcond=None)[0]
+    return np.linalg.eigvals(A).astype(np.complex128)
+
+
 def _ar_poles(x: FloatArray, order: int) -> NDArray[np.complex128]:
     """Poles of a least-squares AR(order) fit of ``x`` (Ljung 1999, eq. 7.34, p. 204)."""
     n = x.size
@@ -131,7 +165,7 @@ def track_modes(
     reference_damping: ArrayLike,
     *,
     shapes: ArrayLike | None = None,
-    ar_order: int = 8,
+    extra_order: int = 4,
     oversample: float = 6.0,
     band: float = 1.6,
     only: Sequence[int] | None = None,
@@ -149,8 +183,9 @@ def track_modes(
         centred there.
     shapes : (n_modes, p) complex array, optional
         Mode shapes at the outputs; the outputs are projected on each. Default: the sum.
-    ar_order : int
-        Order of the autoregressive fit per mode.
+    extra_order : int
+        States beyond two per reference mode in the pass band, for the filters and
+        unmodelled dynamics.
     oversample : float
         Decimate to about this many samples per period of the mode.
     band : float
@@ -189,7 +224,7 @@ def track_modes(
         if not 0 <= i < f_ref.size:
             raise DimensionError(f"only names mode {i}, but there are {f_ref.size} modes")
         f0, z0 = float(f_ref[i]), float(z_ref[i])
-        est = _track_one(Y, fs, i, f0, z0, f_ref, z_ref, S, ar_order, oversample, band)
+        est = _track_one(Y, fs, i, f0, z0, f_ref, z_ref, S, extra_order, oversample, band)
         f, z = est
         fz = z if math.isfinite(z) else float(z0)
         ff = f if math.isfinite(f) else float(f0)
@@ -215,31 +250,33 @@ def _track_one(
     f_ref: FloatArray,
     z_ref: FloatArray,
     S: NDArray[np.complex128] | None,
-    ar_order: int,
+    extra_order: int,
     oversample: float,
     band: float,
 ) -> tuple[float, float]:
     nan = (math.nan, math.nan)
     if not (0 < f0 < 0.45 * fs):
         return nan
-    x = _projection(S, i, Y.shape[0]) @ Y
     q = max(1, int(fs / (oversample * f0)))
     fs_d = fs / q
     lo, hi = f0 / band, min(f0 * band, 0.45 * fs_d)
     if not lo < hi:
         return nan
     # A steep anti-alias low-pass far above the mode and a gentle high-pass far below it:
-    # a narrow band-pass would put its own poles next to the mode's and bias the AR fit.
-    sos = np.vstack(
-        [
-            scipy.signal.butter(8, 0.4 * fs_d, btype="lowpass", fs=fs, output="sos"),
-            scipy.signal.butter(2, f0 / 4, btype="highpass", fs=fs, output="sos"),
-        ]
-    )
-    if x.size <= 3 * (2 * sos.shape[0] + 1) or x.size // q <= 3 * ar_order:
+    # a narrow band-pass would put its own poles next to the mode's and bias the fit.
+    f_lp = 0.4 * fs_d
+    sos = _filters(fs, f_lp, f0 / 4)
+    n_in = int(np.count_nonzero((f_ref > f0 / 4) & (f_ref < f_lp)))
+    n_ssi = 2 * max(1, n_in) + extra_order
+    p = Y.shape[0]
+    rows = max(math.ceil(2 * fs_d / f0), math.ceil(n_ssi / p) + 1)
+    if Y.shape[1] <= 3 * (2 * sos.shape[0] + 1) or Y.shape[1] // q <= 10 * rows:
         return nan  # too short a window for the filters and the fit
-    xf = scipy.signal.sosfiltfilt(sos, x - x.mean())[::q]
-    poles = _ar_poles(xf, ar_order)
+    Xf = scipy.signal.sosfiltfilt(sos, Y - Y.mean(axis=1, keepdims=True), axis=1)[:, ::q]
+    if S is not None:
+        # weight the channels by how strongly this mode shows on them (a spatial filter)
+        Xf = Xf * (0.1 + np.abs(_projection(S, i, p)))[:, None]
+    poles = _ssi_poles(Xf, n_ssi, rows)
     poles = poles[(poles.imag > 1e-9) & (np.abs(poles) < 1.0) & (np.abs(poles) > 0)]
     if poles.size == 0:
         return nan

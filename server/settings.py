@@ -47,6 +47,6 @@ class Settings(BaseSettings):
     worker: Literal["process", "thread"] = "process"
     tick_s: float = Field(0.1, gt=0, description="Wall-clock period of the replay loop.")
     block_s: float = Field(1.0, gt=0, description="Session time per observer block.")
-    tracking_window_s: float = Field(600.0, gt=0)
-    tracking_step_s: float = Field(30.0, gt=0)
+    tracking_window_s: float = Field(1800.0, gt=0)
+    tracking_step_s: float = Field(60.0, gt=0)
     reference_period_s: float = Field(900.0, ge=0)

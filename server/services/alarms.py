@@ -69,6 +69,9 @@ class Thresholds:
     hold_s: float = 60.0
     reference_period_s: float = 900.0
     min_reference_points: int = 5
+    floor_factor: float = 1.5
+    damping_set_sigma: float = 6.0
+    damping_clear_sigma: float = 4.0
     health_set: float = 4.0
     health_clear: float = 2.0
     health_invalid: float = 50.0
@@ -175,13 +178,19 @@ class AlarmEngine:
                 and len(tr.values) >= self.th.min_reference_points
             ):
                 finite = [f for f in tr.floors if math.isfinite(f)]
-                floor = sorted(finite)[len(finite) // 2] if finite else 0.0
+                # successive windows overlap, so their spread understates the estimator's
+                # noise; the physics limit (times floor_factor) bounds it from below
+                mid = sorted(finite)[len(finite) // 2] if finite else 0.0
+                floor = self.th.floor_factor * mid
                 tr.calibration = calibrate(tr.values, floor=floor)
             return []
         if not math.isfinite(rel):
             return []
         z = abs(drift_score(rel, tr.calibration))
-        sev = "MAJOR" if z >= self.th.major_sigma else "MINOR"
+        set_at, clear_at = self.th.set_sigma, self.th.clear_sigma
+        if kind == "damping":  # damping estimates scatter far more than frequencies
+            set_at, clear_at = self.th.damping_set_sigma, self.th.damping_clear_sigma
+        sev = "MAJOR" if z >= max(self.th.major_sigma, 2 * set_at) else "MINOR"
         msg = (
             f"{kind} of mode {mode} of model {model} is {value:.6g} against {reference:.6g} "
             f"({z:.1f} sigma from the reference period)"
@@ -193,8 +202,8 @@ class AlarmEngine:
             mode,
             kind,
             z,
-            self.th.set_sigma,
-            self.th.clear_sigma,
+            set_at,
+            clear_at,
             sev,
             value,
             reference,

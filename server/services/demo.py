@@ -75,12 +75,7 @@ class DemoRunner:
 
     async def _run(self) -> None:
         try:
-            ready = self.root / "ready.json"
-            if ready.is_file():
-                info = json.loads(ready.read_bytes())
-            else:
-                info = await self._build()
-                atomic_write_bytes(ready, json.dumps(info).encode())
+            info = await self.ensure_built()
             self._set("starting replay", 0.95)
             sess = await self.hub.sessions.create_replay(
                 info["ambient_id"],
@@ -95,6 +90,16 @@ class DemoRunner:
         except Exception as exc:
             log.exception("the demo could not be built")
             self._set("failed", self.state.get("progress", 0.0), f"{type(exc).__name__}: {exc}")
+
+    async def ensure_built(self) -> dict[str, Any]:
+        """Build the demo unless ``ready.json`` says it exists; return its ids."""
+        ready = self.root / "ready.json"
+        if ready.is_file():
+            info: dict[str, Any] = json.loads(ready.read_bytes())
+            return info
+        info = await self._build()
+        atomic_write_bytes(ready, json.dumps(info).encode())
+        return info
 
     async def _build(self) -> dict[str, Any]:
         self.root.mkdir(parents=True, exist_ok=True)

@@ -175,7 +175,15 @@ class Pipeline:
                     model=m,
                     stream=backend.kalman_stream(m),
                     Tinv=np.asarray(np.linalg.inv(T), dtype=np.float64),
-                    refs=tuple(r for r in refs if len(r.states) == 2),
+                    # resonances only: over-damped pairs and poles near Nyquist are not modes
+                    # one can track (identification leaves a few such in a 30-state model)
+                    refs=tuple(
+                        r
+                        for r in refs
+                        if len(r.states) == 2
+                        and r.damping_ratio < 0.3
+                        and r.frequency_hz < 0.2 * self.fs
+                    ),
                     in_idx=[names.index(s) for s in m.input_names],
                     out_idx=[names.index(s) for s in m.output_names],
                     innovations=Ring(m.n_outputs, int(cfg.health_window_s * self.fs)),

@@ -522,7 +522,7 @@ class SessionManager:
             models=models,
             sample_rate_hz=fs,
             block_s=s.block_s,
-            fast_block_s=max(s.block_s, 10.0),
+            fast_block_s=max(s.block_s, 30.0),
             tracking_window_s=s.tracking_window_s,
             tracking_step_s=s.tracking_step_s,
         )

@@ -10,8 +10,10 @@ tells its clients. With ``mode="thread"`` (tests) the same functions run in a th
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import multiprocessing
 import os
+from collections.abc import Iterator
 from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Literal
@@ -59,6 +61,29 @@ def _w_crash() -> None:  # pragma: no cover - runs in the worker, kills it
     os._exit(3)
 
 
+_BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextlib.contextmanager
+def _single_threaded_children() -> Iterator[None]:
+    """Spawn workers with one BLAS thread each.
+
+    A session's matrices are small (tens of states); multi-threaded BLAS on a shared
+    two-core machine made a 51 x 51 SVD 100 times slower (30 ms instead of 0.3 ms), and
+    several sessions run side by side anyway. Only children started inside see this.
+    """
+    old = {k: os.environ.get(k) for k in _BLAS_THREADS}
+    os.environ.update(dict.fromkeys(_BLAS_THREADS, "1"))
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
 class WorkerDiedError(RuntimeError):
     """The worker process died; the handle has restarted it."""
 
@@ -87,7 +112,9 @@ class WorkerHandle:
     async def _call(self, fn: Any, *args: Any) -> Any:
         loop = asyncio.get_running_loop()
         try:
-            return await asyncio.wrap_future(self._executor().submit(fn, *args), loop=loop)
+            with _single_threaded_children():
+                fut = self._executor().submit(fn, *args)
+            return await asyncio.wrap_future(fut, loop=loop)
         except BrokenProcessPool:
             await self._restart()
             raise WorkerDiedError("the session's worker process died and was restarted") from None
@@ -103,7 +130,8 @@ class WorkerHandle:
         if old is not None:
             old.shutdown(wait=False, cancel_futures=True)
         loop = asyncio.get_running_loop()
-        fut = self._executor().submit(_w_open, self.cfg, self.position_s)
+        with _single_threaded_children():
+            fut = self._executor().submit(_w_open, self.cfg, self.position_s)
         self.info = await asyncio.wrap_future(fut, loop=loop)
 
     async def advance(self, target_s: float, *, fast: bool = False) -> list[dict[str, Any]]:
@@ -163,7 +191,8 @@ async def run_in_subprocess(fn: Any, *args: Any) -> Any:
     ctx = multiprocessing.get_context("spawn")
     q = ctx.Queue()
     proc = ctx.Process(target=_child, args=(fn, args, q), daemon=True)
-    proc.start()
+    with _single_threaded_children():
+        proc.start()
     loop = asyncio.get_running_loop()
     try:
         while True:
