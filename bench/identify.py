@@ -48,10 +48,13 @@ ANCHOR_PKGS = [
     "pandas",
 ]
 EXPS = ["x", "z", "ty"]
-# native 50 Hz: nfoursid asks for a 60 GiB array there (anchor_results.md), so it runs
-# decimated only unless named; the PARSIM variants fail there with "SVD did not converge"
-NATIVE = ["sippy-N4SID", "sippy-MOESP", "sippy-CVA", "sippy-PARSIM-S", "control-era"]
-DECIMATED = ["sippy-PARSIM-S", "sippy-N4SID", "nfoursid"]
+# The default run stays within a few minutes. At 50 Hz nfoursid asks for a 60 GiB array
+# (anchor_results.md) and the PARSIM variants fail with "SVD did not converge"; at 10 Hz
+# nfoursid takes about a minute and 5 GB per experiment: name them to include them, e.g.
+# --anchors sippy-N4SID,sippy-MOESP,sippy-CVA,sippy-PARSIM-S,control-era
+# --decimated sippy-PARSIM-S,sippy-N4SID,nfoursid
+NATIVE = ["sippy-N4SID", "sippy-CVA", "control-era"]
+DECIMATED = ["sippy-PARSIM-S", "sippy-N4SID"]
 
 
 def shared_dir(arg: str | None) -> Path:
@@ -226,21 +229,19 @@ def main() -> int:
     results: list[dict[str, Any]] = []
     summary: dict[str, dict[str, Any]] = {}
     for exp in EXPS:
-        rows = []
-        ours = run_ours(exp, args.reps, data, shared, env)
-        rows.append(("modescope n4sid (50 Hz)", ours))
-        rows.extend(
-            (f"{a} (50 Hz)", run_anchor(a, exp, args.anchor_reps, 1, data, shared, env))
-            for a in native
-        )
-        rows.extend(
-            (f"{a} (10 Hz, q=5)", run_anchor(a, exp, args.anchor_reps, 5, data, shared, env))
-            for a in decim
-        )
-        print(f"\n### experiment {exp}\n\n{HEADER}")
-        for label, r in rows:
-            print(row(r, label))
+        print(f"\n### experiment {exp}\n\n{HEADER}", flush=True)
+        rows: list[tuple[str, dict[str, Any]]] = []
+        jobs = [("modescope n4sid (50 Hz)", None, 1)]
+        jobs += [(f"{a} (50 Hz)", a, 1) for a in native]
+        jobs += [(f"{a} (10 Hz, q=5)", a, 5) for a in decim]
+        for label, anchor, q in jobs:
+            if anchor is None:
+                r = run_ours(exp, args.reps, data, shared, env)
+            else:
+                r = run_anchor(anchor, exp, args.anchor_reps, q, data, shared, env)
+            rows.append((label, r))
             results.append({"label": label, **r})
+            print(row(r, label), flush=True)
         summary[exp] = dict(rows)
         print_ratios(rows)
     merged = run_ours("merged", args.reps, data, shared, env)

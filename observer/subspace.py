@@ -1087,7 +1087,7 @@ def n4sid(
     progress: Callable[[float], None] | None = None,
     decimation: int | None = None,
     refine: bool = True,
-    max_iterations: int = 10,
+    max_iterations: int = 8,
     max_inserted_modes: int = 2,
 ) -> IdentificationResult:
     """Identify an innovation-form state-space model from input-output data.
@@ -1239,7 +1239,7 @@ def n4sid(
         s_max = 2.0 * math.pi * f_hi
         s_sub = poles.s.copy()
         W = _weights(sp, poles, dt, smooth_hz=0.05, flat=True)
-        poles, iters, _ = _refine(sp, poles, dt, max(2, max_iterations // 2), s_max, W)
+        poles, iters, _ = _refine(sp, poles, dt, max(2, max_iterations // 3), s_max, W)
         W = _weights(sp, poles, dt, smooth_hz=0.05)
         poles, it1, cost = _refine(sp, poles, dt, max_iterations, s_max, W)
         iters += it1
@@ -1254,7 +1254,7 @@ def n4sid(
                     break
                 out = _least_needed(sp, poles, dt, W, len(f_miss))
                 cand, cand_shapes, changed = _swap(poles, shapes, out, f_miss[: len(out)])
-                trial, it2, c_new = _refine(sp, cand, dt, max(2, max_iterations // 2), s_max, W)
+                trial, it2, c_new = _refine(sp, cand, dt, max(2, max_iterations // 3), s_max, W)
                 iters += it2
                 # Akaike: each swap must pay for a mode's poles, residues and transients
                 n_par = (2 + 2 * m * p + 2 * len(sp) * p) * len(out)
