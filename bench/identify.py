@@ -121,12 +121,13 @@ def worker(args: argparse.Namespace) -> None:
         small = (u_in[:, :6000], y_in[:, :6000])
     n4sid(small[0], small[1], dt_s=0.02, order=10)  # imports and first-call costs
     base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    times = []
+    times, cpu = [], []
     res = None
     for _ in range(args.reps):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = n4sid(u_in, y_in, dt_s=0.02, order=30)
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
     assert res is not None
     m = res.model
     sc = score(m.A, truth, args.exp, 0.02)
@@ -136,6 +137,7 @@ def worker(args: argparse.Namespace) -> None:
         "exp": args.exp,
         "times_s": times,
         "time_median_s": float(np.median(times)),
+        "cpu_median_s": float(np.median(cpu)),
         "rss_peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
         "rss_baseline_mb": base,
         "score": sc,
@@ -181,13 +183,15 @@ def row(r: dict[str, Any], label: str) -> str:
         return f"| {label} | FAILED: {str(r['error'])[:90]} | | | | | |"
     s = r["score"]
     t = r.get("time_median_s")
+    cpu = r.get("cpu_median_s")
     kc = (r.get("kalman") or {}).get("rho_A_minus_KC")
     rss = r.get("rss_peak_mb", 0.0)
     return (
         f"| {label} | {s['n_found_1pct_30pct']}/{s['n_excited']} "
         f"| {100 * s['f_err_median']:.3f} / {100 * s['f_err_max']:.2f} "
         f"| {100 * s['z_err_median']:.2f} / {100 * s['z_err_max']:.1f} "
-        f"| {t:.2f} ({len(r.get('times_s', []))}) | {rss:.0f} "
+        f"| {t:.2f} ({len(r.get('times_s', []))}){'' if cpu is None else f', CPU {cpu:.2f}'} "
+        f"| {rss:.0f} "
         f"| {s['spectral_radius']:.5f} / {'-' if kc is None else f'{kc:.5f}'} |"
     )
 

@@ -3,32 +3,40 @@
 The pipeline, for long records of lightly damped structures sampled far above their
 modes (the Virgo inverted pendulum: 0.035-2.4 Hz at 50 Hz):
 
-1. **Band and rate.** Each channel is centred and scaled. The band of interest is the
-   highest frequency at which the inputs explain the outputs (Welch coherence); the
-   subspace step runs on data low-passed and decimated by ``q`` (polyphase FIR) so that
-   the block horizon covers the slow modes (at 50 Hz a 40-sample horizon is 0.8 s, a
-   tenth of the IP period, and the poles crowd at ``z = 1``).
+1. **Band and rate.** Each channel is scaled to unit variance. The band of interest is
+   the highest frequency at which an input explains an output (Welch coherence > 0.5);
+   the subspace step runs on centred data low-passed and decimated by ``q``
+   (polyphase FIR) so that the block horizon covers the slow modes (at 50 Hz a
+   40-sample horizon is 0.8 s, a tenth of the IP period, and the poles crowd at z = 1).
 2. **Subspace step** (Van Overschee & De Moor 1996, ch. 4, pp. 95-130; Verhaegen &
    Verdult 2007, ch. 9, pp. 292-337). The LQ factor of the block Hankel matrix
    ``[Uf; Up; Yp; Yf]`` is the Cholesky factor of its Gram matrix, accumulated with
    chunked GEMMs segment by segment (never bridging a boundary, never forming the
    ``(2 i (m + p), N)`` matrix). The N4SID, MOESP and CVA weightings act on that small
    factor; ``A`` and ``C`` follow from the shift invariance of the extended observability
-   matrix (Verhaegen & Verdult 2007, eq. 9.30, p. 303).
-3. **Refinement.** Output-error prediction-error refinement of the continuous poles by
-   variable projection (Golub & Pereyra 2003, *Inverse Problems* 19, R1-R26; Kaufman's
-   Jacobian): for fixed poles the per-mode residues, the feed-through and each segment's
-   initial state enter linearly and are projected out; a few Levenberg-Marquardt steps
-   move the poles. Input-output coherence left in the residual marks a missed mode,
-   which replaces the weakest one.
+   matrix (Verhaegen & Verdult 2007, eq. 9.30, p. 303). Only its poles (and output
+   shapes) are kept.
+3. **Refinement.** Output-error refinement of the continuous poles at the native rate in
+   the frequency domain (DFT bins of the band; the per-segment transient terms make the
+   fit exact for finite records, Pintelon & Schoukens 2012, sec. 6.3), by variable
+   projection (Golub & Pereyra 2003, *Inverse Problems* 19, R1-R26, Kaufman's
+   Jacobian): for fixed poles the per-mode residues, the feed-through and the
+   transients enter linearly and are projected out, and Levenberg-Marquardt moves the
+   poles. A first pass weights each output by its residual RMS, the second weights
+   each bin by the inverse of the smoothed residual (coloured disturbances, approximate
+   ML). Peaks of input-residual coherence mark missed modes; they replace the pairs (or
+   two real poles) whose removal costs least, kept when Akaike's criterion agrees.
 4. **Native rate.** Continuous poles ``s`` map exactly to ``z = exp(s dt)`` at the data's
-   own rate, where the residues, ``D`` and the initial states are re-estimated by linear
-   least squares (each mode simulated with ``scipy.signal.lfilter``).
-5. **Stochastic part.** From the output-error residual's covariance sequence, with ``A``
-   and ``C`` fixed, ``G = E[x_{k+1} y_k^T]`` is estimated linearly and the positive-real
-   Riccati equation gives ``K`` and the innovation covariance (Van Overschee & De Moor
-   1996, ch. 3, sec. 3.1.4, pp. 62-64), shrinking ``G`` towards zero where the estimated
-   covariances are not positive real.
+   own rate, where the residues, ``D``, each segment's offset and initial state are
+   re-estimated by linear least squares in the time domain (each mode simulated with
+   ``scipy.signal.lfilter``); each mode's residue matrix is reduced to rank one.
+5. **Stochastic part.** With ``A`` and ``C`` fixed, the output-error residual's Welch
+   spectra are fitted (non-negative least squares, Whittle-like reweighting) by white
+   process noise per modal block plus white noise per output; the Kalman DARE then
+   gives ``K`` and the innovation covariance (Verhaegen & Verdult 2007, sec. 5.7). The
+   covariance-sequence route through the positive-real Riccati equation (Van Overschee
+   & De Moor 1996, sec. 3.1.4, pp. 62-64) was tried and breaks here: with poles at
+   ``|z| = 0.9999`` tiny errors in ``G`` make the spectrum negative at the resonances.
 """
 
 from __future__ import annotations
