@@ -167,7 +167,7 @@ def track_modes(
     shapes: ArrayLike | None = None,
     extra_order: int = 4,
     oversample: float = 6.0,
-    band: float = 1.6,
+    band: float = 1.15,
     only: Sequence[int] | None = None,
 ) -> tuple[ModeEstimate, ...]:
     """Estimate each reference mode's frequency and damping from one window of outputs.

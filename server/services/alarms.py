@@ -8,10 +8,14 @@ having fired (``fired_s`` null). Severity (EPICS): MINOR above ``set_sigma``, MA
 
 Scores are drifts in units of a calibrated spread: during the first ``reference_period_s``
 of a session the tracked values are collected; their median is the baseline and their
-robust spread, never below the physics limit reported with each estimate, is the unit
-(:func:`observer.calibrate`). With Gaussian estimates a window is above 4 sigma with
-probability 6.3e-5 and must stay there for the hold time, so a stationary session raises
-well under one false alarm per mode per day at one independent window per 30 s.
+robust spread, never below ``floor_factor`` (1.5) times the physics limit reported with
+each estimate, is the unit (:func:`observer.calibrate`). Frequency alarms set at 4 and
+clear at 2.5 units, damping alarms (whose estimates scatter more) at 6 and 4. With Gaussian
+estimates one window exceeds 4 units with probability 6.3e-5; counting one independent
+window per mode per window length (150 periods, 120 s to 30 min; about 3000 a day for
+the 15 modes of the demo model) that is about 0.2 false frequency alarms a day. Estimates
+are not Gaussian at low SNR, so the figure that counts is the one measured by
+``bench/server.py`` on the simulator's sessions.
 
 Every change is written to ``alarms.sqlite`` (stdlib ``sqlite3``) under the data dir, so
 the alarms of a session survive a server or worker restart; acknowledge and shelve
@@ -66,7 +70,7 @@ class Thresholds:
     set_sigma: float = 4.0
     clear_sigma: float = 2.5
     major_sigma: float = 8.0
-    hold_s: float = 60.0
+    hold_s: float = 180.0
     reference_period_s: float = 900.0
     min_reference_points: int = 5
     floor_factor: float = 1.5

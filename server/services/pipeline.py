@@ -344,7 +344,7 @@ class Pipeline:
         due: list[int] = []
         for k, r in enumerate(rt.refs):
             win = self._mode_window(r.frequency_hz)
-            step = max(self.cfg.tracking_step_s, win / 20)
+            step = max(self.cfg.tracking_step_s, win / 10)
             if t - rt.last_track_s.get(k, -math.inf) >= step:
                 due.append(k)
         if not due:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import logging
 import math
 import uuid
@@ -161,13 +162,15 @@ class Session:
             "worker_restarts": self.worker.restarts,
             "clients": len(self.fanout.clients),
             "detail": self.detail,
+            "thresholds": dataclasses.asdict(self.alarms.th),
+            "calibrations": self.alarms.calibrations(),
         }
 
     def status_message(self) -> StatusMessage:
         """Return a ``status`` frame of the current state."""
         d = self.state_dict()
-        d.pop("id")
-        d.pop("clients")
+        for k in ("id", "clients", "thresholds", "calibrations"):
+            d.pop(k)
         return StatusMessage(t=self.position_s, session=self.id, **d)
 
     # ------------------------------------------------------------------ publishing
