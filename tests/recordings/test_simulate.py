@@ -197,7 +197,7 @@ def test_recordings_identify_back_to_the_plant_modes(plant, tmp_path: Path) -> N
     the excited modes come back within 1 % in frequency (the shared bench's criterion)."""
     us, ys, excited = [], [], np.zeros(len(plant.modes), dtype=bool)
     for j, drive in enumerate(("xCorr", "zCorr", "tyCorr")):
-        sim = simulate_experiment(plant, drive, 300, seed=11 + j, with_snr=True)
+        sim = simulate_experiment(plant, drive, 600, seed=11 + j, with_snr=True)
         path, _ = write_simulation(sim, tmp_path / f"{drive}.mcap", chunk_duration_s=10)
         _, data = open_recording(path).read(
             ["xCorr", "zCorr", "tyCorr", "xLvdt", "zLvdt", "tyLvdt"]
@@ -208,9 +208,11 @@ def test_recordings_identify_back_to_the_plant_modes(plant, tmp_path: Path) -> N
     result = observer.n4sid(us, ys, dt_s=plant.dt_s, order=30)
     ident = np.array([m.frequency_hz for m in observer.mode_table(result.model)])
     true_f = np.array([m.frequency_hz for m in plant.modes])[excited]
-    cost = np.abs(np.log(ident[:, None] / true_f[None, :]))
-    r, c = linear_sum_assignment(np.minimum(cost, 1.0))
-    found = np.abs(ident[r] / true_f[c] - 1) < 0.01
+    # one-to-one, gated: a pair off by more than 1 % costs the same as no pair, so the
+    # assignment never shifts good pairs to cover a mode the data did not resolve
+    err = np.abs(ident[:, None] / true_f[None, :] - 1)
+    r, c = linear_sum_assignment(np.where(err < 0.01, err, 1.0))
+    found = err[r, c] < 0.01
     assert found.sum() >= min(8, excited.sum()), (true_f, ident)
 
 
