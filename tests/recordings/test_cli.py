@@ -10,7 +10,6 @@ from pathlib import Path
 import pytest
 from rec_helpers import write_recording
 
-import observer
 from recordings import open_recording
 from server.cli import main
 
@@ -90,7 +89,6 @@ def test_real_subprocess_of_the_console_script(tmp_path: Path) -> None:
     assert "Traceback" not in proc.stderr
 
 
-@pytest.mark.skipif(not hasattr(observer, "n4sid"), reason="observer.n4sid has not landed")
 def test_identify_writes_a_model_document(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -191,7 +191,6 @@ def test_experiment_truth_lists_the_excited_modes(plant) -> None:  # type: ignor
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(not hasattr(observer, "n4sid"), reason="observer.n4sid has not landed")
 def test_recordings_identify_back_to_the_plant_modes(plant, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     """The three experiments, written and read back, identified together (N4SID, order 30):
     the excited modes come back within 1 % in frequency (the shared bench's criterion)."""
