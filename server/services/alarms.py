@@ -136,6 +136,8 @@ class _Track:
 
     values: list[float] = field(default_factory=list)
     floors: list[float] = field(default_factory=list)
+    windows: list[float] = field(default_factory=list)
+    ref_window_s: float = math.nan
     calibration: Calibration | None = None
     alarm: AlarmInfo | None = None
     above_since: float | None = None
@@ -166,8 +168,15 @@ class AlarmEngine:
         value: float,
         reference: float,
         sigma: float,
+        window_s: float = math.nan,
     ) -> list[AlarmInfo]:
-        """Feed one tracked estimate; return the alarms whose state changed."""
+        """Feed one tracked estimate; return the alarms whose state changed.
+
+        ``sigma`` is the estimate's physics-limit uncertainty and ``window_s`` the window
+        it comes from; the reference spread is rescaled to the current window by
+        ``sqrt(T_reference / T)`` (the IP's windows are still growing during the reference
+        period, so their early spread overstates what a full window achieves).
+        """
         if self._start_s is None:
             self._start_s = t_s
         tr = self._tracks.setdefault((model, mode, kind), _Track())
@@ -177,6 +186,7 @@ class AlarmEngine:
             if math.isfinite(rel):
                 tr.values.append(rel)
                 tr.floors.append(rel_sigma)
+                tr.windows.append(window_s)
             if (
                 t_s - self._start_s >= self.th.reference_period_s
                 and len(tr.values) >= self.th.min_reference_points
@@ -187,10 +197,17 @@ class AlarmEngine:
                 mid = sorted(finite)[len(finite) // 2] if finite else 0.0
                 floor = self.th.floor_factor * mid
                 tr.calibration = calibrate(tr.values, floor=floor)
+                wins = sorted(w for w in tr.windows if math.isfinite(w))
+                tr.ref_window_s = wins[len(wins) // 2] if wins else math.nan
             return []
         if not math.isfinite(rel):
             return []
-        z = abs(drift_score(rel, tr.calibration))
+        cal = tr.calibration
+        if math.isfinite(tr.ref_window_s) and math.isfinite(window_s) and window_s > 0:
+            scale = math.sqrt(min(1.0, tr.ref_window_s / window_s))
+            spread = max(cal.spread * scale, self.th.floor_factor * rel_sigma)
+            cal = Calibration(cal.baseline, spread, cal.n)
+        z = abs(drift_score(rel, cal))
         set_at, clear_at = self.th.set_sigma, self.th.clear_sigma
         if kind == "damping":  # damping estimates scatter far more than frequencies
             set_at, clear_at = self.th.damping_set_sigma, self.th.damping_clear_sigma

@@ -471,11 +471,12 @@ class Session:
         z = float(ev["damping_ratio"])
         self.trends.add(f"{mid}/{mode}/frequency_hz", t, f)
         self.trends.add(f"{mid}/{mode}/damping_ratio", t, z)
+        win = float(ev.get("window_s", math.nan))
         changed = self.alarms.observe_mode(
-            t, mid, mode, "frequency", f, ref["frequency_hz"], float(ev["frequency_sigma_hz"])
+            t, mid, mode, "frequency", f, ref["frequency_hz"], float(ev["frequency_sigma_hz"]), win
         )
         changed += self.alarms.observe_mode(
-            t, mid, mode, "damping", z, ref["damping_ratio"], float(ev["damping_sigma"])
+            t, mid, mode, "damping", z, ref["damping_ratio"], float(ev["damping_sigma"]), win
         )
         sig = float(ev["frequency_sigma_hz"])
         drift = (f - ref["frequency_hz"]) / sig if sig > 0 and math.isfinite(f) else None

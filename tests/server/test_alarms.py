@@ -124,3 +124,30 @@ def test_unknown_alarm(db: AlarmDB) -> None:
     eng = AlarmEngine(db, "s", TH)
     with pytest.raises(KeyError, match="no alarm"):
         eng.acknowledge("nope", author="x")
+
+
+def test_reference_spread_is_rescaled_to_longer_windows(db: AlarmDB) -> None:
+    """An IP mode calibrated on short windows still alarms once its windows are long."""
+    eng = AlarmEngine(db, "s", TH)
+    rng = np.random.default_rng(5)
+    for t in np.arange(0, 1800, 30.0):  # 200 s windows, 1 % scatter
+        f = F0 * (1 + 0.01 * rng.standard_normal())
+        eng.observe_mode(float(t), "m", 0, "frequency", f, F0, 1e-4, 200.0)
+    # 1800 s windows: scatter sqrt(200/1800) = 1/3 of that; a 2 % shift is 6 such sigmas
+    states = []
+    for t in np.arange(1800, 2400, 30.0):
+        f = F0 * (1.02 + 0.003 * rng.standard_normal())
+        states += [
+            a.state for a in eng.observe_mode(float(t), "m", 0, "frequency", f, F0, 1e-4, 1800.0)
+        ]
+    assert "firing" in states
+    # the same shift seen through the short windows stays below 4 sigma
+    eng2 = AlarmEngine(db, "s2", TH)
+    for t in np.arange(0, 1800, 30.0):
+        eng2.observe_mode(
+            float(t), "m", 0, "frequency", F0 * (1 + 0.01 * rng.standard_normal()), F0, 1e-4, 200.0
+        )
+    quiet = []
+    for t in np.arange(1800, 2400, 30.0):
+        quiet += eng2.observe_mode(float(t), "m", 0, "frequency", F0 * 1.02, F0, 1e-4, 200.0)
+    assert [a.state for a in quiet if a.state == "firing"] == []
