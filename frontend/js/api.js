@@ -71,6 +71,7 @@ export function normModel(m) {
     index: md.index ?? i,
     frequency_hz: num(md.frequency_hz),
     damping_ratio: num(md.damping_ratio),
+    is_real: Boolean(md.is_real),
   }));
   return {
     ...m,
@@ -200,17 +201,28 @@ export function normFrame(msg) {
       return {
         type: "bode",
         t,
-        items: list.map((b) => ({
-          model: String(b.model ?? b.id ?? ""),
-          freq_hz: b.freq_hz || b.frequency_hz || [],
-          inputs: b.inputs || b.input_names || [],
-          outputs: b.outputs || b.output_names || [],
-          model_response: magPhase(b.model_response || b.model_H || b.H_model || b.modelled || b.predicted),
-          measured: magPhase(b.measured_response || b.measured || b.measured_H || b.H_measured || b.estimate),
-          modal: magPhase(b.modal_response || b.modal || null),
-          measured_freq_hz: b.measured?.freq_hz || b.measured_freq_hz || null,
-          coherence: b.coherence || b.measured?.coherence || null,
-        })),
+        // Every array of one frame is on that frame's freq_hz; each keeps its own grid here
+        // because later frames may carry only some of them (the measured ones).
+        items: list.map((b) => {
+          const freq = b.freq_hz || b.frequency_hz || [];
+          const modelResponse = magPhase(b.model_response || b.model_H || b.H_model || b.modelled || b.predicted);
+          const measured = magPhase(b.measured_response || b.measured || b.measured_H || b.H_measured || b.estimate);
+          const modal = magPhase(b.modal_response || b.modal || null);
+          const coherence = b.coherence || b.measured?.coherence || null;
+          return {
+            model: String(b.model ?? b.id ?? ""),
+            freq_hz: freq,
+            inputs: b.inputs || b.input_names || [],
+            outputs: b.outputs || b.output_names || [],
+            model_response: modelResponse,
+            model_freq_hz: modelResponse ? freq : null,
+            measured,
+            coherence,
+            measured_freq_hz: measured || coherence ? b.measured?.freq_hz || b.measured_freq_hz || freq : null,
+            modal,
+            modal_freq_hz: modal ? freq : null,
+          };
+        }),
       };
     }
     case "hsv": {

@@ -14,6 +14,7 @@ const PERIOD_MS = { table: 250, trend: 250, history: 2000, bode: 1000, modal: 20
 
 const state = {
   recordings: [],
+  demoWasBusy: false,
   live: [],
   models: new Map(), // id -> summary
   use: new Set(), // model ids ticked for the next session
@@ -120,10 +121,11 @@ async function loadRecordings() {
     toast(`recordings: ${errorText(err)}`);
     return;
   }
+  // Running sessions (live suspensions, the demo's looping replay) can be joined.
   let live = [];
   if (api.has("GET /api/sessions")) {
     try {
-      live = (await api.listSessions()).filter((x) => x.kind === "live" || x.state === "live");
+      live = (await api.listSessions()).filter((x) => !["finished", "failed"].includes(x.state));
     } catch {
       live = [];
     }
@@ -134,7 +136,10 @@ async function loadRecordings() {
   sel.replaceChildren();
   if (!state.recordings.length && !live.length) sel.append(el("option", { value: "", text: "no recordings yet" }));
   for (const x of live) {
-    sel.append(el("option", { value: `live:${x.id}`, text: `● live ${x.suspension || x.id.replace(/^live-/, "")}` }));
+    const isLive = x.kind === "live" || x.state === "live";
+    const rec = state.recordings.find((r) => r.id === x.recording);
+    const text = isLive ? `● live ${x.suspension || x.id.replace(/^live-/, "")}` : `▶ running ${x.id}: ${rec ? rec.name : x.recording || ""}`;
+    sel.append(el("option", { value: `live:${x.id}`, text }));
   }
   for (const r of state.recordings) {
     const dur = r.duration_s ? ` · ${fmtClock(r.duration_s)}` : "";
@@ -196,6 +201,7 @@ function resetSessionData() {
   rowEls.clear();
 }
 
+/** Join a running session (live, or another tab's or the demo's replay) without owning it. */
 async function joinLive(id) {
   await stopSession();
   resetSessionData();
@@ -203,7 +209,7 @@ async function joinLive(id) {
   try {
     s = await api.getSession(id);
   } catch (err) {
-    toast(`Could not join the live session: ${errorText(err)}`);
+    toast(`Could not join the session: ${errorText(err)}`);
     return;
   }
   state.session = { ...s, joined: true };
@@ -393,7 +399,24 @@ function onFrame(f) {
       state.dirty.trend = true;
       break;
     case "bode":
-      for (const b of f.items) state.bode.set(b.model, b);
+      // Static parts (model and modal responses) may come once; measured ones keep coming.
+      for (const b of f.items) {
+        const prev = state.bode.get(b.model);
+        if (prev) {
+          const keep = (keys) => {
+            if (b[keys[0]]) return;
+            for (const k of keys) b[k] = prev[k];
+          };
+          keep(["model_response", "model_freq_hz"]);
+          keep(["modal", "modal_freq_hz"]);
+          if (!b.measured && !b.coherence) {
+            b.measured = prev.measured;
+            b.coherence = prev.coherence;
+            b.measured_freq_hz = prev.measured_freq_hz;
+          }
+        }
+        state.bode.set(b.model, b);
+      }
       state.dirty.bode = true;
       state.dirty.modal = true;
       break;
@@ -777,7 +800,7 @@ function renderBode() {
         if (cells.has(key)) return;
         const pick = (resp) => (resp && resp[q] ? resp[q][o]?.[i] ?? null : null);
         cells.set(key, {
-          freq_hz: b.freq_hz,
+          freq_hz: b.model_freq_hz || b.freq_hz,
           measured_freq_hz: b.measured_freq_hz,
           model: q === "coherence" ? null : pick(b.model_response),
           measured: q === "coherence" ? null : pick(b.measured),
@@ -824,7 +847,7 @@ function renderModal() {
   const plot = $("#modal-plot");
   const id = state.focusModel;
   const b = id ? state.bode.get(id) : null;
-  if (unchanged(plot, `${id}|${Boolean(state.session)}|${b && b.modal ? b.freq_hz.length : 0}|${state.models.has(id)}`)) return;
+  if (unchanged(plot, `${id}|${Boolean(state.session)}|${b && b.modal ? b.modal_freq_hz.length : 0}|${state.models.has(id)}`)) return;
   if (!b || !b.modal) {
     drawMessage(plot, state.session ? "Waiting for the modal transfer functions…" : "Start a session to see actuator → mode responses.");
     $("#modal-title").textContent = id ? modelName(id) : "";
@@ -833,19 +856,28 @@ function renderModal() {
   const nStates = b.modal.magnitude.length;
   const m = state.models.get(id);
   const modes = m?.modes || [];
-  const paired = modes.length * 2 === nStates;
-  const labels = Array.from({ length: nStates }, (_, s) => {
-    if (!paired) return `state ${s}`;
-    const md = modes[Math.floor(s / 2)];
-    return `mode ${md.index} ${s % 2 ? "vel" : "pos"} (${fmt(md.frequency_hz, 3)} Hz)`;
-  });
-  // Fig. 6 shows each mode once: with paired states, draw the position state of each mode.
-  const keep = paired ? labels.map((_, s) => s).filter((s) => s % 2 === 0) : labels.map((_, s) => s);
-  drawModal(
-    plot,
-    { freq_hz: b.freq_hz, inputs: b.inputs, magnitude: keep.map((s) => b.modal.magnitude[s]) },
-    keep.map((s) => labels[s]),
-  );
+  // Real modal form: a 2x2 block per oscillating mode, a 1x1 block per real one, in the
+  // order of the mode table. Fig. 6 shows each mode once: the magnitude of its block,
+  // sqrt(|H_a|^2 + |H_b|^2), from each actuator.
+  const sizes = modes.map((md) => (md.is_real ? 1 : 2));
+  const mapped = sizes.reduce((x, y) => x + y, 0) === nStates;
+  let magnitude;
+  let labels;
+  if (mapped) {
+    magnitude = [];
+    labels = [];
+    let s0 = 0;
+    modes.forEach((md, k) => {
+      const rows = b.modal.magnitude.slice(s0, s0 + sizes[k]);
+      s0 += sizes[k];
+      magnitude.push(rows[0].map((col, j) => col.map((_, f) => Math.hypot(...rows.map((r) => r[j][f])))));
+      labels.push(`mode ${md.index} (${fmt(md.frequency_hz, 3)} Hz)`);
+    });
+  } else {
+    magnitude = b.modal.magnitude;
+    labels = magnitude.map((_, s) => `state ${s}`);
+  }
+  drawModal(plot, { freq_hz: b.modal_freq_hz, inputs: b.inputs, magnitude }, labels);
   $("#modal-title").textContent = `${modelName(id)} · |H| from each actuator to each estimated mode`;
 }
 
@@ -1144,12 +1176,41 @@ function wire() {
   }, 10000);
 }
 
+async function pollHealth() {
+  let h;
+  try {
+    h = await api.health();
+  } catch {
+    return;
+  }
+  const demo = h && h.demo ? h.demo : null;
+  const pill = $("#demo-state");
+  const busy = demo && !["off", "ready", "done", "running", "failed"].includes(demo.state);
+  pill.hidden = !busy && !(demo && demo.state === "failed");
+  if (demo && !pill.hidden) {
+    pill.textContent = demo.state === "failed" ? `demo failed: ${demo.detail || ""}` : `demo: ${demo.state} · ${Math.round(100 * (demo.progress || 0))} %`;
+    pill.title = demo.detail || "";
+  }
+  if (busy) window.setTimeout(pollHealth, 3000);
+  else if (state.demoWasBusy) {
+    await Promise.all([loadRecordings(), loadModels()]);
+  }
+  state.demoWasBusy = Boolean(busy);
+}
+
 async function main() {
   wire();
   setConn("idle");
   drawMessage($("#trend-plot"), "Start a session, then pick a mode in the table.");
   await api.capabilities();
-  await Promise.all([loadRecordings(), loadModels()]);
+  await Promise.all([loadModels(), pollHealth()]);
+  await loadRecordings();
+  // Open on the demo's replay when it runs, so the first look shows a live dashboard.
+  const demo = state.live.find((x) => x.id === "demo");
+  if (demo && !state.session) {
+    $("#source-select").value = `live:${demo.id}`;
+    joinLive(demo.id);
+  }
   window.requestAnimationFrame(frame);
   // A read-only handle for operators' consoles and the end-to-end tests.
   window.modescope = {
