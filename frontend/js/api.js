@@ -72,6 +72,7 @@ export function normModel(m) {
     frequency_hz: num(md.frequency_hz),
     damping_ratio: num(md.damping_ratio),
     is_real: Boolean(md.is_real),
+    states: Array.isArray(md.states) ? md.states : null,
   }));
   return {
     ...m,

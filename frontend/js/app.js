@@ -859,8 +859,10 @@ function renderModal() {
   // Real modal form: a 2x2 block per oscillating mode, a 1x1 block per real one, in the
   // order of the mode table. Fig. 6 shows each mode once: the magnitude of its block,
   // sqrt(|H_a|^2 + |H_b|^2), from each actuator.
+  // A summary that lists each mode's states is used as it is.
   const sizes = modes.map((md) => (md.is_real ? 1 : 2));
-  const mapped = sizes.reduce((x, y) => x + y, 0) === nStates;
+  const explicit = modes.length > 0 && modes.every((md) => md.states && md.states.every((x) => x < nStates));
+  const mapped = explicit || sizes.reduce((x, y) => x + y, 0) === nStates;
   let magnitude;
   let labels;
   if (mapped) {
@@ -868,7 +870,8 @@ function renderModal() {
     labels = [];
     let s0 = 0;
     modes.forEach((md, k) => {
-      const rows = b.modal.magnitude.slice(s0, s0 + sizes[k]);
+      const idx = explicit ? md.states : Array.from({ length: sizes[k] }, (_, i) => s0 + i);
+      const rows = idx.map((i) => b.modal.magnitude[i]);
       s0 += sizes[k];
       magnitude.push(rows[0].map((col, j) => col.map((_, f) => Math.hypot(...rows.map((r) => r[j][f])))));
       labels.push(`mode ${md.index} (${fmt(md.frequency_hz, 3)} Hz)`);

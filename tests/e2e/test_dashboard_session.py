@@ -112,6 +112,17 @@ def test_trends_grow_pause_holds_and_seek_moves_the_clock(
     assert drawn >= grown - 1
     tab.screenshot("playing")
 
+    # Fig. 6: one trace per mode from xCorr, each peaking at its mode's frequency.
+    p.wait_for_function(
+        "() => (document.querySelector('[data-testid=modal-plot]').data || []).length >= 2"
+    )
+    peaks = p.evaluate(
+        """() => document.querySelector("[data-testid=modal-plot]").data
+            .filter((tr) => (tr.xaxis || "x") === "x")
+            .map((tr) => tr.x[tr.y.indexOf(Math.max(...tr.y))])"""
+    )
+    assert sorted(peaks) == pytest.approx(list(FREQS_HZ), rel=0.05)
+
     # Pause (space bar): the trend and the clock stop.
     p.locator("body").press("Space")
     p.wait_for_selector("[data-testid=session-state]:text('paused')")
