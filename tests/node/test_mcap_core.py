@@ -128,3 +128,17 @@ def test_mcap_core_also_refuses_our_damaged_fixtures(name: str) -> None:
     )
     assert proc.returncode == 1
     assert "read_mcap.mjs:" in proc.stderr
+
+
+def test_missing_install_fails_under_ci(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Under CI a missing node_modules is a failure, never a quiet skip."""
+    import sys
+
+    module = sys.modules[__name__]
+    monkeypatch.setattr(module, "HERE", tmp_path)
+    monkeypatch.setenv("CI", "true")
+    with pytest.raises(pytest.fail.Exception, match="node_modules is missing"):
+        _node_ready()
+    monkeypatch.setenv("CI", "false")
+    with pytest.raises(pytest.skip.Exception):
+        _node_ready()

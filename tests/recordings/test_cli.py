@@ -146,3 +146,22 @@ def test_info_reads_a_foreign_recording_with_a_mapping(capsys: pytest.CaptureFix
     assert report["sample_rate_hz"] == pytest.approx(20.0)
     assert main(["info", "--map", "xLvdt", str(foreign)]) == 1
     assert "expected SIGNAL=TOPIC.FIELD" in capsys.readouterr().err
+
+
+def test_progress_bar_shows_only_after_its_delay() -> None:
+    import io
+
+    from recordings.cli import ProgressBar
+
+    quiet = io.StringIO()
+    bar = ProgressBar("work", stream=quiet, delay_s=3600)
+    bar(0.5)
+    bar.close()
+    assert quiet.getvalue() == ""
+    shown = io.StringIO()
+    bar = ProgressBar("work", stream=shown, delay_s=0)
+    bar(0.5)
+    bar.close()
+    text = shown.getvalue()
+    assert "work [###############...............]  50.0%" in text
+    assert text.endswith("100.0%\n")
