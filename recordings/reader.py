@@ -682,10 +682,13 @@ class Recording:
         poll_s: float = 0.25,
         idle_timeout_s: float = 10.0,
         sleep: Callable[[float], None] = time.sleep,
+        from_start: bool = True,
     ) -> Iterator[tuple[FloatArray, FloatArray]]:
         """Tail a recording still being written: yield its data as chunks appear.
 
-        Starts at the beginning; re-reads the file every ``poll_s`` and yields the samples
+        Starts at the beginning (or, with ``from_start=False``, with the first chunk
+        written after the call, like ``tail -f``); maps the file every ``poll_s`` and yields
+        the samples
         of each newly completed chunk. Ends when the writer closes the file (footer) or
         when the file has not grown for ``idle_timeout_s``.
 
@@ -698,6 +701,8 @@ class Recording:
             Polling period and how long a silent file is waited for, s.
         sleep : callable
             Injected for tests.
+        from_start : bool
+            Yield what the file already holds first.
 
         Yields
         ------
@@ -706,7 +711,7 @@ class Recording:
         data : (n_signals, n) float array
         """
         names = [signals] if isinstance(signals, str) else list(signals)
-        return self._follow(names, block_len, poll_s, idle_timeout_s, sleep)
+        return self._follow(names, block_len, poll_s, idle_timeout_s, sleep, from_start)
 
     def _follow(
         self,
@@ -715,10 +720,12 @@ class Recording:
         poll_s: float,
         idle_timeout_s: float,
         sleep: Callable[[float], None],
+        from_start: bool,
     ) -> Iterator[tuple[FloatArray, FloatArray]]:
         path = str(self.path)
         layout = _mcap.Layout()
         done = 0  # chunks already yielded
+        skip_existing = not from_start
         idle = 0.0
         size = -1
         start_ns: int | None = None
@@ -735,6 +742,9 @@ class Recording:
                         layout.damage, TruncatedRecordingError
                     ):
                         raise layout.damage
+                if skip_existing:
+                    done = len(layout.chunks)
+                    skip_existing = False
                 new = layout.chunks[done:]
                 if new:
                     view = Recording(self.path, buf, layout, mapping=self._mapping, salvage=False)

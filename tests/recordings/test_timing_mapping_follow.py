@@ -177,3 +177,23 @@ def test_unchunked_foreign_recording(tmp_path: Path) -> None:
     _, data = rec.read("xLvdt", start_s=1.0)
     np.testing.assert_array_equal(data[0], x[10:])
     assert rec.check() is None
+
+
+def test_follow_from_the_end_skips_what_is_there(tmp_path: Path) -> None:
+    path = tmp_path / "tail.mcap"
+    sig = make_signals(300)
+    w = RecordingWriter(path, suspension="WE", sample_rate_hz=50)
+    w.write_block(T0_NS, {k: v[:100] for k, v in sig.items()})  # two closed chunks
+
+    def sleep(_: float) -> None:
+        if w.samples_written < 300:
+            k = w.samples_written
+            w.write_block(T0_NS + k * 20_000_000, {key: v[k : k + 100] for key, v in sig.items()})
+        else:
+            w.close()
+
+    rec = open_recording(path, salvage=True)
+    out = list(rec.follow("xLvdt", poll_s=0.1, sleep=sleep, from_start=False))
+    got = np.concatenate([b[1][0] for b in out])
+    np.testing.assert_array_equal(got, sig["xLvdt"][100:])
+    assert np.concatenate([b[0] for b in out])[0] == pytest.approx(2.0)
