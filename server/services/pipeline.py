@@ -217,7 +217,7 @@ class Pipeline:
     def _static(self, rt: ModelRuntime) -> dict[str, Any]:
         m = rt.model
         f_hi = 0.45 * self.fs
-        freq = np.logspace(math.log10(max(1e-3, f_hi / 2000)), math.log10(f_hi), 240)
+        freq = np.logspace(math.log10(max(1e-3, f_hi / 2000)), math.log10(f_hi), 120)
         H = _bode(m, freq)
         Hm = _bode_modal(m, rt.Tinv, freq)
         return {
@@ -394,12 +394,22 @@ class Pipeline:
                     "t": t,
                     "model": rt.model_id,
                     "freq_hz": f.tolist(),
-                    "H": [H.real.tolist(), H.imag.tolist()],
+                    "H": _lists(H),
                     "H_model": _bode(rt.model, f),
-                    "coherence": coh.tolist(),
+                    "coherence": np.round(coh, 4).tolist(),
                 }
             )
         return out
+
+
+def _lists(H: NDArray[np.complex128], digits: int = 5) -> list[Any]:
+    """``[re, im]`` nested lists rounded to ``digits`` significant digits (frame size)."""
+    out = []
+    for part in (H.real, H.imag):
+        mag = np.where(part == 0, 1.0, np.abs(part))
+        scale = 10.0 ** (digits - 1 - np.floor(np.log10(mag)))
+        out.append((np.round(part * scale) / scale).tolist())
+    return out
 
 
 def _whiteness(E: FloatArray, lags: int = 20) -> float:
@@ -427,7 +437,7 @@ def _bode(m: StateSpaceModel, freq_hz: FloatArray) -> list[Any]:
         H = np.empty((m.n_outputs, m.n_inputs, freq_hz.size), dtype=np.complex128)
         for k, zk in enumerate(z):
             H[:, :, k] = m.C @ np.linalg.solve(zk * np.eye(n) - m.A, m.B) + m.D
-    return [H.real.tolist(), H.imag.tolist()]
+    return _lists(H)
 
 
 def _bode_modal(m: StateSpaceModel, Tinv: FloatArray, freq_hz: FloatArray) -> list[Any]:
@@ -438,7 +448,7 @@ def _bode_modal(m: StateSpaceModel, Tinv: FloatArray, freq_hz: FloatArray) -> li
     H = np.empty((n, m.n_inputs, freq_hz.size), dtype=np.complex128)
     for k, zk in enumerate(z):
         H[:, :, k] = np.linalg.solve(zk * np.eye(n) - A, B)
-    return [H.real.tolist(), H.imag.tolist()]
+    return _lists(H)
 
 
 def _h1(
