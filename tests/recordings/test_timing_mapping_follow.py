@@ -197,3 +197,34 @@ def test_follow_from_the_end_skips_what_is_there(tmp_path: Path) -> None:
     got = np.concatenate([b[1][0] for b in out])
     np.testing.assert_array_equal(got, sig["xLvdt"][100:])
     assert np.concatenate([b[0] for b in out])[0] == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize("block_len", [1, 7, 64, 10_000])
+def test_blocks_equal_read_when_topics_sit_in_different_chunks(
+    tmp_path: Path, block_len: int
+) -> None:
+    """Each topic's second of data in its own chunk, the other topic lagging one chunk."""
+    path = tmp_path / "lag.mcap"
+    rng = np.random.default_rng(4)
+    a, b = rng.standard_normal((2, 60))
+    with path.open("wb") as f:
+        w = Writer(f)
+        w.start()
+        sid = w.register_schema("x", "jsonschema", b"{}")
+        ca = w.register_channel("/a", "json", sid)
+        cb = w.register_channel("/b", "json", sid)
+        for sec in range(6):
+            for ch, v in ((ca, a), (cb, b)):
+                for i in range(sec * 10, sec * 10 + 10):
+                    t = T0_NS + i * 100_000_000 + (0 if ch == ca else 50_000_000 * (i % 2))
+                    w.add_message(ch, t, orjson.dumps({"v": float(v[i])}), t, i)
+                w.flush()
+        w.finish()
+    rec = open_recording(path, mapping={"A": "/a.v", "B": "/b.v"})
+    t_all, full = rec.read(["A", "B"], on_timing="ignore")
+    assert t_all.size == 90  # A's 60 times and B's 30 shifted ones: a union, never merged
+    parts = list(rec.blocks(["A", "B"], block_len))
+    np.testing.assert_array_equal(np.concatenate([p[0] for p in parts]), t_all)
+    np.testing.assert_array_equal(np.concatenate([p[1] for p in parts], axis=1), full)
+    np.testing.assert_array_equal(full[0][~np.isnan(full[0])], a)
+    np.testing.assert_array_equal(full[1][~np.isnan(full[1])], b)
