@@ -697,7 +697,11 @@ def _refine(
     pairs = np.nonzero(~poles.real)[0]
     s = poles.s.copy()
     spp = s[pairs]
-    theta = np.column_stack([np.log(np.abs(spp)), np.clip(-spp.real / np.abs(spp), 1e-5, 0.95)])
+    # a pair at s = 0 (z = 1 from the subspace step) has no frequency: start it at the
+    # record's lowest bin
+    wn0 = np.maximum(np.abs(spp), float(np.min(np.abs(np.angle(sp[0].zinv[:1])))) / dt)
+    z0 = np.clip(-spp.real / np.maximum(np.abs(spp), 1e-300), 1e-5, 0.95)
+    theta = np.column_stack([np.log(wn0), z0])
     s[pairs] = _s_of(theta)
     _, fit = _fproject(sp, _lam(s, dt), poles, lay, W)
     cost = float(sum(np.sum(r**2) for r in fit.res))
@@ -1283,7 +1287,14 @@ def n4sid(
         # modes the inputs do not excite carry the noise dynamics the subspace step saw
         _, contrib, _ = _missing_mode(sp, poles, dt, lay, W)
         idle = contrib < 1e-3 * max(float(np.max(contrib)), 1e-300)
-        poles = _Poles(np.where(idle, s_sub, poles.s), poles.real)
+        # ... but not closer to the unit circle than a damping of 0.1 % (1 mHz for a
+        # real pole): an undamped noise mode would only slow the Kalman filter down
+        back = s_sub.copy()
+        w = np.abs(back)
+        back.real = np.where(
+            poles.real, np.minimum(back.real, -2e-3 * math.pi), np.minimum(back.real, -1e-3 * w)
+        )
+        poles = _Poles(np.where(idle, back, poles.s), poles.real)
     tick("refine", 0.75)
 
     A, B, C, D, res_segs = _realise(us, ys, poles, shapes, dt)
