@@ -177,6 +177,8 @@ async function loadModels() {
 // ------------------------------------------------------------------ session
 
 function setConn(s) {
+  // Frames sent before this tab (re)connected are not replayed: read the alarm list again.
+  if (s === "open" && state.connState !== "open") refreshAlarms();
   state.connState = s;
   const c = $("#conn");
   c.className = `pill conn-${s}`;
@@ -378,7 +380,11 @@ function onFrame(f) {
   state.gaps = f.gaps || 0;
   switch (f.type) {
     case "status":
-      if (state.session && (!f.session.id || f.session.id === state.session.id)) mergeSession(f.session);
+      if (state.session && (!f.session.id || f.session.id === state.session.id)) {
+        const before = state.session.state;
+        mergeSession(f.session);
+        if (before !== state.session.state) refreshAlarms();
+      }
       break;
     case "modes":
       for (const r of f.rows) {

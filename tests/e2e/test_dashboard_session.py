@@ -164,7 +164,7 @@ def test_drift_fires_an_alarm_that_can_be_acknowledged(
     p = tab.page
     assert not p.is_checked("#cue-toggle")  # the cue is off by default
     p.check("#cue-toggle")
-    sid = _start(tab, setup, setup.drift, "100")
+    sid = _start(tab, setup, setup.drift, "0")  # as fast as possible
     firing = p.locator(
         "[data-testid=alarm-active] li[data-state=firing]:has-text('e2e session model')"
     )
