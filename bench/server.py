@@ -150,11 +150,28 @@ def bench_fanout(data_dir: Path | None, seconds: float, n_clients: int = 50) -> 
             sid = r.json()["id"]
             w0 = time.time() - r.json()["position_s"]
         results: list[dict[str, Any]] = []
+        # latency counts once every client is connected and has had its greeting
+        t_settled = time.time() + 5.0
+        worst_drop = [0]
+
+        async def watch() -> None:
+            sess = hub.sessions.get(sid)
+            while True:
+                drops = [c.total_dropped for c in sess.fanout.clients]
+                worst_drop[0] = max([worst_drop[0], *drops])
+                await asyncio.sleep(0.5)
+
+        watcher = asyncio.create_task(watch())
 
         async def client(k: int, stalled: bool) -> None:
             seqs: list[int] = []
             lat: list[float] = []
-            async with connect(f"ws://127.0.0.1:{port}/ws/sessions/{sid}", max_queue=None) as ws:
+            # the stalled client's library stops reading the socket once 1 frame is queued
+            async with connect(
+                f"ws://127.0.0.1:{port}/ws/sessions/{sid}",
+                max_queue=1 if stalled else None,
+                max_size=None,
+            ) as ws:
                 t_end = time.time() + seconds
                 if stalled:
                     await asyncio.sleep(seconds)
@@ -167,7 +184,7 @@ def bench_fanout(data_dir: Path | None, seconds: float, n_clients: int = 50) -> 
                     now = time.time()
                     m = json.loads(text)
                     seqs.append(m["seq"])
-                    if m["type"] == "modes":
+                    if m["type"] == "modes" and now > t_settled:
                         lat.append(now - (w0 + m["t"]))
             results.append({"k": k, "seqs": seqs, "lat": lat})
 
@@ -185,15 +202,12 @@ def bench_fanout(data_dir: Path | None, seconds: float, n_clients: int = 50) -> 
         )
         print(f"  clients with every frame: {complete}/{len(healthy)}")
         print(
-            f"  latency sample->client (modes frames, incl. the 0.2 s block wait excluded): "
+            f"  latency from the block's last sample to the client (modes frames, after 5 s): "
             f"median {statistics.median(lat) * 1e3:.0f} ms, p95 {p95 * 1e3:.0f} ms, "
             f"max {lat[-1] * 1e3:.0f} ms; floor p95 < 100 ms -> {'PASS' if p95 < 0.1 else 'FAIL'}"
         )
-        sess = hub.sessions.get(sid)
-        dropped = [c.total_dropped for c in sess.fanout.clients]
-        print(
-            f"  frames dropped per client now connected: {sorted(dropped)[-3:]} (the stalled one's)"
-        )
+        watcher.cancel()
+        print(f"  most frames dropped for one client (the stalled one): {worst_drop[0]}")
 
     asyncio.run(run())
     server.should_exit = True
