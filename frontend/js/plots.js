@@ -98,7 +98,9 @@ export function drawTrend(el, series, { ref = {}, limits = {}, title = "" } = {}
   const hline = (yref, y, c, dash, label) => {
     if (y === null || y === undefined || !Number.isFinite(y)) return;
     shapes.push({ type: "line", xref: "paper", x0: 0, x1: 1, yref, y0: y, y1: y, line: { color: c, width: 1, dash } });
-    if (label) annotations.push({ xref: "paper", x: 1, xanchor: "right", yref, y, yanchor: "bottom", text: label, showarrow: false, font: { color: c, size: fontPx(0.72) } });
+    // The reference is labelled at the right edge, the limits at the left, so close lines stay legible.
+    const left = label && label !== "reference";
+    if (label) annotations.push({ xref: "paper", x: left ? 0 : 1, xanchor: left ? "left" : "right", yref, y, yanchor: "bottom", text: label, showarrow: false, font: { color: c, size: fontPx(0.72) } });
   };
   hline("y2", ref.frequency_hz, COLORS.fg, "dot", "reference");
   hline("y3", ref.damping_ratio, COLORS.fg, "dot", "reference");
