@@ -104,11 +104,9 @@ def model_from_document(doc: dict[str, Any]) -> StateSpaceModel:
 
 
 def _dare_gain(model: StateSpaceModel, Q_: Any, R_: Any) -> tuple[FloatArray, FloatArray]:
-    from observer.types import as_matrix
-
     n, p = model.n_states, model.n_outputs
-    Q = as_matrix("process_noise", Q_, (n, n))
-    R = as_matrix("measurement_noise", R_, (p, p))
+    Q = _matrix("process_noise", Q_, (n, n))
+    R = _matrix("measurement_noise", R_, (p, p))
     try:
         P = scipy.linalg.solve_discrete_are(model.A.T, model.C.T, Q, R)
     except (np.linalg.LinAlgError, ValueError) as exc:
@@ -116,6 +114,18 @@ def _dare_gain(model: StateSpaceModel, Q_: Any, R_: Any) -> tuple[FloatArray, Fl
     S = model.C @ P @ model.C.T + R
     K = model.A @ P @ model.C.T @ np.linalg.inv(S)
     return np.asarray(K, dtype=np.float64), np.asarray((S + S.T) / 2, dtype=np.float64)
+
+
+def _matrix(name: str, value: Any, shape: tuple[int, int]) -> FloatArray:
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise DimensionError(f"{name} is not a numeric matrix") from None
+    if arr.shape != shape:
+        raise DimensionError(f"{name} has shape {arr.shape}, expected {shape}")
+    if not np.all(np.isfinite(arr)):
+        raise DimensionError(f"{name} has non-finite entries")
+    return arr
 
 
 def model_to_document(model: StateSpaceModel, *, suspension: str) -> dict[str, Any]:

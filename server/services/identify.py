@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from .errors import ConflictError, InvalidInputError, NotFoundError
+from .worker import single_threaded_children
 
 __all__ = ["IdentificationManager", "Job", "default_signals", "identify_recordings"]
 
@@ -197,7 +198,8 @@ class IdentificationManager:
             proc = ctx.Process(target=_job_main, args=(job.request, q), daemon=True)
             job.proc = proc
             job.state = "running"
-            proc.start()
+            with single_threaded_children():
+                proc.start()
             loop = asyncio.get_running_loop()
             result: Any = None
             try:

@@ -13,14 +13,16 @@ import asyncio
 import contextlib
 import multiprocessing
 import os
+import sys
 from collections.abc import Iterator
 from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
 from typing import Any, Literal
 
 from .pipeline import Pipeline, PipelineConfig
 
-__all__ = ["WorkerDiedError", "WorkerHandle", "run_in_subprocess"]
+__all__ = ["WorkerDiedError", "WorkerHandle", "run_in_subprocess", "single_threaded_children"]
 
 # Pipelines living in this (worker) process, by session id.
 _PIPELINES: dict[str, Pipeline] = {}
@@ -65,7 +67,7 @@ _BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 @contextlib.contextmanager
-def _single_threaded_children() -> Iterator[None]:
+def single_threaded_children() -> Iterator[None]:
     """Spawn workers with one BLAS thread each.
 
     A session's matrices are small (tens of states); multi-threaded BLAS on a shared
@@ -74,14 +76,28 @@ def _single_threaded_children() -> Iterator[None]:
     """
     old = {k: os.environ.get(k) for k in _BLAS_THREADS}
     os.environ.update(dict.fromkeys(_BLAS_THREADS, "1"))
+    # A spawned child gets the parent's sys.path. Under pytest that holds tests/, whose
+    # tests/observer (a plain directory) would shadow the observer package in the child
+    # as a namespace package; leave such entries out while children start.
+    old_path = list(sys.path)
+    sys.path[:] = [p for p in old_path if not _shadows_a_package(p)]
     try:
         yield
     finally:
+        sys.path[:] = old_path
         for k, v in old.items():
             if v is None:
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+
+
+def _shadows_a_package(entry: str) -> bool:
+    base = Path(entry or ".")
+    return any(
+        (base / name).is_dir() and not (base / name / "__init__.py").exists()
+        for name in ("observer", "recordings", "server")
+    )
 
 
 class WorkerDiedError(RuntimeError):
@@ -112,7 +128,7 @@ class WorkerHandle:
     async def _call(self, fn: Any, *args: Any) -> Any:
         loop = asyncio.get_running_loop()
         try:
-            with _single_threaded_children():
+            with single_threaded_children():
                 fut = self._executor().submit(fn, *args)
             return await asyncio.wrap_future(fut, loop=loop)
         except BrokenProcessPool:
@@ -130,7 +146,7 @@ class WorkerHandle:
         if old is not None:
             old.shutdown(wait=False, cancel_futures=True)
         loop = asyncio.get_running_loop()
-        with _single_threaded_children():
+        with single_threaded_children():
             fut = self._executor().submit(_w_open, self.cfg, self.position_s)
         self.info = await asyncio.wrap_future(fut, loop=loop)
 
@@ -191,7 +207,7 @@ async def run_in_subprocess(fn: Any, *args: Any) -> Any:
     ctx = multiprocessing.get_context("spawn")
     q = ctx.Queue()
     proc = ctx.Process(target=_child, args=(fn, args, q), daemon=True)
-    with _single_threaded_children():
+    with single_threaded_children():
         proc.start()
     loop = asyncio.get_running_loop()
     try:
