@@ -1152,6 +1152,15 @@ function wire() {
     ev.target.value = "";
   });
   $("#ident-btn").addEventListener("click", startIdentification);
+  // The root font grows with the window (wall displays): redraw the figures' text to match.
+  let rootFont = getComputedStyle(document.documentElement).fontSize;
+  window.addEventListener("resize", () => {
+    const now = getComputedStyle(document.documentElement).fontSize;
+    if (now === rootFont) return;
+    rootFont = now;
+    for (const id of ["#hsv-plot", "#modal-plot"]) delete $(id).dataset.drawn;
+    for (const k of ["trendFull", "bode", "hsv", "modal"]) state.dirty[k] = true;
+  });
   $("#source-select").addEventListener("change", () => {
     const rec = state.recordings.find((r) => r.id === $("#source-select").value);
     if (!rec || !rec.suspension) return;

@@ -19,7 +19,16 @@ def test_page_loads_without_console_errors(dashboard: Page) -> None:
     assert page.evaluate("typeof Plotly") == "object"
     page.wait_for_selector("[data-testid=trend-plot] .main-svg")
     assert page.inner_text("[data-testid=connection]") == "offline"
+    columns = (
+        "() => getComputedStyle(document.getElementById('grid'))"
+        ".gridTemplateColumns.split(' ').length"
+    )
+    assert page.evaluate(columns) == 2  # 1280x800: two columns of panels
     dashboard.screenshot("loaded")
+    # A wall display gets three columns and larger text, still without errors.
+    page.set_viewport_size({"width": 2560, "height": 1440})
+    page.wait_for_function(f"() => ({columns})() === 3")
+    dashboard.screenshot("wall")
     assert dashboard.errors == []
 
 
