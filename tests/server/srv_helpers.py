@@ -71,3 +71,24 @@ def simulate_plant(duration_s: float, *, seed: int, fs_hz: float = FS_HZ) -> dic
         x = p["A"] @ x + p["B"][:, 0] * u[k] + w[:, k]
     Y += 0.01 * rng.standard_normal(Y.shape)
     return {"xCorr": u, "xLvdt": Y[0], "zLvdt": Y[1]}
+
+
+def run_async(fn: Any) -> Any:
+    """Run ``asyncio.run(fn())`` in a fresh thread (another test may leave a loop running)."""
+    import asyncio
+    import threading
+
+    out: dict[str, Any] = {}
+
+    def target() -> None:
+        try:
+            out["value"] = asyncio.run(fn())
+        except BaseException as exc:  # re-raised in the caller's thread
+            out["error"] = exc
+
+    th = threading.Thread(target=target)
+    th.start()
+    th.join()
+    if "error" in out:
+        raise out["error"]
+    return out.get("value")

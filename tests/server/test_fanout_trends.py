@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 import pytest
+from srv_helpers import run_async
 
 from server.messages import HsvMessage, dump, message_adapter
 from server.services.errors import LimitError
@@ -35,7 +36,7 @@ def test_stalled_client_loses_oldest_and_is_told() -> None:
         await pump
         return got, stalled.take("s", 99.0)
 
-    got, late = asyncio.run(main())
+    got, late = run_async(main)
     seqs = [json.loads(t)["seq"] for t in got]
     assert seqs == list(range(1, 101))
     first = message_adapter.validate_json(late[0])

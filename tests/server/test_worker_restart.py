@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 import pytest
-from srv_helpers import model_document, simulate_plant
+from srv_helpers import model_document, run_async, simulate_plant
 
 from server.services.alarms import Thresholds
 from server.services.hub import Hub
@@ -47,4 +47,4 @@ def test_dead_worker_is_restarted_and_the_session_resumes(tmp_path: Path) -> Non
         assert "restarted" in (told[0]["detail"] or "")
         await hub.stop()
 
-    asyncio.run(main())
+    run_async(main)
