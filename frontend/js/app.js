@@ -564,7 +564,7 @@ function openAlarmDialog(a, action) {
   $("#alarm-dialog-title").textContent = action === "ack" ? "Acknowledge alarm" : "Shelve alarm";
   $("#alarm-dialog-what").textContent = alarmText(a);
   $("#shelve-duration-label").style.display = action === "shelve" ? "" : "none";
-  $("#alarm-reason").required = action === "shelve";
+  $("#alarm-reason").placeholder = action === "shelve" ? "required: why is it shelved?" : "optional";
   $("#alarm-reason").value = "";
   $("#alarm-dialog-error").textContent = "";
   $("#alarm-dialog").showModal();

@@ -84,6 +84,8 @@ def _position(page: Page) -> float:
 def tab(dashboard: Page) -> Iterator[Page]:
     yield dashboard
     # Free the two cores: stop whatever session the test started.
+    if dashboard.page.locator("#alarm-dialog[open]").count():
+        dashboard.page.keyboard.press("Escape")
     if dashboard.page.is_enabled("[data-testid=stop]"):
         dashboard.page.click("[data-testid=stop]")
 
@@ -196,4 +198,19 @@ def test_drift_fires_an_alarm_that_can_be_acknowledged(
         }"""
     )
     tab.screenshot("acknowledged")
+
+    # Shelve it with a reason: the server records the reason and the end of the shelving.
+    li = p.locator(f"[data-testid=alarm-active] li[data-alarm='{alarm_id}']")
+    li.locator("[data-testid=shelve]").click()
+    p.click("[data-testid=alarm-confirm]")  # without a reason: refused in the dialog
+    assert "reason" in p.inner_text("#alarm-dialog-error")
+    p.fill("[data-testid=alarm-reason]", "e2e: IP heater work until noon")
+    p.click("[data-testid=alarm-confirm]")
+    li.locator(".pill:text-matches('shelved to')").wait_for()
+    shelved = [
+        a for a in server.http.get(f"/api/sessions/{sid}/alarms").json() if a["id"] == alarm_id
+    ]
+    assert shelved[0]["shelve_reason"] == "e2e: IP heater work until noon"
+    assert shelved[0]["shelved_until_s"] is not None
+    tab.screenshot("shelved")
     assert json.dumps(tab.errors).count("uncaught") == 0
