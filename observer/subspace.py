@@ -45,7 +45,7 @@ import math
 import time
 import warnings
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -427,6 +427,7 @@ class _Fit:
     beta: FloatArray
     res: tuple[FloatArray, ...]
     wphis: tuple[tuple[FloatArray, ...], ...]  # [output][block] weighted regressors
+    out_scale: FloatArray | None = None  # outputs scaled before a shared solve: beta / b
 
     def perp(self, G: list[FloatArray]) -> list[FloatArray]:
         """Remove from each block's ``G`` its projection on the weighted regressors.
@@ -616,7 +617,12 @@ def _fproject(
             blocks.append(_Block(_ri(Phi), idx, _ri(x.Y) * W[g][:1], None))
         else:
             blocks.append(_Block(_ri(Phi), idx, _ri(x.Y), W[g]))
-    return Phis, _project(blocks, lay.n_cols)
+    fit = _project(blocks, lay.n_cols)
+    if flat:
+        # the shared solve fitted b_l y_l: report the coefficients of y itself
+        b = W[0][0].copy()
+        fit = replace(fit, beta=fit.beta / b[None, :], out_scale=b)
+    return Phis, fit
 
 
 def _weights(
@@ -838,7 +844,8 @@ def _group_rise(fit: _Fit, groups: dict[Any, NDArray[np.intp]], n: int) -> dict[
     for j in range(len(fit.chos)):
         ch, d = fit.chos[j], fit.scales[j]
         Minv = la.cho_solve(ch, np.eye(n))
-        bs = fit.beta * d[:, None] if len(fit.chos) == 1 else (fit.beta[:, j] * d)[:, None]
+        beta = fit.beta if fit.out_scale is None else fit.beta * fit.out_scale[None, :]
+        bs = beta * d[:, None] if len(fit.chos) == 1 else (beta[:, j] * d)[:, None]
         for key, S in groups.items():
             bk = bs[S]
             rise[key] += float(np.sum(bk * np.linalg.solve(Minv[np.ix_(S, S)], bk)))
