@@ -327,6 +327,12 @@ function renderSession() {
   }
   st.textContent = `${s.state || "…"}${s.speed !== null && s.speed !== undefined ? ` · ${s.speed === 0 ? "max" : `${s.speed}×`}` : ""}`;
   st.className = `pill state-${s.state}`;
+  // The speed box shows the session's speed (a joined session may run at any speed).
+  const sp = $("#speed-select");
+  if (s.speed !== null && s.speed !== undefined && Number(sp.value) !== s.speed && document.activeElement !== sp) {
+    if (![...sp.options].some((o) => Number(o.value) === s.speed)) sp.append(el("option", { value: String(s.speed), text: `${s.speed}×` }));
+    sp.value = String(s.speed);
+  }
   $("#play-btn").textContent = s.state === "playing" ? "❚❚" : "▶";
   $("#play-btn").setAttribute("aria-label", s.state === "playing" ? "pause" : "play");
   if (s.duration_s) seek.max = String(s.duration_s);
