@@ -15,7 +15,10 @@ scored against all 15 modes (the anchors take no segments).
 
 Usage: ``.venv/bin/python bench/identify.py [--reps 3] [--anchors a,b] [--decimated a,b]
 [--threads N] [--data DIR] [--shared DIR] [--quick]``. ``--threads`` sets OPENBLAS/OMP
-threads for every process of the run; ``--quick`` runs ours only.
+threads for every process of the run, ours and the anchors' alike: 1 by default, because
+on these shared 2-core machines OpenBLAS's spinning threads cost ours 2-4x in wall time
+and CPU (measured: 5 s wall, 7 s CPU with 2 threads vs 1.8 s, 1.6 s with one); 0 leaves
+the environment as it is. ``--quick`` runs ours only.
 """
 
 from __future__ import annotations
@@ -210,7 +213,7 @@ def main() -> int:
     ap.add_argument("--anchor-reps", type=int, default=1)
     ap.add_argument("--anchors", default=",".join(NATIVE))
     ap.add_argument("--decimated", default=",".join(DECIMATED))
-    ap.add_argument("--threads", type=int, default=None)
+    ap.add_argument("--threads", type=int, default=1, help="BLAS threads, 0 = as set")
     ap.add_argument("--data", default=None)
     ap.add_argument("--shared", default=None)
     ap.add_argument("--quick", action="store_true", help="ours only")
