@@ -191,8 +191,8 @@ export function drawBode(el, inputs, outputs, cells, quantity) {
   const nc = outputs.length;
   const traces = [];
   const layout = baseLayout({
-    grid: { rows: nr, columns: nc, pattern: "independent", roworder: "top to bottom", xgap: 0.06, ygap: 0.1 },
-    margin: { l: 64, r: 12, t: 26, b: 40 },
+    grid: { rows: nr, columns: nc, pattern: "independent", roworder: "top to bottom", xgap: 0.09, ygap: 0.12 },
+    margin: { l: Math.round(fontPx() * 6), r: 12, t: Math.round(fontPx() * 2.4), b: Math.round(fontPx() * 3.6) },
     annotations: [],
   });
   const ylog = quantity === "magnitude";
