@@ -285,11 +285,11 @@ class Pipeline:
             stop = min(self.position_s + nb / self.fs, dur)
             _, data = self.source.read(self.signals, self.position_s, stop)
             if data.shape[1] == 0:
-                self.position_s = stop
+                self.position_s = round(stop * self.fs) / self.fs
                 events.append({"kind": "no_data", "t": stop})
                 continue
             events.extend(self._block(data))
-            self.position_s = stop
+            self.position_s = round(stop * self.fs) / self.fs  # no drift from adding
         return events
 
     # ------------------------------------------------------------------ numerics
@@ -454,17 +454,15 @@ def _bode_modal(m: StateSpaceModel, Tinv: FloatArray, freq_hz: FloatArray) -> li
 def _h1(
     u: FloatArray, y: FloatArray, fs: float, nperseg: int
 ) -> tuple[FloatArray, NDArray[np.complex128], FloatArray]:
-    """Welch H1 estimate ``Syu / Suu`` per input-output pair, and coherence."""
-    m, p = u.shape[0], y.shape[0]
-    f, _ = scipy.signal.welch(u[0], fs=fs, nperseg=nperseg)
-    H = np.zeros((p, m, f.size), dtype=np.complex128)
-    C = np.zeros((p, m, f.size))
-    for j in range(m):
-        _, Suu = scipy.signal.welch(u[j], fs=fs, nperseg=nperseg)
-        for i in range(p):
-            _, Syy = scipy.signal.welch(y[i], fs=fs, nperseg=nperseg)
-            _, Suy = scipy.signal.csd(u[j], y[i], fs=fs, nperseg=nperseg)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                H[i, j] = Suy / Suu
-                C[i, j] = np.abs(Suy) ** 2 / (Suu * Syy)
+    """Welch H1 estimate ``Syu / Suu`` per input-output pair, and coherence.
+
+    All auto- and cross-spectra in three broadcast calls (one per kind) rather than one
+    Welch pass per pair: this was most of a fast replay's time.
+    """
+    f, Suu = scipy.signal.welch(u, fs=fs, nperseg=nperseg)  # (m, F)
+    _, Syy = scipy.signal.welch(y, fs=fs, nperseg=nperseg)  # (p, F)
+    _, Suy = scipy.signal.csd(u[None, :, :], y[:, None, :], fs=fs, nperseg=nperseg)  # (p, m, F)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        H = Suy / Suu[None, :, :]
+        C = np.abs(Suy) ** 2 / (Suu[None, :, :] * Syy[:, None, :])
     return f, H, np.nan_to_num(C)
