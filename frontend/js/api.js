@@ -410,6 +410,7 @@ export function connectSession(id, { onFrame, onState }) {
       onState("open");
     };
     ws.onmessage = (ev) => {
+      if (closed) return; // a frame of the previous session, still in flight
       let msg;
       const t0 = performance.now();
       try {
