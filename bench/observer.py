@@ -15,7 +15,7 @@ Methods, all on the same data, interleaved rep by rep:
 
 Prints samples/s per method, our ratio against each anchor, and the max error relative to the plain
 recursion (max |out - ref| / max |ref|). Usage: .venv/bin/python bench/observer.py [--reps 5]
-[--threads N]  (--threads sets OPENBLAS/OMP threads for this process only).
+[--threads N]  (--threads sets OPENBLAS/OMP threads for this process only; default 1, 0 = as set).
 """
 
 from __future__ import annotations
@@ -31,7 +31,13 @@ from pathlib import Path
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--reps", type=int, default=5)
-ap.add_argument("--threads", type=int, default=None)
+ap.add_argument(
+    "--threads",
+    type=int,
+    default=1,
+    help="BLAS threads for this process (default 1: spinning OpenBLAS threads cost 2-10x on "
+    "these shared 2-core machines); 0 leaves the environment as it is",
+)
 ap.add_argument("--no-anchors", action="store_true")
 ap.add_argument("--json", type=str, default=None, help="write the results here")
 args, _unknown = ap.parse_known_args()
