@@ -81,6 +81,14 @@ function errorText(err) {
   return err instanceof ApiError ? err.detail : String(err && err.message ? err.message : err);
 }
 
+/** The model the HSV and Fig. 6 panels (and the models list highlight) show. */
+function focusOn(id) {
+  state.focusModel = id;
+  state.dirty.hsv = true;
+  state.dirty.modal = true;
+  state.dirty.models = true;
+}
+
 const modelName = (id) => state.models.get(id)?.name || id;
 const keyOf = (model, index) => `${model}:${index}`;
 const SEV_RANK = { NO_ALARM: 0, MINOR: 1, MAJOR: 2, INVALID: 3 };
@@ -169,7 +177,7 @@ async function loadModels() {
   for (const id of fresh.keys()) if (!state.models.has(id)) state.use.add(id);
   for (const id of [...state.use]) if (!fresh.has(id)) state.use.delete(id);
   state.models = fresh;
-  if (!state.focusModel || !fresh.has(state.focusModel)) state.focusModel = list[0]?.id ?? null;
+  if (!state.focusModel || !fresh.has(state.focusModel)) focusOn(list[0]?.id ?? null);
   state.dirty.models = true;
   state.dirty.hsv = true;
 }
@@ -248,7 +256,7 @@ async function startSession() {
   state.session = { ...s, models: s.models.length ? s.models : models };
   state.dirty.alarms = true;
   $("#models-in-session").textContent = state.session.models.map(modelName).join(", ");
-  if (state.session.models.length) state.focusModel = state.session.models[0];
+  if (state.session.models.length) focusOn(state.session.models[0]);
   renderSession();
   state.conn = connectSession(s.id, { onFrame, onState: setConn });
   refreshAlarms();
@@ -692,7 +700,7 @@ function renderTable() {
 function selectMode(key) {
   state.selected = key;
   const r = state.modeRows.get(key);
-  if (r) state.focusModel = r.model;
+  if (r) focusOn(r.model);
   state.pending.delete(key);
   state.dirty.trendFull = true;
   state.dirty.table = true;
@@ -910,7 +918,7 @@ function renderModels() {
     const tr = el(
       "tr",
       { "data-model": m.id, class: m.id === state.focusModel ? "selected" : "", onclick: () => {
-        state.focusModel = m.id;
+        focusOn(m.id);
         state.dirty.models = true;
         state.dirty.hsv = true;
         state.dirty.modal = true;
@@ -952,7 +960,7 @@ async function uploadFiles(files) {
       const m = await api.uploadModelFile(file);
       msg.className = "msg ok";
       msg.textContent = `${file.name}: model ${m.name} accepted, order ${m.order}, ${m.modes.length} modes`;
-      state.focusModel = m.id;
+      focusOn(m.id);
       await loadModels();
     } catch (err) {
       msg.className = "msg error";
@@ -1000,7 +1008,7 @@ async function startIdentification() {
     if (s.state === "done") {
       $("#ident-btn").disabled = false;
       await loadModels();
-      state.focusModel = s.model;
+      focusOn(String(s.model));
       state.dirty.hsv = true;
       state.dirty.models = true;
       const m = state.models.get(String(s.model));
