@@ -42,7 +42,9 @@ class Settings(BaseSettings):
     client_queue_frames: int = Field(256, gt=0)
     demo: bool = True
     demo_speed: float = Field(
-        20.0, ge=0, description="Replay speed of the demo (20: the 15-min reference in 45 s)."
+        60.0,
+        ge=0,
+        description="Replay speed of the demo: 60 shows the 2-hour drift session in 2 minutes.",
     )
     worker: Literal["process", "thread"] = "process"
     tick_s: float = Field(0.1, gt=0, description="Wall-clock period of the replay loop.")
