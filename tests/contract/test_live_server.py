@@ -244,3 +244,16 @@ def test_identification_endpoints(live: LiveServer, mcap_bytes: bytes) -> None:
         r = c.post("/api/identifications", json={**body, "inputs": ["qCorr"]})
         assert r.status_code == 422
         assert "qCorr" in r.json()["detail"]
+
+
+def test_identification_can_be_cancelled(live: LiveServer, mcap_bytes: bytes) -> None:
+    with httpx.Client(base_url=live.base, headers=live.auth) as c:
+        rec = c.post("/api/recordings", files={"file": ("t.mcap", mcap_bytes)}).json()["id"]
+        job = c.post("/api/identifications", json={"recordings": [rec], "order": 4}).json()
+        r = c.delete(f"/api/identifications/{job['id']}")
+        assert r.status_code == 200
+        assert r.json()["state"] == "cancelled"
+        assert c.get(f"/api/identifications/{job['id']}").json()["state"] == "cancelled"
+        assert c.delete(f"/api/identifications/{job['id']}").status_code == 409
+        assert c.delete("/api/identifications/nope").status_code == 404
+        assert c.get("/api/health").status_code == 200
