@@ -41,6 +41,7 @@ modes (the Virgo inverted pendulum: 0.035-2.4 Hz at 50 Hz):
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 import warnings
@@ -53,6 +54,7 @@ import scipy.linalg as la
 import scipy.optimize as opt
 import scipy.signal as sig
 from numpy.typing import ArrayLike, NDArray
+from threadpoolctl import threadpool_limits
 
 from .errors import DimensionError, IdentificationError, NumericalError
 from .types import FloatArray, StateSpaceModel
@@ -1092,6 +1094,25 @@ def _stochastic(
 # --------------------------------------------------------------------------- public
 
 
+def _one_blas_thread(func: Callable[..., IdentificationResult]) -> Any:
+    """Run ``func`` with BLAS limited to one thread, whatever the environment says.
+
+    The identification works on many small and narrow matrices (a few hundred rows),
+    where a multi-threaded BLAS spends more time waking and synchronising threads than
+    computing: measured on the 2-core machines, the bench plant's 1800 s experiment took
+    1.6 s with one OpenBLAS thread and 2.7 s (quiet machine) to 10 s (loaded machine)
+    with two. The limit is scoped to the call and restored afterwards.
+    """
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> IdentificationResult:
+        with threadpool_limits(limits=1, user_api="blas"):
+            return func(*args, **kwargs)
+
+    return wrapper
+
+
+@_one_blas_thread
 def n4sid(
     u: ArrayLike | Sequence[ArrayLike],
     y: ArrayLike | Sequence[ArrayLike],

@@ -13,7 +13,8 @@ STDLIB = set(sys.stdlib_module_names)
 
 # package -> third-party (and first-party) top-level modules it may import
 ALLOWED: dict[str, set[str]] = {
-    "observer": {"numpy", "scipy", "observer"},
+    # threadpoolctl: n4sid scopes BLAS to one thread (small matrices; measured 2-6x faster)
+    "observer": {"numpy", "scipy", "threadpoolctl", "observer"},
     "recordings": {"numpy", "scipy", "mcap", "zstandard", "orjson", "observer", "recordings"},
     "server": {
         "numpy",

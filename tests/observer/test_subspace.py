@@ -293,6 +293,33 @@ def test_progress_is_reported_up_to_one(
     assert len(seen) >= 3
 
 
+def test_blas_runs_one_thread_inside_and_is_restored_after(
+    noisy_case: tuple[StateSpaceModel, np.ndarray, np.ndarray],
+) -> None:
+    """Small narrow matrices: n4sid scopes BLAS to one thread and gives it back."""
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    def blas_threads() -> list[int]:
+        return [int(d["num_threads"]) for d in threadpool_info() if d["user_api"] == "blas"]
+
+    plant, u, y = noisy_case
+    inside: list[list[int]] = []
+    with threadpool_limits(limits=2, user_api="blas"):
+        before = blas_threads()
+        n4sid(
+            u[:, :3000],
+            y[:, :3000],
+            dt_s=plant.dt_s,
+            order=6,
+            progress=lambda _f: inside.append(blas_threads()),
+        )
+        after = blas_threads()
+    assert before, "numpy links no BLAS that threadpoolctl can see"
+    assert inside
+    assert all(t == [1] * len(before) for t in inside)
+    assert after == before
+
+
 # --------------------------------------------------------------------------- bad input
 
 
