@@ -292,7 +292,11 @@ function parseSeries(series) {
   return res;
 }
 
-/** Merge newer trend series (from a `trend` frame) into older ones, by time. */
+/**
+ * Merge newer trend series (from a `trend` frame) into older ones, bin by bin: a bin already
+ * held (the amplitude's, say) takes the quantities it lacked (the tracked frequency's, closed
+ * in a later frame), a new bin is inserted in time order.
+ */
 export function mergeSeries(into, add) {
   for (const [key, s] of add) {
     const old = into.get(key);
@@ -300,16 +304,31 @@ export function mergeSeries(into, add) {
       into.set(key, s);
       continue;
     }
-    const last = old.t_s.length ? old.t_s[old.t_s.length - 1] : -Infinity;
+    const at = new Map(old.t_s.map((t, i) => [t, i]));
+    const fresh = [];
     s.t_s.forEach((t, i) => {
-      if (t <= last) return;
-      old.t_s.push(t);
+      const k = at.get(t);
+      if (k === undefined) {
+        fresh.push(i);
+        return;
+      }
       for (const q of QUANTITIES) {
-        old[q].push(s[q][i]);
-        old.band[q].min.push(s.band[q].min[i]);
-        old.band[q].max.push(s.band[q].max[i]);
+        if (s[q][i] === null) continue;
+        old[q][k] = s[q][i];
+        old.band[q].min[k] = s.band[q].min[i];
+        old.band[q].max[k] = s.band[q].max[i];
       }
     });
+    if (!fresh.length) continue;
+    const rows = old.t_s.map((t, i) => ({ t, src: old, i }));
+    for (const i of fresh) rows.push({ t: s.t_s[i], src: s, i });
+    rows.sort((a, b) => a.t - b.t);
+    const merged = { ...old, t_s: rows.map((r) => r.t), band: {} };
+    for (const q of QUANTITIES) {
+      merged[q] = rows.map((r) => r.src[q][r.i]);
+      merged.band[q] = { min: rows.map((r) => r.src.band[q].min[r.i]), max: rows.map((r) => r.src.band[q].max[r.i]) };
+    }
+    into.set(key, merged);
   }
   return into;
 }

@@ -10,7 +10,7 @@ const MAX_POINTS = 4000; // per mode and quantity in the live buffer
 const SPARK_POINTS = 120;
 const INPUT_ORDER = ["xCorr", "zCorr", "tyCorr"];
 const OUTPUT_ORDER = ["xLvdt", "zLvdt", "tyLvdt"];
-const PERIOD_MS = { table: 250, trend: 250, history: 2000, bode: 1000, modal: 2000, hsv: 1000 };
+const PERIOD_MS = { table: 250, history: 2000, bode: 1000, modal: 2000, hsv: 1000 };
 
 const state = {
   recordings: [],
@@ -37,6 +37,7 @@ const state = {
   bodeQuantity: "magnitude",
   dirty: { history: false, table: true, trend: true, trendFull: true, bode: true, modal: true, hsv: true, alarms: true, models: true },
   last: {},
+  urgent: new Set(), // panels to draw at the next frame, whatever their throttling
   seeking: false,
   ident: null,
 };
@@ -83,10 +84,14 @@ function errorText(err) {
 
 /** The model the HSV and Fig. 6 panels (and the models list highlight) show. */
 function focusOn(id) {
+  const changed = state.focusModel !== id;
   state.focusModel = id;
   state.dirty.hsv = true;
   state.dirty.modal = true;
   state.dirty.models = true;
+  // A change of model is the operator's doing (or a new session's): show it at the next frame,
+  // not after the panels' throttling periods, so the HSV, Fig. 6 and the list never disagree.
+  if (changed) for (const k of ["hsv", "modal"]) state.urgent.add(k);
 }
 
 const modelName = (id) => state.models.get(id)?.name || id;
@@ -435,13 +440,19 @@ function onFrame(f) {
             b.measured_freq_hz = prev.measured_freq_hz;
           }
         }
+        // The first responses of the model on show are drawn at once, not after the period.
+        if (b.model === state.focusModel && b.modal && !prev?.modal) state.urgent.add("modal");
+        if (!prev) state.urgent.add("bode");
         state.bode.set(b.model, b);
       }
       state.dirty.bode = true;
       state.dirty.modal = true;
       break;
     case "hsv":
-      for (const h of f.items) state.hsv.set(h.model, h);
+      for (const h of f.items) {
+        if (h.model === state.focusModel && !state.hsv.has(h.model)) state.urgent.add("hsv");
+        state.hsv.set(h.model, h);
+      }
       state.dirty.hsv = true;
       break;
     case "alarm":
@@ -706,6 +717,7 @@ function selectMode(key) {
   state.dirty.table = true;
   state.dirty.hsv = true;
   state.dirty.modal = true;
+  state.urgent.add("table");
 }
 
 // ------------------------------------------------------------------ trend figure
@@ -1033,7 +1045,12 @@ async function startIdentification() {
 // A panel that takes long to draw is drawn less often: at most ~20 % of the main thread each.
 function due(name) {
   const now = performance.now();
-  const cost = stats[name]?.last ?? 0;
+  if (state.urgent.delete(name)) {
+    state.last[name] = now;
+    return true;
+  }
+  // The table's step draws the trend as well.
+  const cost = (stats[name]?.last ?? 0) + (name === "table" ? stats.trend?.last ?? 0 : 0);
   if ((state.last[name] ?? 0) + Math.max(PERIOD_MS[name], 5 * cost) > now) return false;
   state.last[name] = now;
   return true;
@@ -1055,22 +1072,23 @@ function timed(name, fn) {
 function frame() {
   const d = state.dirty;
   try {
-    if (d.table && due("table")) {
-      d.table = false;
-      timed("table", () => {
-        renderTable();
-        renderSession();
-      });
-    }
     if (d.history && due("history")) {
       d.history = false;
       d.trendFull = true;
     }
-    if ((d.trend || d.trendFull) && due("trend")) {
+    // The mode table and the selected mode's trend are drawn in the same frame from the same
+    // samples, so the trend always ends on the values the table shows.
+    if ((d.table || d.trend || d.trendFull) && due("table")) {
       const full = d.trendFull;
+      const trend = d.trend || d.trendFull || d.table;
+      d.table = false;
       d.trend = false;
       d.trendFull = false;
-      timed("trend", () => renderTrend(full));
+      timed("table", () => {
+        renderTable();
+        renderSession();
+      });
+      if (trend) timed("trend", () => renderTrend(full));
     }
     if (d.bode && due("bode")) {
       d.bode = false;
@@ -1122,6 +1140,7 @@ function wire() {
   $("#trend-view").addEventListener("change", async (ev) => {
     if (ev.target.value.startsWith("history")) await loadHistory();
     state.dirty.trendFull = true;
+    state.urgent.add("table");
   });
   $("#cue-toggle").addEventListener("change", () => {
     if ($("#cue-toggle").checked && !audioCtx) {
@@ -1248,6 +1267,8 @@ async function main() {
   window.modescope = {
     sessionId: () => state.session?.id ?? null,
     connection: () => state.connState,
+    /** Session time of the latest sample of a mode row ("model:index"). */
+    modeTime: (key) => state.modeRows.get(key)?.t ?? null,
     stats: () => JSON.parse(JSON.stringify({ ...stats, ws: wsStats })),
   };
   document.body.dataset.ready = "1";

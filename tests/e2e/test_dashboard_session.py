@@ -7,6 +7,7 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import pytest
 from e2e_support import Page, Server, model_document, write_ambient_recording
@@ -78,6 +79,37 @@ def _points(page: Page) -> int:
 
 def _position(page: Page) -> float:
     return float(page.page.get_attribute("[data-testid=clock]", "data-position") or "nan")
+
+
+def _selected_mode_view(page: Page) -> dict[str, Any]:
+    """What the table row of the selected mode, its trend and Fig. 6 show, read at once."""
+    return dict(
+        page.page.evaluate(
+            """() => {
+        const row = document.querySelector("[data-testid=mode-table] tr.selected");
+        const cells = [...row.querySelectorAll("td")].map((td) => td.textContent);
+        const plot = document.querySelector("[data-testid=trend-plot]");
+        const last = (tr) => {
+            for (let i = tr.y.length - 1; i >= 0; i--) {
+                if (tr.y[i] !== null) return [tr.x[i], tr.y[i]];
+            }
+            return [null, null];
+        };
+        const [tf, f] = last(plot.data[1]);
+        const [, z] = last(plot.data[2]);
+        const fmt = (x, d) => (x === null ? "–" : Number(x).toPrecision(d));
+        const modal = document.querySelector("[data-testid=modal-plot]");
+        return {
+            mode: Number(row.dataset.mode),
+            row_f: cells[3], row_zeta: cells[6], row_t: window.modescope.modeTime(row.dataset.key),
+            trend_title: document.querySelector("#trend-title").textContent,
+            trend_f: fmt(f, 4), trend_zeta: fmt(z, 3), trend_t: tf,
+            modal_title: document.querySelector("#modal-title").textContent,
+            modal_traces: (modal.data || []).filter((tr) => (tr.xaxis || "x") === "x").length,
+        };
+    }"""
+        )
+    )
 
 
 @pytest.fixture
@@ -179,6 +211,15 @@ def test_drift_fires_an_alarm_that_can_be_acknowledged(
     p.wait_for_function("(sev) => document.title.includes(sev)", arg=severity)
     # The mode row carries the alarm's colour and severity too (the table redraws at 4 Hz).
     p.locator(f"[data-testid=mode-table] tr[data-severity={severity}]").first.wait_for()
+    # At this very moment (one read of the page, no waiting) the trend of the selected mode
+    # ends on the tracked values its table row shows, and Fig. 6 shows the session's model.
+    seen = _selected_mode_view(tab)
+    assert seen["trend_title"].startswith(f"e2e session model · mode {seen['mode']} ·")
+    assert seen["trend_f"] == seen["row_f"] != "–"
+    assert seen["trend_zeta"] == seen["row_zeta"] != "–"
+    assert seen["trend_t"] == pytest.approx(seen["row_t"])
+    assert seen["modal_title"].startswith("e2e session model ·"), seen["modal_title"]
+    assert seen["modal_traces"] == len(FREQS_HZ)
     tab.screenshot("firing")
 
     li.locator("[data-testid=ack]").click()
