@@ -25,6 +25,11 @@ which removes the ``n x n`` products of the second level.
 
 from __future__ import annotations
 
+import contextlib
+import itertools
+import os
+from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -447,41 +452,127 @@ class _ModalEngine:
         self.mu = mu
         self.nu = mp[:, L2]  # mu^L2 per mode
 
-    def run(self, V: FloatArray, x0: FloatArray) -> tuple[FloatArray, FloatArray]:
-        mt, q, r, L1, L2 = self.mt, self.q, self.r, self.L1, self.L2
-        N = V.shape[0]
-        M = L1 * L2
-        nB = N // M
-        if nB < 2:
-            return self.dense.run(V, x0)
-        nb = nB * L2
-        Vb = V[: nB * M].reshape(nb, mt * L1)
-        h = np.ascontiguousarray(Vb @ self.Ph).view(np.complex128)  # (nb, r)
+    def _local(self, V: FloatArray) -> tuple[np.ndarray, np.ndarray]:
+        """Boundary states of a chunk started from zero, and its end state (phase 1).
+
+        ``V`` (nB * L1 * L2, mt) C-contiguous -> ``c_loc`` (r, nB, L2) complex, the
+        zero-start modal state at every level-1 block boundary, and ``c_end`` (r,), the
+        zero-start state after the chunk.
+        """
+        mt, r, L1, L2 = self.mt, self.r, self.L1, self.L2
+        nB = V.shape[0] // (L1 * L2)
+        Vb = V.reshape(nB * L2, mt * L1)
+        h = np.matmul(Vb, self.Ph).view(np.complex128)  # (nb, r)
         hB = h.reshape(nB, L2, r).transpose(2, 0, 1)  # (r, nB, L2)
         c_loc = np.matmul(hB, self.T2)  # (r, nB, L2), zero start in each super-block
         # drive of a whole super-block: sum_i mu^(L2-1-i) h_i = mu c_loc[L2-1] + h[L2-1]
         e = self.mu[:, None] * c_loc[:, :, L2 - 1] + hB[:, :, L2 - 1]  # (r, nB)
-        c0 = self.Wih @ x0
-        cB = np.empty((r, nB), dtype=np.complex128)
+        cB = np.zeros((r, nB), dtype=np.complex128)
         c_end = np.empty(r, dtype=np.complex128)
         for k in range(r):
-            nu = self.nu[k]
-            yk, _ = sig.lfilter([1.0], [1.0, -nu], e[k], zi=[nu * c0[k]])
-            cB[k, 0] = c0[k]
+            yk = sig.lfilter([1.0], [1.0, -self.nu[k]], e[k])
             cB[k, 1:] = yk[:-1]
             c_end[k] = yk[-1]
-        c_loc += cB[:, :, None] * self.mu_pow[:, None, :]  # boundary states (r, nB, L2)
+        c_loc += cB[:, :, None] * self.mu_pow[:, None, :]
+        return c_loc, c_end
+
+    def _emit(
+        self,
+        V: FloatArray,
+        c_loc: np.ndarray,
+        c_start: np.ndarray,
+        out: FloatArray,
+        post: Callable[[FloatArray, int], None] | None,
+        offset: int,
+    ) -> None:
+        """Add the start state's free response and write the chunk's outputs (phase 2)."""
+        mt, q, r, L1, L2 = self.mt, self.q, self.r, self.L1, self.L2
+        nB = c_loc.shape[1]
+        nb = nB * L2
+        nu_pow = self.nu[None, :] ** np.arange(nB)[:, None]  # (nB, r)
+        free = (nu_pow * c_start[None, :])[:, None, :] * self.mu_pow.T[None, :, :]
         Y = np.empty((nb, 2 * r + mt * L1))
         # interleaved (Re, Im) columns: write the complex states through a complex view
-        Y[:, : 2 * r].view(np.complex128).reshape(nB, L2, r)[...] = c_loc.transpose(1, 2, 0)
-        Y[:, 2 * r :] = Vb
+        Yc = Y[:, : 2 * r].view(np.complex128).reshape(nB, L2, r)
+        np.add(c_loc.transpose(1, 2, 0), free, out=Yc)
+        Y[:, 2 * r :] = V.reshape(nb, mt * L1)
+        np.matmul(Y, self.W1, out=out.reshape(nb, L1 * q))
+        if post is not None:
+            post(out, offset)
+
+    def run(
+        self,
+        V: FloatArray,
+        x0: FloatArray,
+        post: Callable[[FloatArray, int], None] | None = None,
+        workers: int = 1,
+    ) -> tuple[FloatArray, FloatArray]:
+        """``V`` (N, mt) C-contiguous, ``x0`` (n,) -> outputs (N, q), next state (n,).
+
+        The modal part is cut into chunks of whole super-blocks; each chunk's boundary
+        states are first computed from a zero start (independent, so in parallel), the
+        chunk start states then follow by one first-order step per chunk and mode, and
+        finally each chunk adds its start state's free response and runs its GEMM (in
+        parallel again). ``post(out_rows, first_row)`` is called on each finished
+        stretch of output rows (from the worker threads when ``workers > 1``).
+        """
+        q, L1, L2 = self.q, self.L1, self.L2
+        N = V.shape[0]
+        M = L1 * L2
+        nB = N // M
+        if nB < 2:
+            out, x = self.dense.run(V, x0)
+            if post is not None:
+                post(out, 0)
+            return out, x
+        n_chunks = max(1, min(workers * CHUNKS_PER_WORKER, nB // MIN_CHUNK_SUPERBLOCKS))
+        edges = [(nB * i // n_chunks) * M for i in range(n_chunks + 1)]
+        spans = [(a, b) for a, b in itertools.pairwise(edges) if b > a]
         out = np.empty((N, q))
-        np.matmul(Y, self.W1, out=out[: nB * M].reshape(nb, L1 * q))
-        x = np.real(self.Wh @ c_end)
+        pool = _pool(workers) if len(spans) > 1 else None
+        if pool is None:
+            local = [self._local(V[a:b]) for a, b in spans]
+        else:
+            local = list(pool.map(lambda ab: self._local(V[ab[0] : ab[1]]), spans))
+        c = self.Wih @ x0
+        starts = []
+        for (a, b), (_, c_end) in zip(spans, local, strict=True):
+            starts.append(c)
+            c = self.nu ** ((b - a) // M) * c + c_end
+        jobs = [
+            (V[a:b], lc[0], s, out[a:b], post, a)
+            for (a, b), lc, s in zip(spans, local, starts, strict=True)
+        ]
+        if pool is None:
+            for job in jobs:
+                self._emit(*job)
+        else:
+            for _ in pool.map(lambda job: self._emit(*job), jobs):
+                pass
+        x = np.real(self.Wh @ c)
         if nB * M < N:
             tail, x = self.dense.run(np.ascontiguousarray(V[nB * M :]), x)
             out[nB * M :] = tail
+            if post is not None:
+                post(out[nB * M :], nB * M)
         return out, x
+
+
+#: Chunks per worker thread in :meth:`_ModalEngine.run` (a few, for load balance) and
+#: the fewest super-blocks in a chunk (so small runs stay in one chunk).
+CHUNKS_PER_WORKER, MIN_CHUNK_SUPERBLOCKS = 2, 64
+
+_POOL: ThreadPoolExecutor | None = None
+
+
+def _pool(workers: int) -> ThreadPoolExecutor | None:
+    """Return the shared worker pool (created on first use), or None for one worker."""
+    global _POOL
+    if workers <= 1:
+        return None
+    if _POOL is None or _POOL._max_workers < workers:
+        _POOL = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="modescope-kalman")
+    return _POOL
 
 
 def _modal_engine(
@@ -514,6 +605,27 @@ def _modal_engine(
 
 
 MODAL_L1, MODAL_L2 = 8, 16
+
+#: Shortest batch that :meth:`KalmanObserver.run` splits over worker threads.
+PARALLEL_MIN_SAMPLES = 16384
+
+try:  # optional: keeps each worker's BLAS calls single-threaded
+    from threadpoolctl import ThreadpoolController
+
+    _BLAS: ThreadpoolController | None = ThreadpoolController()
+except ImportError:  # pragma: no cover - threadpoolctl absent
+    _BLAS = None
+
+
+@contextlib.contextmanager
+def _one_blas_thread(active: bool) -> Iterator[None]:
+    """Limit BLAS to one thread while our own worker threads run (no oversubscription)."""
+    if not active or _BLAS is None:
+        yield
+        return
+    with _BLAS.limit(limits=1, user_api="blas"):
+        yield
+
 
 #: Largest eigenvector condition number of ``A - K C`` for the modal engine (rounding
 #: error about ``cond * 1e-16``); above it the dense lifted engine is used.
@@ -562,6 +674,12 @@ class KalmanObserver:
         (faster: about 4,300 instead of 8,200 flops per sample for the paper's size;
         refused when that basis has a condition number above ``1e4``); ``"auto"``
         (default) the modal engine up to 100 states when allowed, else dense.
+    workers : int, optional
+        Threads for a long :meth:`run` or :meth:`update` with the modal engine (at least
+        ``PARALLEL_MIN_SAMPLES`` samples): the chunks' zero-start boundary states and then
+        their GEMMs run on a shared pool, with BLAS limited to one thread meanwhile (by
+        threadpoolctl). Default ``min(2, os.cpu_count())``; 1 runs everything in the
+        calling thread. The numbers do not depend on it beyond rounding.
 
     Notes
     -----
@@ -580,7 +698,11 @@ class KalmanObserver:
         cross_covariance: ArrayLike | None = None,
         x0: ArrayLike | None = None,
         engine: str = "auto",
+        workers: int | None = None,
     ) -> None:
+        if workers is not None and (not isinstance(workers, int) or workers < 1):
+            raise DimensionError(f"workers must be a positive integer, got {workers!r}")
+        self.workers = min(2, os.cpu_count() or 1) if workers is None else workers
         if engine not in ("auto", "modal", "dense"):
             raise DimensionError(f"engine must be 'auto', 'modal' or 'dense', got {engine!r}")
         self.model = model
@@ -621,7 +743,7 @@ class KalmanObserver:
         except la.LinAlgError:
             raise DimensionError("innovation_covariance is not positive definite") from None
         Lw = la.solve_triangular(Lc, np.eye(p), lower=True)
-        self._sinv = Lw.T @ Lw  # S^-1 for the NIS
+        self._whiten_t = Lw.T.copy()  # e^T Lw^T: rows whose squares sum to the NIS
         self._x0 = self._initial(x0)
         self._x = self._x0.copy()
 
@@ -686,9 +808,22 @@ class KalmanObserver:
         V = np.empty((N, m + p))
         V[:, :m] = U.T
         V[:, m:] = Y.T
-        out, x_next = self._engine.run(V, x0)
+        nis = np.empty(N)
+        whiten_t = self._whiten_t
+
+        def post(rows: FloatArray, first: int) -> None:
+            w = rows[:, n + p :] @ whiten_t
+            w *= w
+            np.sum(w, axis=1, out=nis[first : first + rows.shape[0]])
+
+        if isinstance(self._engine, _ModalEngine):
+            workers = self.workers if N >= PARALLEL_MIN_SAMPLES else 1
+            with _one_blas_thread(workers > 1):
+                out, x_next = self._engine.run(V, x0, post, workers)
+        else:
+            out, x_next = self._engine.run(V, x0)
+            post(out, 0)
         E = out[:, n + p :]
-        nis = np.einsum("kp,kp->k", E @ self._sinv, E)
         return ObserverOutput(
             states=out[:, :n].T,
             outputs=out[:, n : n + p].T,

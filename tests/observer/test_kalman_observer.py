@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import os
 
 import control as ct
@@ -12,6 +13,7 @@ from hypothesis import HealthCheck, given
 from hypothesis import settings as hsettings
 from hypothesis import strategies as st
 
+import observer.kalman as kalman
 from observer import (
     DimensionError,
     KalmanObserver,
@@ -148,6 +150,53 @@ def test_batch_equals_plain_recursion(plant_factory, rng, N, engine):
     assert np.abs(out.outputs - Yh).max() < 1e-12 * np.abs(Yh).max()
     assert np.abs(out.final_state - xN).max() < 1e-12 * scale
     assert np.allclose(out.innovations, y - Yh, atol=1e-12 * np.abs(y).max())
+
+
+@pytest.mark.parametrize("workers", [1, 2, 3])
+def test_chunked_parallel_batch_equals_plain_recursion(plant_factory, rng, workers):
+    # long enough for several chunks of whole super-blocks, with every kind of remainder
+    m = plant_factory(rng, n_modes=6, n_inputs=2, n_outputs=3, n_real=1)
+    base = kalman.PARALLEL_MIN_SAMPLES
+    N_max = base + 3 * 128 + 77
+    u, y = rng.standard_normal((2, N_max)), rng.standard_normal((3, N_max))
+    x0 = rng.standard_normal(m.n_states)
+    X, Yh, _ = _plain_recursion(m, m.K, u, y, x0)
+    F, Bo = m.A - m.K @ m.C, m.B - m.K @ m.D
+    obs = KalmanObserver(m, engine="modal", workers=workers)
+    Sinv = np.linalg.inv(m.noise_covariance)
+    for N in (base, base + 1, base + 127, base + 128, N_max):
+        out = obs.run(u[:, :N], y[:, :N], x0=x0)
+        xN = F @ X[:, N - 1] + Bo @ u[:, N - 1] + m.K @ y[:, N - 1]
+        scale = np.abs(X).max()
+        assert np.abs(out.states - X[:, :N]).max() < 1e-12 * scale
+        assert np.abs(out.outputs - Yh[:, :N]).max() < 1e-12 * np.abs(Yh).max()
+        assert np.abs(out.final_state - xN).max() < 1e-12 * scale
+        e = y[:, :N] - Yh[:, :N]
+        assert np.abs(out.innovations - e).max() < 1e-12 * np.abs(y).max()
+        nis = np.einsum("pk,pq,qk->k", e, Sinv, e)
+        assert np.allclose(out.nis, nis, rtol=1e-9, atol=1e-12)
+
+
+def test_parallel_streaming_equals_batch(plant_factory, rng):
+    m = plant_factory(rng, n_modes=4, n_inputs=1, n_outputs=3)
+    N = 2 * kalman.PARALLEL_MIN_SAMPLES + 1000
+    u, y = rng.standard_normal((1, N)), rng.standard_normal((3, N))
+    obs = KalmanObserver(m, workers=2)
+    batch = obs.run(u, y)
+    cut = [0, 5, kalman.PARALLEL_MIN_SAMPLES + 5, N]  # a short chunk, then two parallel ones
+    parts = [obs.update(u[:, a:b], y[:, a:b]) for a, b in itertools.pairwise(cut)]
+    for field in ("states", "outputs", "innovations"):
+        got = np.hstack([getattr(p, field) for p in parts])
+        ref = getattr(batch, field)
+        assert np.abs(got - ref).max() <= 1e-12 * np.abs(ref).max()
+    assert np.allclose(np.concatenate([p.nis for p in parts]), batch.nis, rtol=1e-9, atol=1e-12)
+    assert np.allclose(obs.state, batch.final_state, rtol=1e-12, atol=1e-14)
+
+
+@pytest.mark.parametrize("workers", [0, -1, 1.5, "2"])
+def test_bad_worker_count_is_named(plant_factory, rng, workers):
+    with pytest.raises(DimensionError, match="workers must be a positive integer"):
+        KalmanObserver(plant_factory(rng, n_modes=2), workers=workers)
 
 
 def test_ill_conditioned_observer_falls_back_to_the_dense_engine(rng):
