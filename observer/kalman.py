@@ -288,9 +288,10 @@ class ObserverOutput:
 
     Notes
     -----
-    ``states``, ``outputs`` and ``innovations`` are transposed views of one sample-major
-    ``(N, n + 2 p)`` buffer (the layout the lifted GEMMs write without a transposing copy); use
-    ``np.ascontiguousarray`` where row-contiguous memory matters.
+    ``states`` and ``outputs`` are transposed views of one sample-major ``(N, n + p)``
+    buffer (the layout the lifted GEMMs write without a transposing copy; use
+    ``np.ascontiguousarray`` where row-contiguous memory matters); ``innovations`` is
+    C-contiguous.
     """
 
     states: FloatArray
@@ -442,44 +443,44 @@ class _ModalEngine:
         self.Ph = np.empty((mt * L1, 2 * r))
         self.Ph[:, 0::2], self.Ph[:, 1::2] = Ph.real, Ph.imag
         mu = lam**L1
-        mp = mu[:, None] ** np.arange(L2 + 1)[None, :]  # (r, L2 + 1)
-        T2 = np.zeros((r, L2, L2), dtype=np.complex128)  # c_loc[j] = sum_{i<j} mu^(j-1-i) h_i
-        for j in range(L2):
-            for i in range(j):
-                T2[:, i, j] = mp[:, j - 1 - i]
-        self.T2 = T2
-        self.mu_pow = mp[:, :L2]  # (r, L2)
+        mp = mu[None, :] ** np.arange(L2 + 1)[:, None]  # (L2 + 1, r)
+        self.mu_pow = np.ascontiguousarray(mp[:L2])  # (L2, r): mu^j
         self.mu = mu
-        self.nu = mp[:, L2]  # mu^L2 per mode
+        self.nu = mp[L2].copy()  # mu^L2 per mode
 
-    def _local(self, V: FloatArray) -> tuple[np.ndarray, np.ndarray]:
-        """Boundary states of a chunk started from zero, and its end state (phase 1).
+    def _local(self, V: FloatArray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Boundary states of a chunk started from zero (phase 1).
 
-        ``V`` (nB * L1 * L2, mt) C-contiguous -> ``c_loc`` (r, nB, L2) complex, the
-        zero-start modal state at every level-1 block boundary, and ``c_end`` (r,), the
-        zero-start state after the chunk.
+        ``V`` (nB * L1 * L2, mt) C-contiguous -> ``c_loc`` (nB, L2, r) complex, the
+        modal state at every level-1 block boundary started from zero at its
+        super-block; ``c_sup`` (nB, r), the state at each super-block start with the
+        chunk started from zero; ``c_end`` (r,), that state after the chunk.
         """
         mt, r, L1, L2 = self.mt, self.r, self.L1, self.L2
         nB = V.shape[0] // (L1 * L2)
-        Vb = V.reshape(nB * L2, mt * L1)
-        h = np.matmul(Vb, self.Ph).view(np.complex128)  # (nb, r)
-        hB = h.reshape(nB, L2, r).transpose(2, 0, 1)  # (r, nB, L2)
-        c_loc = np.matmul(hB, self.T2)  # (r, nB, L2), zero start in each super-block
-        # drive of a whole super-block: sum_i mu^(L2-1-i) h_i = mu c_loc[L2-1] + h[L2-1]
-        e = self.mu[:, None] * c_loc[:, :, L2 - 1] + hB[:, :, L2 - 1]  # (r, nB)
-        cB = np.zeros((r, nB), dtype=np.complex128)
+        h = np.matmul(V.reshape(nB * L2, mt * L1), self.Ph).view(np.complex128)
+        h = h.reshape(nB, L2, r)  # drive of each level-1 block
+        mu = self.mu
+        c_loc = np.empty((nB, L2, r), dtype=np.complex128)
+        c_loc[:, 0, :] = 0.0
+        for j in range(L2 - 1):  # c[j + 1] = mu c[j] + h[j], all super-blocks at once
+            np.multiply(c_loc[:, j, :], mu, out=c_loc[:, j + 1, :])
+            c_loc[:, j + 1, :] += h[:, j, :]
+        # drive of a whole super-block: sum_i mu^(L2-1-i) h_i = mu c[L2-1] + h[L2-1]
+        e = (mu * c_loc[:, L2 - 1, :] + h[:, L2 - 1, :]).T.copy()  # (r, nB)
+        c_sup = np.zeros((nB, r), dtype=np.complex128)
         c_end = np.empty(r, dtype=np.complex128)
         for k in range(r):
             yk = sig.lfilter([1.0], [1.0, -self.nu[k]], e[k])
-            cB[k, 1:] = yk[:-1]
+            c_sup[1:, k] = yk[:-1]
             c_end[k] = yk[-1]
-        c_loc += cB[:, :, None] * self.mu_pow[:, None, :]
-        return c_loc, c_end
+        return c_loc, c_sup, c_end
 
     def _emit(
         self,
         V: FloatArray,
         c_loc: np.ndarray,
+        c_sup: np.ndarray,
         c_start: np.ndarray,
         out: FloatArray,
         post: Callable[[FloatArray, int], None] | None,
@@ -487,16 +488,24 @@ class _ModalEngine:
     ) -> None:
         """Add the start state's free response and write the chunk's outputs (phase 2)."""
         mt, q, r, L1, L2 = self.mt, self.q, self.r, self.L1, self.L2
-        nB = c_loc.shape[1]
+        nB = c_loc.shape[0]
         nb = nB * L2
-        nu_pow = self.nu[None, :] ** np.arange(nB)[:, None]  # (nB, r)
-        free = (nu_pow * c_start[None, :])[:, None, :] * self.mu_pow.T[None, :, :]
-        Y = np.empty((nb, 2 * r + mt * L1))
+        s_sup = c_sup + (self.nu[None, :] ** np.arange(nB)[:, None]) * c_start[None, :]
+        Vb = V.reshape(nb, mt * L1)
+        outb = out.reshape(nb, L1 * q)
+        # tiles of TILE_SUPERBLOCKS super-blocks: the GEMM's left operand stays in cache
+        # and its buffer is reused (a fresh multi-MB one costs its page faults every call)
+        S = min(TILE_SUPERBLOCKS, nB)
+        Y = np.empty((S * L2, 2 * r + mt * L1))
         # interleaved (Re, Im) columns: write the complex states through a complex view
-        Yc = Y[:, : 2 * r].view(np.complex128).reshape(nB, L2, r)
-        np.add(c_loc.transpose(1, 2, 0), free, out=Yc)
-        Y[:, 2 * r :] = V.reshape(nb, mt * L1)
-        np.matmul(Y, self.W1, out=out.reshape(nb, L1 * q))
+        Yc = Y[:, : 2 * r].view(np.complex128).reshape(S, L2, r)
+        for b0 in range(0, nB, S):
+            k = min(S, nB - b0)
+            rows = slice(b0 * L2, (b0 + k) * L2)
+            np.multiply(s_sup[b0 : b0 + k, None, :], self.mu_pow[None, :, :], out=Yc[:k])
+            Yc[:k] += c_loc[b0 : b0 + k]
+            Y[: k * L2, 2 * r :] = Vb[rows]
+            np.matmul(Y[: k * L2], self.W1, out=outb[rows])
         if post is not None:
             post(out, offset)
 
@@ -506,6 +515,7 @@ class _ModalEngine:
         x0: FloatArray,
         post: Callable[[FloatArray, int], None] | None = None,
         workers: int = 1,
+        fill: Callable[[int, int], None] | None = None,
     ) -> tuple[FloatArray, FloatArray]:
         """``V`` (N, mt) C-contiguous, ``x0`` (n,) -> outputs (N, q), next state (n,).
 
@@ -514,13 +524,16 @@ class _ModalEngine:
         chunk start states then follow by one first-order step per chunk and mode, and
         finally each chunk adds its start state's free response and runs its GEMM (in
         parallel again). ``post(out_rows, first_row)`` is called on each finished
-        stretch of output rows (from the worker threads when ``workers > 1``).
+        stretch of output rows (from the worker threads when ``workers > 1``);
+        ``fill(a, b)`` (if given) first writes rows ``a:b`` of ``V``, also per chunk.
         """
         q, L1, L2 = self.q, self.L1, self.L2
         N = V.shape[0]
         M = L1 * L2
         nB = N // M
         if nB < 2:
+            if fill is not None:
+                fill(0, N)
             out, x = self.dense.run(V, x0)
             if post is not None:
                 post(out, 0)
@@ -530,17 +543,20 @@ class _ModalEngine:
         spans = [(a, b) for a, b in itertools.pairwise(edges) if b > a]
         out = np.empty((N, q))
         pool = _pool(workers) if len(spans) > 1 else None
-        if pool is None:
-            local = [self._local(V[a:b]) for a, b in spans]
-        else:
-            local = list(pool.map(lambda ab: self._local(V[ab[0] : ab[1]]), spans))
+
+        def phase1(ab: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            if fill is not None:
+                fill(*ab)
+            return self._local(V[ab[0] : ab[1]])
+
+        local = [phase1(ab) for ab in spans] if pool is None else list(pool.map(phase1, spans))
         c = self.Wih @ x0
         starts = []
-        for (a, b), (_, c_end) in zip(spans, local, strict=True):
+        for (a, b), (_, _, c_end) in zip(spans, local, strict=True):
             starts.append(c)
             c = self.nu ** ((b - a) // M) * c + c_end
         jobs = [
-            (V[a:b], lc[0], s, out[a:b], post, a)
+            (V[a:b], lc[0], lc[1], s, out[a:b], post, a)
             for (a, b), lc, s in zip(spans, local, starts, strict=True)
         ]
         if pool is None:
@@ -551,6 +567,8 @@ class _ModalEngine:
                 pass
         x = np.real(self.Wh @ c)
         if nB * M < N:
+            if fill is not None:
+                fill(nB * M, N)
             tail, x = self.dense.run(np.ascontiguousarray(V[nB * M :]), x)
             out[nB * M :] = tail
             if post is not None:
@@ -561,6 +579,9 @@ class _ModalEngine:
 #: Chunks per worker thread in :meth:`_ModalEngine.run` (a few, for load balance) and
 #: the fewest super-blocks in a chunk (so small runs stay in one chunk).
 CHUNKS_PER_WORKER, MIN_CHUNK_SUPERBLOCKS = 2, 64
+
+#: Super-blocks per GEMM tile in :meth:`_ModalEngine._emit`.
+TILE_SUPERBLOCKS = 16
 
 _POOL: ThreadPoolExecutor | None = None
 
@@ -723,9 +744,6 @@ class KalmanObserver:
                 f"expected {(n, p)}"
             )
         F, G, H, J = _observer_matrices(model, self.gains.predictor_gain)
-        # the engines also emit the innovations e = y - C x - D u as p extra outputs
-        H = np.vstack([H, -model.C])
-        J = np.vstack([J, np.hstack([-model.D, np.eye(p)])])
         L1, L2 = (16, 8) if n <= 100 else (8, 4)
         dense = _LiftedEngine(F, G, H, J, L1, L2)
         self._engine: _LiftedEngine | _ModalEngine = dense
@@ -743,7 +761,7 @@ class KalmanObserver:
         except la.LinAlgError:
             raise DimensionError("innovation_covariance is not positive definite") from None
         Lw = la.solve_triangular(Lc, np.eye(p), lower=True)
-        self._whiten_t = Lw.T.copy()  # e^T Lw^T: rows whose squares sum to the NIS
+        self._whiten = Lw  # Lw e: entries whose squares sum to the NIS, e^T S^-1 e
         self._x0 = self._initial(x0)
         self._x = self._x0.copy()
 
@@ -806,28 +824,40 @@ class KalmanObserver:
         N = Y.shape[1]
         U = _signal_block("u", u, m, N)
         V = np.empty((N, m + p))
-        V[:, :m] = U.T
-        V[:, m:] = Y.T
+        E = np.empty((p, N))
         nis = np.empty(N)
-        whiten_t = self._whiten_t
+        whiten = self._whiten
+
+        def fill(a: int, b: int) -> None:
+            V[a:b, :m] = U[:, a:b].T
+            V[a:b, m:] = Y[:, a:b].T
 
         def post(rows: FloatArray, first: int) -> None:
-            w = rows[:, n + p :] @ whiten_t
-            w *= w
-            np.sum(w, axis=1, out=nis[first : first + rows.shape[0]])
+            """Innovations ``y - y^`` and their NIS for output rows ``first:``."""
+            sl = slice(first, first + rows.shape[0])
+            dst = nis[sl]
+            if p == 0:
+                dst[...] = 0.0
+                return
+            for j in range(p):  # column by column: contiguous y rows and E rows
+                np.subtract(Y[j, sl], rows[:, n + j], out=E[j, sl])
+            w = whiten @ E[:, sl]
+            np.multiply(w[0], w[0], out=dst)
+            for j in range(1, p):
+                dst += w[j] * w[j]
 
         if isinstance(self._engine, _ModalEngine):
             workers = self.workers if N >= PARALLEL_MIN_SAMPLES else 1
             with _one_blas_thread(workers > 1):
-                out, x_next = self._engine.run(V, x0, post, workers)
+                out, x_next = self._engine.run(V, x0, post, workers, fill)
         else:
+            fill(0, N)
             out, x_next = self._engine.run(V, x0)
             post(out, 0)
-        E = out[:, n + p :]
         return ObserverOutput(
             states=out[:, :n].T,
             outputs=out[:, n : n + p].T,
-            innovations=E.T,
+            innovations=E,
             nis=nis,
             final_state=x_next,
         )
