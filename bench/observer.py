@@ -5,7 +5,9 @@ Problem (issue 2's floor): a 30-state observer of a lightly damped 15-mode plant
 K from the DARE (process noise through the actuator plus a small floor, 1 % LVDT noise).
 
 Methods, all on the same data, interleaved rep by rep:
-  ours_batch         observer.KalmanObserver.run (exact two-level block lifting)
+  ours_batch         observer.KalmanObserver.run (exact block lifting, modal boundary states,
+                     chunks on 2 worker threads with BLAS at one thread each: the default)
+  ours_batch_1w      the same with workers=1 (everything in the calling thread)
   ours_stream_1s     KalmanObserver.update on 50-sample chunks (1 s), state carried
   numpy_loop         plain per-sample recursion (the reference for the errors)
   scipy_dlsim        scipy.signal.dlsim on the observer system
@@ -14,8 +16,10 @@ Methods, all on the same data, interleaved rep by rep:
   filterpy_kf        filterpy KalmanFilter predict+update (anchors env, subprocess; 10,000 samples)
 
 Prints samples/s per method, our ratio against each anchor, and the max error relative to the plain
-recursion (max |out - ref| / max |ref|). Usage: .venv/bin/python bench/observer.py [--reps 5]
-[--threads N]  (--threads sets OPENBLAS/OMP threads for this process only; default 1, 0 = as set).
+recursion (max |out - ref| / max |ref|), with the load average before and after (the machine is
+shared: compare runs only at a similar load; the two-worker figure needs two idle cores).
+Usage: .venv/bin/python bench/observer.py [--reps 5] [--threads N]  (--threads sets OPENBLAS/OMP
+threads for this process only; default 1, 0 = as set).
 """
 
 from __future__ import annotations
@@ -51,7 +55,12 @@ import scipy.signal as sig  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from observer import KalmanObserver, StateSpaceModel, observer_system  # noqa: E402
+from observer import (  # noqa: E402
+    KalmanObserver,
+    ObserverOutput,
+    StateSpaceModel,
+    observer_system,
+)
 
 ANCHOR_PY = ROOT / "bench" / ".anchors" / "bin" / "python"
 FS_HZ, N, N_MODES = 50.0, 90_000, 15
@@ -96,6 +105,7 @@ def plant(
 
 m, u, y, Qn, Rn = plant()
 obs = KalmanObserver(m, process_noise=Qn, measurement_noise=Rn)
+obs_1w = KalmanObserver(m, gains=obs.gains, workers=1)
 K = obs.gains.predictor_gain
 osys = observer_system(m, obs.gains)
 F, G, H, J = osys.A, osys.B, osys.C, osys.D
@@ -103,7 +113,8 @@ V = np.vstack([u, y])  # (4, N)
 n, q = m.n_states, osys.n_outputs
 print(
     f"problem: {n} states, {osys.n_inputs} inputs, {q} outputs, {N} samples; "
-    f"rho(A-KC) = {obs.gains.observer_spectral_radius:.6f}",
+    f"rho(A-KC) = {obs.gains.observer_spectral_radius:.6f}; workers {obs.workers}; "
+    f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores",
     flush=True,
 )
 
@@ -117,16 +128,27 @@ def numpy_loop() -> np.ndarray:
     return H @ X + J @ V
 
 
-def ours_batch() -> np.ndarray:
-    o = obs.run(u, y)
-    return np.vstack([o.states, o.outputs])
+def ours_batch() -> ObserverOutput:
+    return obs.run(u, y)
 
 
-def ours_stream() -> np.ndarray:
+def ours_batch_1w() -> ObserverOutput:
+    return obs_1w.run(u, y)
+
+
+def ours_stream() -> list[ObserverOutput]:
     obs.reset()
     step = int(FS_HZ)
-    parts = [obs.update(u[:, i : i + step], y[:, i : i + step]) for i in range(0, N, step)]
-    return np.vstack([np.hstack([p.states for p in parts]), np.hstack([p.outputs for p in parts])])
+    return [obs.update(u[:, i : i + step], y[:, i : i + step]) for i in range(0, N, step)]
+
+
+def as_matrix(res: np.ndarray | ObserverOutput | list[ObserverOutput]) -> np.ndarray:
+    """(33, N) [x^; y^] of any method, built after the clock stops (not part of the timing)."""
+    if isinstance(res, ObserverOutput):
+        return np.vstack([res.states, res.outputs])
+    if isinstance(res, list):
+        return np.vstack([np.hstack([p.states for p in res]), np.hstack([p.outputs for p in res])])
+    return res
 
 
 def scipy_dlsim() -> np.ndarray:
@@ -199,7 +221,12 @@ def anchors() -> dict[str, dict[str, float]]:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-methods = {"ours_batch": ours_batch, "ours_stream_1s": ours_stream, "numpy_loop": numpy_loop}
+methods = {
+    "ours_batch": ours_batch,
+    "ours_batch_1w": ours_batch_1w,
+    "ours_stream_1s": ours_stream,
+    "numpy_loop": numpy_loop,
+}
 methods["scipy_dlsim"] = scipy_dlsim
 if control_forced is not None:
     methods["control_forced"] = control_forced
@@ -207,14 +234,17 @@ use_anchors = ANCHOR_PY.exists() and not args.no_anchors
 times: dict[str, list[float]] = {k: [] for k in methods}
 ext: dict[str, list[dict[str, float]]] = {}
 outs: dict[str, np.ndarray] = {}
-ours_batch()  # warm-up (allocations, BLAS threads)
+ours_batch()  # warm-up (allocations, BLAS and worker threads)
+ours_batch_1w()
 for rep in range(args.reps):
     for name, fn in methods.items():
         if name == "numpy_loop" and rep >= 2:
             continue  # ~1 s each; two repetitions are enough for the reference
         t0 = time.perf_counter()
-        outs[name] = fn()
+        res = fn()
         times[name].append(time.perf_counter() - t0)
+        outs[name] = as_matrix(res)
+        del res
     if use_anchors and rep < 2:
         for k, v in anchors().items():
             ext.setdefault(k, []).append(v)
@@ -270,8 +300,14 @@ for name, r in rows.items():
 floor = 10e6
 best_ours = rows["ours_batch"]["best_samples_per_s"]
 assert isinstance(best_ours, float)
+one = rows["ours_batch_1w"]["samples_per_s"]
+assert isinstance(one, float)
 print(
-    f"\nfloor: ours_batch median {ours / 1e6:.2f} M, best {best_ours / 1e6:.2f} M samples/s "
+    f"\ntwo workers / one worker at the median: {ours / one:.2f}x "
+    f"(1.0 when another process holds the second core)"
+)
+print(
+    f"floor: ours_batch median {ours / 1e6:.2f} M, best {best_ours / 1e6:.2f} M samples/s "
     f"vs 10 M ({'met' if ours >= floor else 'NOT met'} at the median); error "
     f"{rows['ours_batch']['max_rel_err']:.2e} vs 1e-9; load average {os.getloadavg()[0]:.2f} "
     f"on {os.cpu_count()} cores"
