@@ -442,68 +442,69 @@ class _ModalEngine:
             Ph[i * mt : (i + 1) * mt, :] = (WG * lp[:, L1 - 1 - i : L1 - i]).T
         self.Ph = np.empty((mt * L1, 2 * r))
         self.Ph[:, 0::2], self.Ph[:, 1::2] = Ph.real, Ph.imag
+        # drive of a super-block: sum_k lambda^(L1 L2-1-k) WG v_k over its L1 L2 samples
+        M = L1 * L2
+        lpM = lam[:, None] ** np.arange(M)[None, ::-1]  # (r, M): lambda^(M-1-k)
+        Pe = (WG[:, None, :] * lpM[:, :, None]).reshape(r, M * mt).T  # (M mt, r)
+        self.Pe = np.empty((M * mt, 2 * r))
+        self.Pe[:, 0::2], self.Pe[:, 1::2] = Pe.real, Pe.imag
         mu = lam**L1
         mp = mu[None, :] ** np.arange(L2 + 1)[:, None]  # (L2 + 1, r)
         self.mu_pow = np.ascontiguousarray(mp[:L2])  # (L2, r): mu^j
         self.mu = mu
         self.nu = mp[L2].copy()  # mu^L2 per mode
 
-    def _local(self, V: FloatArray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Boundary states of a chunk started from zero (phase 1).
+    def _local(self, V: FloatArray) -> tuple[np.ndarray, np.ndarray]:
+        """Super-block start states of a chunk started from zero (phase 1).
 
-        ``V`` (nB * L1 * L2, mt) C-contiguous -> ``c_loc`` (nB, L2, r) complex, the
-        modal state at every level-1 block boundary started from zero at its
-        super-block; ``c_sup`` (nB, r), the state at each super-block start with the
-        chunk started from zero; ``c_end`` (r,), that state after the chunk.
+        ``V`` (nB * L1 * L2, mt) C-contiguous -> ``c_sup`` (nB, r) complex, the modal
+        state at each super-block start with the chunk started from zero, and ``c_end``
+        (r,), that state after the chunk.
         """
-        mt, r, L1, L2 = self.mt, self.r, self.L1, self.L2
-        nB = V.shape[0] // (L1 * L2)
-        h = np.matmul(V.reshape(nB * L2, mt * L1), self.Ph).view(np.complex128)
-        h = h.reshape(nB, L2, r)  # drive of each level-1 block
-        mu = self.mu
-        c_loc = np.empty((nB, L2, r), dtype=np.complex128)
-        c_loc[:, 0, :] = 0.0
-        for j in range(L2 - 1):  # c[j + 1] = mu c[j] + h[j], all super-blocks at once
-            np.multiply(c_loc[:, j, :], mu, out=c_loc[:, j + 1, :])
-            c_loc[:, j + 1, :] += h[:, j, :]
-        # drive of a whole super-block: sum_i mu^(L2-1-i) h_i = mu c[L2-1] + h[L2-1]
-        e = (mu * c_loc[:, L2 - 1, :] + h[:, L2 - 1, :]).T.copy()  # (r, nB)
+        mt, r, M = self.mt, self.r, self.L1 * self.L2
+        nB = V.shape[0] // M
+        e = np.matmul(V.reshape(nB, M * mt), self.Pe).view(np.complex128).T  # (r, nB)
         c_sup = np.zeros((nB, r), dtype=np.complex128)
         c_end = np.empty(r, dtype=np.complex128)
-        for k in range(r):
+        for k in range(r):  # c[b + 1] = nu c[b] + e[b] per mode
             yk = sig.lfilter([1.0], [1.0, -self.nu[k]], e[k])
             c_sup[1:, k] = yk[:-1]
             c_end[k] = yk[-1]
-        return c_loc, c_sup, c_end
+        return c_sup, c_end
 
     def _emit(
         self,
         V: FloatArray,
-        c_loc: np.ndarray,
         c_sup: np.ndarray,
         c_start: np.ndarray,
         out: FloatArray,
         post: Callable[[FloatArray, int], None] | None,
         offset: int,
     ) -> None:
-        """Add the start state's free response and write the chunk's outputs (phase 2)."""
+        """Boundary states from the true super-block starts, then the outputs (phase 2)."""
         mt, q, r, L1, L2 = self.mt, self.q, self.r, self.L1, self.L2
-        nB = c_loc.shape[0]
+        nB = c_sup.shape[0]
         nb = nB * L2
         s_sup = c_sup + (self.nu[None, :] ** np.arange(nB)[:, None]) * c_start[None, :]
         Vb = V.reshape(nb, mt * L1)
         outb = out.reshape(nb, L1 * q)
+        mu = self.mu
         # tiles of TILE_SUPERBLOCKS super-blocks: the GEMM's left operand stays in cache
         # and its buffer is reused (a fresh multi-MB one costs its page faults every call)
         S = min(TILE_SUPERBLOCKS, nB)
         Y = np.empty((S * L2, 2 * r + mt * L1))
         # interleaved (Re, Im) columns: write the complex states through a complex view
         Yc = Y[:, : 2 * r].view(np.complex128).reshape(S, L2, r)
+        h = np.empty((S * L2, 2 * r))
+        hc = h.view(np.complex128).reshape(S, L2, r)  # drive of each level-1 block
         for b0 in range(0, nB, S):
             k = min(S, nB - b0)
             rows = slice(b0 * L2, (b0 + k) * L2)
-            np.multiply(s_sup[b0 : b0 + k, None, :], self.mu_pow[None, :, :], out=Yc[:k])
-            Yc[:k] += c_loc[b0 : b0 + k]
+            np.matmul(Vb[rows], self.Ph, out=h[: k * L2])
+            Yc[:k, 0, :] = s_sup[b0 : b0 + k]
+            for j in range(L2 - 1):  # c[j + 1] = mu c[j] + h[j] in every super-block
+                np.multiply(Yc[:k, j, :], mu, out=Yc[:k, j + 1, :])
+                Yc[:k, j + 1, :] += hc[:k, j, :]
             Y[: k * L2, 2 * r :] = Vb[rows]
             np.matmul(Y[: k * L2], self.W1, out=outb[rows])
         if post is not None:
@@ -544,7 +545,7 @@ class _ModalEngine:
         out = np.empty((N, q))
         pool = _pool(workers) if len(spans) > 1 else None
 
-        def phase1(ab: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        def phase1(ab: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
             if fill is not None:
                 fill(*ab)
             return self._local(V[ab[0] : ab[1]])
@@ -552,11 +553,11 @@ class _ModalEngine:
         local = [phase1(ab) for ab in spans] if pool is None else list(pool.map(phase1, spans))
         c = self.Wih @ x0
         starts = []
-        for (a, b), (_, _, c_end) in zip(spans, local, strict=True):
+        for (a, b), (_, c_end) in zip(spans, local, strict=True):
             starts.append(c)
             c = self.nu ** ((b - a) // M) * c + c_end
         jobs = [
-            (V[a:b], lc[0], lc[1], s, out[a:b], post, a)
+            (V[a:b], lc[0], s, out[a:b], post, a)
             for (a, b), lc, s in zip(spans, local, starts, strict=True)
         ]
         if pool is None:
@@ -581,7 +582,7 @@ class _ModalEngine:
 CHUNKS_PER_WORKER, MIN_CHUNK_SUPERBLOCKS = 2, 64
 
 #: Super-blocks per GEMM tile in :meth:`_ModalEngine._emit`.
-TILE_SUPERBLOCKS = 16
+TILE_SUPERBLOCKS = 64
 
 _POOL: ThreadPoolExecutor | None = None
 
