@@ -485,7 +485,13 @@ class _ModalEngine:
         mt, q, r, L1, L2 = self.mt, self.q, self.r, self.L1, self.L2
         nB = c_sup.shape[0]
         nb = nB * L2
-        s_sup = c_sup + (self.nu[None, :] ** np.arange(nB)[:, None]) * c_start[None, :]
+        # free response of the chunk's start state at each super-block start: c nu^b
+        s_sup = np.empty((nB, r), dtype=np.complex128)
+        s_sup[0] = c_start
+        s_sup[1:] = self.nu
+        np.cumprod(s_sup, axis=0, out=s_sup)
+        s_sup += c_sup
+        M = L1 * L2
         Vb = V.reshape(nb, mt * L1)
         outb = out.reshape(nb, L1 * q)
         mu = self.mu
@@ -497,18 +503,25 @@ class _ModalEngine:
         Yc = Y[:, : 2 * r].view(np.complex128).reshape(S, L2, r)
         h = np.empty((S * L2, 2 * r))
         hc = h.view(np.complex128).reshape(S, L2, r)  # drive of each level-1 block
+        # the per-block recursion runs position-major, Z[j] contiguous over the tile's
+        # super-blocks (a strided (S, r) slice per step cost 7 ns an element)
+        Z = np.empty((L2, S, r), dtype=np.complex128)
+        hT = np.empty((L2, S, r), dtype=np.complex128)
         for b0 in range(0, nB, S):
             k = min(S, nB - b0)
             rows = slice(b0 * L2, (b0 + k) * L2)
             np.matmul(Vb[rows], self.Ph, out=h[: k * L2])
-            Yc[:k, 0, :] = s_sup[b0 : b0 + k]
+            hT[:, :k] = hc[:k].transpose(1, 0, 2)
+            Z[0, :k] = s_sup[b0 : b0 + k]
             for j in range(L2 - 1):  # c[j + 1] = mu c[j] + h[j] in every super-block
-                np.multiply(Yc[:k, j, :], mu, out=Yc[:k, j + 1, :])
-                Yc[:k, j + 1, :] += hc[:k, j, :]
+                z = Z[j + 1, :k]
+                np.multiply(Z[j, :k], mu, out=z)
+                z += hT[j, :k]
+            Yc[:k] = Z[:, :k].transpose(1, 0, 2)
             Y[: k * L2, 2 * r :] = Vb[rows]
             np.matmul(Y[: k * L2], self.W1, out=outb[rows])
-        if post is not None:
-            post(out, offset)
+            if post is not None:  # while the tile's outputs are in cache
+                post(out[b0 * M : (b0 + k) * M], offset + b0 * M)
 
     def run(
         self,
@@ -582,7 +595,7 @@ class _ModalEngine:
 CHUNKS_PER_WORKER, MIN_CHUNK_SUPERBLOCKS = 2, 64
 
 #: Super-blocks per GEMM tile in :meth:`_ModalEngine._emit`.
-TILE_SUPERBLOCKS = 64
+TILE_SUPERBLOCKS = 32
 
 _POOL: ThreadPoolExecutor | None = None
 
