@@ -119,6 +119,25 @@ print(
 )
 
 
+def spare_cores() -> float:
+    """Speed-up of two threads over one on a fixed GEMM job: what a second core gives now."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    a = np.random.default_rng(0).standard_normal((2, 600, 600))
+
+    def job(i: int) -> None:
+        for _ in range(6):
+            a[i] @ a[i]
+
+    t0 = time.perf_counter()
+    job(0)
+    job(1)
+    t1 = time.perf_counter()
+    with ThreadPoolExecutor(2) as ex:
+        list(ex.map(job, (0, 1)))
+    return (t1 - t0) / (time.perf_counter() - t1)
+
+
 def numpy_loop() -> np.ndarray:
     X = np.empty((n, N))
     x = np.zeros(n)
@@ -236,6 +255,7 @@ ext: dict[str, list[dict[str, float]]] = {}
 outs: dict[str, np.ndarray] = {}
 ours_batch()  # warm-up (allocations, BLAS and worker threads)
 ours_batch_1w()
+spare = [spare_cores()]
 for rep in range(args.reps):
     for name, fn in methods.items():
         if name == "numpy_loop" and rep >= 2:
@@ -249,6 +269,7 @@ for rep in range(args.reps):
         for k, v in anchors().items():
             ext.setdefault(k, []).append(v)
 
+spare.append(spare_cores())
 ref = outs["numpy_loop"]
 scale = float(np.abs(ref).max())
 rows: dict[str, dict[str, float | str | None]] = {}
@@ -303,8 +324,9 @@ assert isinstance(best_ours, float)
 one = rows["ours_batch_1w"]["samples_per_s"]
 assert isinstance(one, float)
 print(
-    f"\ntwo workers / one worker at the median: {ours / one:.2f}x "
-    f"(1.0 when another process holds the second core)"
+    f"\ntwo workers / one worker at the median: {ours / one:.2f}x; two threads on a plain "
+    f"GEMM job gave {spare[0]:.2f}x before and {spare[1]:.2f}x after (about 1 when another "
+    f"process holds the second core, 2 when it is idle)"
 )
 print(
     f"floor: ours_batch median {ours / 1e6:.2f} M, best {best_ours / 1e6:.2f} M samples/s "
