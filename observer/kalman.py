@@ -28,9 +28,11 @@ from __future__ import annotations
 import contextlib
 import itertools
 import os
+import threading
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.linalg as la
@@ -652,14 +654,33 @@ except ImportError:  # pragma: no cover - threadpoolctl absent
     _BLAS = None
 
 
+_BLAS_LOCK = threading.Lock()
+_BLAS_STATE: dict[str, Any] = {"depth": 0, "limiter": None}
+
+
 @contextlib.contextmanager
 def _one_blas_thread(active: bool) -> Iterator[None]:
-    """Limit BLAS to one thread while our own worker threads run (no oversubscription)."""
+    """Limit BLAS to one thread while our own worker threads run (no oversubscription).
+
+    The limit is process-wide, so overlapping runs from several caller threads share it:
+    the first to enter sets it and the last to leave restores the original thread count
+    (nested threadpoolctl contexts exiting out of order would leave it at one).
+    """
     if not active or _BLAS is None:
         yield
         return
-    with _BLAS.limit(limits=1, user_api="blas"):
+    with _BLAS_LOCK:
+        if _BLAS_STATE["depth"] == 0:
+            _BLAS_STATE["limiter"] = _BLAS.limit(limits=1, user_api="blas")
+        _BLAS_STATE["depth"] += 1
+    try:
         yield
+    finally:
+        with _BLAS_LOCK:
+            _BLAS_STATE["depth"] -= 1
+            if _BLAS_STATE["depth"] == 0:
+                _BLAS_STATE["limiter"].restore_original_limits()
+                _BLAS_STATE["limiter"] = None
 
 
 #: Largest eigenvector condition number of ``A - K C`` for the modal engine (rounding

@@ -193,6 +193,29 @@ def test_parallel_streaming_equals_batch(plant_factory, rng):
     assert np.allclose(obs.state, batch.final_state, rtol=1e-12, atol=1e-14)
 
 
+def test_concurrent_parallel_runs_agree_and_restore_blas_threads(plant_factory, rng):
+    from concurrent.futures import ThreadPoolExecutor
+
+    from threadpoolctl import ThreadpoolController
+
+    def blas_threads() -> list[int]:
+        return [
+            c.num_threads for c in ThreadpoolController().select(user_api="blas").lib_controllers
+        ]
+
+    m = plant_factory(rng, n_modes=4, n_inputs=1, n_outputs=3)
+    N = kalman.PARALLEL_MIN_SAMPLES + 333
+    data = [(rng.standard_normal((1, N)), rng.standard_normal((3, N))) for _ in range(4)]
+    obs = KalmanObserver(m, workers=2)
+    ref = [KalmanObserver(m, workers=1).run(u, y).states for u, y in data]
+    before = blas_threads()
+    with ThreadPoolExecutor(4) as ex:  # overlapping callers share the one-thread BLAS limit
+        got = list(ex.map(lambda uy: obs.run(*uy).states, data * 2))
+    assert blas_threads() == before
+    for g, r in zip(got, ref * 2, strict=True):
+        assert np.abs(g - r).max() <= 1e-12 * np.abs(r).max()
+
+
 @pytest.mark.parametrize("workers", [0, -1, 1.5, "2"])
 def test_bad_worker_count_is_named(plant_factory, rng, workers):
     with pytest.raises(DimensionError, match="workers must be a positive integer"):
