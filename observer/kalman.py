@@ -455,6 +455,7 @@ class _ModalEngine:
         self.mu_pow = np.ascontiguousarray(mp[:L2])  # (L2, r): mu^j
         self.mu = mu
         self.nu = mp[L2].copy()  # mu^L2 per mode
+        self._local_buffers = threading.local()
 
     def _local(self, V: FloatArray) -> tuple[np.ndarray, np.ndarray]:
         """Super-block start states of a chunk started from zero (phase 1).
@@ -473,6 +474,29 @@ class _ModalEngine:
             c_sup[1:, k] = yk[:-1]
             c_end[k] = yk[-1]
         return c_sup, c_end
+
+    def _scratch(self) -> tuple[FloatArray, FloatArray, np.ndarray, np.ndarray]:
+        """Return this thread's tile buffers, allocated once per thread (not per call).
+
+        Fresh buffers above malloc's mmap threshold were mapped and unmapped on every
+        call, and the page faults and unmaps of two worker threads serialise on the
+        process's memory map. ``Z`` and ``hT`` hold the per-block recursion
+        position-major, ``Z[j]`` contiguous over the tile's super-blocks (a strided
+        ``(S, r)`` slice per step cost 7 ns an element).
+        """
+        buf: tuple[FloatArray, FloatArray, np.ndarray, np.ndarray] | None = getattr(
+            self._local_buffers, "tile", None
+        )
+        if buf is None:
+            S, L2, r = TILE_SUPERBLOCKS, self.L2, self.r
+            buf = (
+                np.empty((S * L2, 2 * r + self.mt * self.L1)),
+                np.empty((S * L2, 2 * r)),
+                np.empty((L2, S, r), dtype=np.complex128),
+                np.empty((L2, S, r), dtype=np.complex128),
+            )
+            self._local_buffers.tile = buf
+        return buf
 
     def _emit(
         self,
@@ -499,16 +523,11 @@ class _ModalEngine:
         mu = self.mu
         # tiles of TILE_SUPERBLOCKS super-blocks: the GEMM's left operand stays in cache
         # and its buffer is reused (a fresh multi-MB one costs its page faults every call)
-        S = min(TILE_SUPERBLOCKS, nB)
-        Y = np.empty((S * L2, 2 * r + mt * L1))
+        S = TILE_SUPERBLOCKS
+        Y, h, Z, hT = self._scratch()
         # interleaved (Re, Im) columns: write the complex states through a complex view
         Yc = Y[:, : 2 * r].view(np.complex128).reshape(S, L2, r)
-        h = np.empty((S * L2, 2 * r))
         hc = h.view(np.complex128).reshape(S, L2, r)  # drive of each level-1 block
-        # the per-block recursion runs position-major, Z[j] contiguous over the tile's
-        # super-blocks (a strided (S, r) slice per step cost 7 ns an element)
-        Z = np.empty((L2, S, r), dtype=np.complex128)
-        hT = np.empty((L2, S, r), dtype=np.complex128)
         for b0 in range(0, nB, S):
             k = min(S, nB - b0)
             rows = slice(b0 * L2, (b0 + k) * L2)
@@ -592,9 +611,9 @@ class _ModalEngine:
         return out, x
 
 
-#: Chunks per worker thread in :meth:`_ModalEngine.run` (a few, for load balance) and
+#: Chunks per worker thread in :meth:`_ModalEngine.run` (1 measured best of 1, 2, 4) and
 #: the fewest super-blocks in a chunk (so small runs stay in one chunk).
-CHUNKS_PER_WORKER, MIN_CHUNK_SUPERBLOCKS = 2, 64
+CHUNKS_PER_WORKER, MIN_CHUNK_SUPERBLOCKS = 1, 64
 
 #: Super-blocks per GEMM tile in :meth:`_ModalEngine._emit`.
 TILE_SUPERBLOCKS = 32
