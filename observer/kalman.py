@@ -19,8 +19,13 @@ lifting over ``L2`` blocks, and only one ``n x n`` step per ``L1 * L2`` samples 
 Python. Every term is a product of powers of ``A - KC``, so the result equals the plain
 recursion to rounding (tested to 1e-12 relative). When ``A - KC`` has a well-conditioned
 eigenbasis the boundary states are carried in modal coordinates instead (one complex
-first-order recursion per mode, solved by per-mode Toeplitz products and ``lfilter``),
-which removes the ``n x n`` products of the second level.
+first-order recursion per mode), which removes the ``n x n`` products of the second level:
+the super-block drives are one GEMM from the inputs, their recursion one ``lfilter`` per
+mode, and the per-block states a 16-step elementwise recursion inside each cache-sized
+GEMM tile. Chunks of the batch are independent given their start states (linearity: a
+zero-start pass, then the start state's free response), so long batches run on two
+worker threads: zero-start passes in parallel, one first-order step per chunk and mode,
+then the tiles in parallel.
 """
 
 from __future__ import annotations
@@ -399,10 +404,11 @@ class _ModalEngine:
     Level 1 is the dense lifted GEMM of :class:`_LiftedEngine`, but fed with the modal
     coordinates ``c`` (``x = Re(W_h c)``, one complex coordinate per real pole or pole
     pair), so the boundary states at a stride of ``L1`` cost ``O(n)`` per block instead of
-    ``O(n^2)``: ``c[b+1] = mu c[b] + h[b]`` with ``mu = lambda^L1`` is solved by a per-mode
-    Toeplitz product over ``L2`` blocks and one first-order ``lfilter`` per mode over the
-    super-blocks. Used only when the eigenvector basis is well conditioned (the rounding
-    error grows with its condition number); the tail falls back to the dense engine.
+    ``O(n^2)``: ``c[b+1] = mu c[b] + h[b]`` with ``mu = lambda^L1`` runs elementwise over
+    the ``L2`` blocks of every super-block at once, from super-block start states given
+    by one first-order ``lfilter`` per mode. Used only when the eigenvector basis is well
+    conditioned (the rounding error grows with its condition number); the tail (under one
+    super-block) falls back to the dense engine.
     """
 
     def __init__(
@@ -746,7 +752,7 @@ class KalmanObserver:
         How :meth:`run` evaluates the recursion (both exact to rounding): ``"dense"``
         two-level block lifting with dense powers of ``A - KC``; ``"modal"`` the same
         level-1 lifting with the block-boundary states in the eigenbasis of ``A - KC``
-        (faster: about 4,300 instead of 8,200 flops per sample for the paper's size;
+        (faster: about 4,500 instead of 8,200 flops per sample for the paper's size;
         refused when that basis has a condition number above ``1e4``); ``"auto"``
         (default) the modal engine up to 100 states when allowed, else dense.
     workers : int, optional
