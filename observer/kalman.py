@@ -34,7 +34,7 @@ import contextlib
 import itertools
 import os
 import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
@@ -454,8 +454,9 @@ class _ModalEngine:
         M = L1 * L2
         lpM = lam[:, None] ** np.arange(M)[None, ::-1]  # (r, M): lambda^(M-1-k)
         Pe = (WG[:, None, :] * lpM[:, :, None]).reshape(r, M * mt).T  # (M mt, r)
-        self.Pe = np.empty((M * mt, 2 * r))
-        self.Pe[:, 0::2], self.Pe[:, 1::2] = Pe.real, Pe.imag
+        Per = np.empty((M * mt, 2 * r))
+        Per[:, 0::2], Per[:, 1::2] = Pe.real, Pe.imag
+        self.Pe = [np.ascontiguousarray(Per[c::mt]) for c in range(mt)]  # (M, 2r) each
         mu = lam**L1
         mp = mu[None, :] ** np.arange(L2 + 1)[:, None]  # (L2 + 1, r)
         self.mu_pow = np.ascontiguousarray(mp[:L2])  # (L2, r): mu^j
@@ -463,16 +464,19 @@ class _ModalEngine:
         self.nu = mp[L2].copy()  # mu^L2 per mode
         self._local_buffers = threading.local()
 
-    def _local(self, V: FloatArray) -> tuple[np.ndarray, np.ndarray]:
+    def _local(self, chans: Sequence[FloatArray], a: int, b: int) -> tuple[np.ndarray, np.ndarray]:
         """Super-block start states of a chunk started from zero (phase 1).
 
-        ``V`` (nB * L1 * L2, mt) C-contiguous -> ``c_sup`` (nB, r) complex, the modal
-        state at each super-block start with the chunk started from zero, and ``c_end``
-        (r,), that state after the chunk.
+        Samples ``a:b`` (whole super-blocks) of the ``mt`` input channels -> ``c_sup``
+        (nB, r) complex, the modal state at each super-block start with the chunk
+        started from zero, and ``c_end`` (r,), that state after the chunk.
         """
-        mt, r, M = self.mt, self.r, self.L1 * self.L2
-        nB = V.shape[0] // M
-        e = np.matmul(V.reshape(nB, M * mt), self.Pe).view(np.complex128).T  # (r, nB)
+        r, M = self.r, self.L1 * self.L2
+        nB = (b - a) // M
+        acc = chans[0][a:b].reshape(nB, M) @ self.Pe[0]
+        for ch, Pe in zip(chans[1:], self.Pe[1:], strict=True):
+            acc += ch[a:b].reshape(nB, M) @ Pe
+        e = acc.view(np.complex128).T  # (r, nB)
         c_sup = np.zeros((nB, r), dtype=np.complex128)
         c_end = np.empty(r, dtype=np.complex128)
         for k in range(r):  # c[b + 1] = nu c[b] + e[b] per mode
@@ -506,7 +510,7 @@ class _ModalEngine:
 
     def _emit(
         self,
-        V: FloatArray,
+        chans: Sequence[FloatArray],
         c_sup: np.ndarray,
         c_start: np.ndarray,
         out: FloatArray,
@@ -524,7 +528,6 @@ class _ModalEngine:
         np.cumprod(s_sup, axis=0, out=s_sup)
         s_sup += c_sup
         M = L1 * L2
-        Vb = V.reshape(nb, mt * L1)
         outb = out.reshape(nb, L1 * q)
         mu = self.mu
         # tiles of TILE_SUPERBLOCKS super-blocks: the GEMM's left operand stays in cache
@@ -534,10 +537,15 @@ class _ModalEngine:
         # interleaved (Re, Im) columns: write the complex states through a complex view
         Yc = Y[:, : 2 * r].view(np.complex128).reshape(S, L2, r)
         hc = h.view(np.complex128).reshape(S, L2, r)  # drive of each level-1 block
+        Yv = Y[:, 2 * r :]  # the blocks' inputs, sample-major: (S L2, L1 mt)
+        Yvc = Yv.reshape(S * L2, L1, mt)
         for b0 in range(0, nB, S):
             k = min(S, nB - b0)
             rows = slice(b0 * L2, (b0 + k) * L2)
-            np.matmul(Vb[rows], self.Ph, out=h[: k * L2])
+            t0 = offset + b0 * M
+            for c, ch in enumerate(chans):  # straight from the channels: no (N, mt) copy
+                Yvc[: k * L2, :, c] = ch[t0 : t0 + k * M].reshape(k * L2, L1)
+            np.matmul(Yv[: k * L2], self.Ph, out=h[: k * L2])
             hT[:, :k] = hc[:k].transpose(1, 0, 2)
             Z[0, :k] = s_sup[b0 : b0 + k]
             for j in range(L2 - 1):  # c[j + 1] = mu c[j] + h[j] in every super-block
@@ -545,37 +553,32 @@ class _ModalEngine:
                 np.multiply(Z[j, :k], mu, out=z)
                 z += hT[j, :k]
             Yc[:k] = Z[:, :k].transpose(1, 0, 2)
-            Y[: k * L2, 2 * r :] = Vb[rows]
             np.matmul(Y[: k * L2], self.W1, out=outb[rows])
             if post is not None:  # while the tile's outputs are in cache
                 post(out[b0 * M : (b0 + k) * M], offset + b0 * M)
 
     def run(
         self,
-        V: FloatArray,
+        chans: Sequence[FloatArray],
         x0: FloatArray,
         post: Callable[[FloatArray, int], None] | None = None,
         workers: int = 1,
-        fill: Callable[[int, int], None] | None = None,
     ) -> tuple[FloatArray, FloatArray]:
-        """``V`` (N, mt) C-contiguous, ``x0`` (n,) -> outputs (N, q), next state (n,).
+        """``mt`` contiguous (N,) input channels, ``x0`` (n,) -> outputs (N, q), state (n,).
 
         The modal part is cut into chunks of whole super-blocks; each chunk's boundary
         states are first computed from a zero start (independent, so in parallel), the
         chunk start states then follow by one first-order step per chunk and mode, and
         finally each chunk adds its start state's free response and runs its GEMM (in
         parallel again). ``post(out_rows, first_row)`` is called on each finished
-        stretch of output rows (from the worker threads when ``workers > 1``);
-        ``fill(a, b)`` (if given) first writes rows ``a:b`` of ``V``, also per chunk.
+        stretch of output rows (from the worker threads when ``workers > 1``).
         """
         q, L1, L2 = self.q, self.L1, self.L2
-        N = V.shape[0]
+        N = chans[0].shape[0]
         M = L1 * L2
         nB = N // M
         if nB < 2:
-            if fill is not None:
-                fill(0, N)
-            out, x = self.dense.run(V, x0)
+            out, x = self.dense.run(np.stack(chans, axis=1), x0)
             if post is not None:
                 post(out, 0)
             return out, x
@@ -586,9 +589,7 @@ class _ModalEngine:
         pool = _pool(workers) if len(spans) > 1 else None
 
         def phase1(ab: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-            if fill is not None:
-                fill(*ab)
-            return self._local(V[ab[0] : ab[1]])
+            return self._local(chans, *ab)
 
         local = [phase1(ab) for ab in spans] if pool is None else list(pool.map(phase1, spans))
         c = self.Wih @ x0
@@ -597,7 +598,7 @@ class _ModalEngine:
             starts.append(c)
             c = self.nu ** ((b - a) // M) * c + c_end
         jobs = [
-            (V[a:b], lc[0], s, out[a:b], post, a)
+            (chans, lc[0], s, out[a:b], post, a)
             for (a, b), lc, s in zip(spans, local, starts, strict=True)
         ]
         if pool is None:
@@ -608,9 +609,7 @@ class _ModalEngine:
                 pass
         x = np.real(self.Wh @ c)
         if nB * M < N:
-            if fill is not None:
-                fill(nB * M, N)
-            tail, x = self.dense.run(np.ascontiguousarray(V[nB * M :]), x)
+            tail, x = self.dense.run(np.stack([ch[nB * M :] for ch in chans], axis=1), x)
             out[nB * M :] = tail
             if post is not None:
                 post(out[nB * M :], nB * M)
@@ -883,14 +882,9 @@ class KalmanObserver:
         Y = _signal_block("y", y, p, None)
         N = Y.shape[1]
         U = _signal_block("u", u, m, N)
-        V = np.empty((N, m + p))
         E = np.empty((p, N))
         nis = np.empty(N)
         whiten = self._whiten
-
-        def fill(a: int, b: int) -> None:
-            V[a:b, :m] = U[:, a:b].T
-            V[a:b, m:] = Y[:, a:b].T
 
         def post(rows: FloatArray, first: int) -> None:
             """Innovations ``y - y^`` and their NIS for output rows ``first:``."""
@@ -906,12 +900,15 @@ class KalmanObserver:
             for j in range(1, p):
                 dst += w[j] * w[j]
 
-        if isinstance(self._engine, _ModalEngine):
+        if isinstance(self._engine, _ModalEngine) and m + p > 0:
+            chans = [np.ascontiguousarray(row) for row in (*U, *Y)]
             workers = self.workers if N >= PARALLEL_MIN_SAMPLES else 1
             with _one_blas_thread(workers > 1):
-                out, x_next = self._engine.run(V, x0, post, workers, fill)
+                out, x_next = self._engine.run(chans, x0, post, workers)
         else:
-            fill(0, N)
+            V = np.empty((N, m + p))
+            V[:, :m] = U.T
+            V[:, m:] = Y.T
             out, x_next = self._engine.run(V, x0)
             post(out, 0)
         return ObserverOutput(
