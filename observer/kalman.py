@@ -909,7 +909,9 @@ class KalmanObserver:
             V = np.empty((N, m + p))
             V[:, :m] = U.T
             V[:, m:] = Y.T
-            out, x_next = self._engine.run(V, x0)
+            eng = self._engine
+            dense = eng.dense if isinstance(eng, _ModalEngine) else eng  # also without signals
+            out, x_next = dense.run(V, x0)
             post(out, 0)
         return ObserverOutput(
             states=out[:, :n].T,
