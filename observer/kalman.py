@@ -462,6 +462,7 @@ class _ModalEngine:
         self.mu_pow = np.ascontiguousarray(mp[:L2])  # (L2, r): mu^j
         self.mu = mu
         self.nu = mp[L2].copy()  # mu^L2 per mode
+        self.scan_steps = [(d, mp[d].copy()) for d in (1, 2, 4, 8, 16, 32, 64) if d < L2]
         self._local_buffers = threading.local()
 
     def _local(self, chans: Sequence[FloatArray], a: int, b: int) -> tuple[np.ndarray, np.ndarray]:
@@ -529,7 +530,6 @@ class _ModalEngine:
         s_sup += c_sup
         M = L1 * L2
         outb = out.reshape(nb, L1 * q)
-        mu = self.mu
         # tiles of TILE_SUPERBLOCKS super-blocks: the GEMM's left operand stays in cache
         # and its buffer is reused (a fresh multi-MB one costs its page faults every call)
         S = TILE_SUPERBLOCKS
@@ -546,12 +546,16 @@ class _ModalEngine:
             for c, ch in enumerate(chans):  # straight from the channels: no (N, mt) copy
                 Yvc[: k * L2, :, c] = ch[t0 : t0 + k * M].reshape(k * L2, L1)
             np.matmul(Yv[: k * L2], self.Ph, out=h[: k * L2])
-            hT[:, :k] = hc[:k].transpose(1, 0, 2)
-            Z[0, :k] = s_sup[b0 : b0 + k]
-            for j in range(L2 - 1):  # c[j + 1] = mu c[j] + h[j] in every super-block
-                z = Z[j + 1, :k]
-                np.multiply(Z[j, :k], mu, out=z)
-                z += hT[j, :k]
+            # c[j + 1] = mu c[j] + h[j] in every super-block, as a scan in log2(L2)
+            # whole-tile steps (Hillis & Steele 1986, CACM 29, p. 1170):
+            # Z[j] <- Z[j] + mu^d Z[j - d] for d = 1, 2, 4, ... turns Z = [c0, h0, h1, ...]
+            # into Z[j] = sum_i mu^(j-i) Z[i]
+            Zk = Z[:, :k]
+            Zk[0] = s_sup[b0 : b0 + k]
+            Zk[1:] = hc[:k, : L2 - 1].transpose(1, 0, 2)
+            for d, mu_d in self.scan_steps:
+                np.multiply(Zk[:-d], mu_d, out=hT[: L2 - d, :k])
+                Zk[d:] += hT[: L2 - d, :k]
             Yc[:k] = Z[:, :k].transpose(1, 0, 2)
             np.matmul(Y[: k * L2], self.W1, out=outb[rows])
             if post is not None:  # while the tile's outputs are in cache
