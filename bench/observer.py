@@ -138,6 +138,13 @@ def spare_cores() -> float:
     return (t1 - t0) / (time.perf_counter() - t1)
 
 
+def fresh_result_buffer() -> np.ndarray:
+    """What every method pays for a fresh (N, 33) result: allocate and first-touch 24 MB."""
+    a = np.empty((N, q))
+    a.fill(0.0)
+    return a
+
+
 def numpy_loop() -> np.ndarray:
     X = np.empty((n, N))
     x = np.zeros(n)
@@ -241,6 +248,7 @@ def anchors() -> dict[str, dict[str, float]]:
 
 
 methods = {
+    "fresh_24MB_buffer": fresh_result_buffer,
     "ours_batch": ours_batch,
     "ours_batch_1w": ours_batch_1w,
     "ours_stream_1s": ours_stream,
@@ -275,6 +283,16 @@ scale = float(np.abs(ref).max())
 rows: dict[str, dict[str, float | str | None]] = {}
 for name, ts in times.items():
     t = float(np.median(ts))
+    if name == "fresh_24MB_buffer":
+        rows[name] = {
+            "samples_per_s": N / t,
+            "best_samples_per_s": N / min(ts),
+            "median_s": t,
+            "max_rel_err": None,
+            "reps": len(ts),
+            "note": f"not a method: {t * 1e3:.1f} ms median, {min(ts) * 1e3:.1f} ms best",
+        }
+        continue
     err = float(np.abs(outs[name] - ref).max()) / scale
     rows[name] = {
         "samples_per_s": N / t,
