@@ -37,7 +37,7 @@ import threading
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar, cast
 
 import numpy as np
 import scipy.linalg as la
@@ -595,7 +595,7 @@ class _ModalEngine:
         def phase1(ab: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
             return self._local(chans, *ab)
 
-        local = [phase1(ab) for ab in spans] if pool is None else list(pool.map(phase1, spans))
+        local = _shared_map(pool, workers, phase1, spans)
         c = self.Wih @ x0
         starts = []
         for (a, b), (_, c_end) in zip(spans, local, strict=True):
@@ -605,12 +605,7 @@ class _ModalEngine:
             (chans, lc[0], s, out[a:b], post, a)
             for (a, b), lc, s in zip(spans, local, starts, strict=True)
         ]
-        if pool is None:
-            for job in jobs:
-                self._emit(*job)
-        else:
-            for _ in pool.map(lambda job: self._emit(*job), jobs):
-                pass
+        _shared_map(pool, workers, lambda job: self._emit(*job), jobs)
         x = np.real(self.Wh @ c)
         if nB * M < N:
             tail, x = self.dense.run(np.stack([ch[nB * M :] for ch in chans], axis=1), x)
@@ -628,6 +623,44 @@ CHUNKS_PER_WORKER, MIN_CHUNK_SUPERBLOCKS = 1, 64
 TILE_SUPERBLOCKS = 32
 
 _POOL: ThreadPoolExecutor | None = None
+_T = TypeVar("_T")
+_R = TypeVar("_R")
+
+
+def _shared_map(
+    pool: ThreadPoolExecutor | None,
+    workers: int,
+    fn: Callable[[_T], _R],
+    items: Sequence[_T],
+) -> list[_R]:
+    """``[fn(i) for i in items]``, the calling thread working alongside ``workers - 1`` helpers.
+
+    Items are taken from a shared counter, so the caller never idles behind a helper that
+    the OS has not scheduled yet (on a shared machine a woken thread can wait a time slice
+    behind another process): helpers that have not started when the caller runs out of
+    items are cancelled, and at worst the caller does everything itself.
+    """
+    if pool is None or len(items) < 2:
+        return [fn(i) for i in items]
+    results: list[_R | None] = [None] * len(items)
+    lock = threading.Lock()
+    taken = [0]
+
+    def work() -> None:
+        while True:
+            with lock:
+                k = taken[0]
+                if k >= len(items):
+                    return
+                taken[0] = k + 1
+            results[k] = fn(items[k])
+
+    helpers = [pool.submit(work) for _ in range(min(workers, len(items)) - 1)]
+    work()
+    for h in helpers:
+        if not h.cancel():
+            h.result()  # running: finishing its item (re-raises its exception)
+    return cast("list[_R]", results)  # every slot filled: each item was taken once
 
 
 def _pool(workers: int) -> ThreadPoolExecutor | None:

@@ -216,6 +216,21 @@ def test_concurrent_parallel_runs_agree_and_restore_blas_threads(plant_factory, 
         assert np.abs(g - r).max() <= 1e-12 * np.abs(r).max()
 
 
+def test_shared_map_keeps_order_and_raises_from_either_thread():
+    pool = kalman._pool(2)
+    items = list(range(7))
+    assert kalman._shared_map(pool, 2, lambda i: i * i, items) == [i * i for i in items]
+    assert kalman._shared_map(None, 2, lambda i: -i, items) == [-i for i in items]
+
+    def boom(i: int) -> int:
+        if i == 5:
+            raise ValueError("item 5")
+        return i
+
+    with pytest.raises(ValueError, match="item 5"):
+        kalman._shared_map(pool, 2, boom, items)
+
+
 @pytest.mark.parametrize("workers", [0, -1, 1.5, "2"])
 def test_bad_worker_count_is_named(plant_factory, rng, workers):
     with pytest.raises(DimensionError, match="workers must be a positive integer"):
