@@ -656,10 +656,15 @@ def _shared_map(
             results[k] = fn(items[k])
 
     helpers = [pool.submit(work) for _ in range(min(workers, len(items)) - 1)]
-    work()
+    try:
+        work()
+    finally:  # also on an error here: no helper left running on our buffers
+        for h in helpers:
+            if not h.cancel():
+                h.exception()  # running: wait for it to finish its item
     for h in helpers:
-        if not h.cancel():
-            h.result()  # running: finishing its item (re-raises its exception)
+        if not h.cancelled():
+            h.result()  # re-raises a helper's exception
     return cast("list[_R]", results)  # every slot filled: each item was taken once
 
 
