@@ -136,14 +136,28 @@ async function loadRecordings() {
   }
   // Running sessions (live suspensions, the demo's looping replay) can be joined.
   let live = [];
+  let sessions = [];
   if (api.has("GET /api/sessions")) {
     try {
-      live = (await api.listSessions()).filter((x) => !["finished", "failed"].includes(x.state));
+      sessions = await api.listSessions();
+      live = sessions.filter((x) => !["finished", "failed"].includes(x.state));
     } catch {
       live = [];
     }
   }
   state.live = live;
+  // The demo's replay is what a first look expects to join: say so when it has failed.
+  const demoFailed = sessions.find((x) => x.id === "demo" && x.state === "failed");
+  const pill = $("#demo-state");
+  if (demoFailed && !state.demoWasBusy) {
+    pill.hidden = false;
+    pill.className = "pill error";
+    pill.textContent = `demo replay failed: ${demoFailed.detail || "no reason given"}`;
+    pill.title = demoFailed.detail || "the server gave no reason";
+  } else if (pill.classList.contains("error")) {
+    pill.hidden = true;
+    pill.className = "pill warn";
+  }
   const sel = $("#source-select");
   const prev = sel.value;
   sel.replaceChildren();
@@ -331,6 +345,13 @@ function renderSession() {
   const seek = $("#seek");
   seek.disabled = !active || !s.duration_s || live;
   const st = $("#session-state");
+  const demoPill = $("#demo-state");
+  if (demoPill.classList.contains("error")) demoPill.hidden = active;
+  const detail = $("#session-detail");
+  const why = active && s.state === "failed" ? s.detail || "the server gave no reason" : "";
+  detail.hidden = !why;
+  detail.textContent = why ? `failed: ${why}` : "";
+  detail.title = why;
   if (!active) {
     st.textContent = "no session";
     st.className = "pill";
@@ -403,6 +424,7 @@ function onFrame(f) {
         const before = state.session.state;
         mergeSession(f.session);
         if (before !== state.session.state) refreshAlarms();
+        if (before !== "failed" && state.session.state === "failed") toast(`The session failed: ${state.session.detail || "no reason given"}`);
       }
       break;
     case "modes":
@@ -415,6 +437,7 @@ function onFrame(f) {
         if (!state.selected) {
           state.selected = key;
           state.dirty.trendFull = true;
+          state.dirty.modal = true; // Fig. 6 draws the selected mode bold
         }
       }
       if (state.session && f.t !== null && state.session.state !== "paused") {
@@ -527,12 +550,17 @@ function updateTitle() {
   }
 }
 
+// What an alarm's value is, and its unit: the tracked frequency in Hz, the damping ratio (no
+// unit), the observer's mean NIS over its expected value.
+const ALARM_UNIT = { frequency: " Hz", damping: "", observer_health: " × expected NIS" };
+const KIND_TEXT = { frequency: "frequency", damping: "damping ratio", observer_health: "observer health (NIS)", no_data: "no data" };
+
 function alarmText(a) {
   const mode = a.mode === null || a.mode === undefined ? "" : ` · mode ${a.mode}`;
-  const unit = a.kind === "frequency" ? " Hz" : "";
+  const unit = ALARM_UNIT[a.kind] ?? "";
   const val = a.value !== null ? ` ${fmt(a.value)}${unit}` : "";
   const ref = a.reference !== null ? ` (ref ${fmt(a.reference)}${unit})` : "";
-  return `${modelName(a.model)}${mode} · ${a.kind}${val}${ref} · since ${fmt(a.since_s, 5)} s${a.message ? ` · ${a.message}` : ""}`;
+  return `${modelName(a.model)}${mode} · ${KIND_TEXT[a.kind] || a.kind}${val}${ref} · since ${fmtClock(a.since_s)}${a.message ? ` · ${a.message}` : ""}`;
 }
 
 function renderAlarms() {
@@ -550,7 +578,7 @@ function renderAlarms() {
       el("span", { class: "pill", text: a.state }),
       el("span", { class: "what", title: alarmText(a), text: alarmText(a) }),
     );
-    if (shelved) li.append(el("span", { class: "pill", title: a.reason, text: `shelved to ${fmt(a.shelved_until_s, 5)} s` }));
+    if (shelved) li.append(el("span", { class: "pill", title: a.reason, text: `shelved to ${fmtClock(a.shelved_until_s)}` }));
     li.append(
       el("button", { "data-testid": "ack", disabled: a.acknowledged, title: "Acknowledge", onclick: () => openAlarmDialog(a, "ack"), text: a.acknowledged ? "acked" : "Ack" }),
       el("button", { "data-testid": "shelve", hidden: !api.hasRoute("POST", "shelve"), title: "Shelve with a reason", onclick: () => openAlarmDialog(a, "shelve"), text: "Shelve" }),
@@ -566,14 +594,14 @@ function renderAlarms() {
       el(
         "tr",
         {},
-        el("td", { text: fmt(a.since_s, 5) }),
-        el("td", { class: "l name", text: modelName(a.model) }),
+        el("td", { class: "clock", title: `${fmt(a.since_s, 6)} s of session time`, text: fmtClock(a.since_s) }),
+        el("td", { class: "l name", title: modelName(a.model), text: modelName(a.model) }),
         el("td", { text: a.mode ?? "–" }),
-        el("td", { class: "l", text: a.kind }),
+        el("td", { class: "l", title: KIND_TEXT[a.kind] || a.kind, text: a.kind === "observer_health" ? "health" : a.kind }),
         el("td", { class: "l", text: a.state }),
         el("td", {}, sevBadge(a.severity, { pending: a.state === "pending" })),
-        el("td", { text: fmt(a.value) }),
-        el("td", { text: fmt(a.reference) }),
+        el("td", { title: `${fmt(a.value, 6)}${ALARM_UNIT[a.kind] ?? ""}`, text: fmt(a.value) }),
+        el("td", { title: `${fmt(a.reference, 6)}${ALARM_UNIT[a.kind] ?? ""}`, text: fmt(a.reference) }),
         el("td", { text: a.acknowledged ? "✓" : "" }),
       ),
     );
@@ -638,7 +666,7 @@ function makeRow(key, r) {
     cells[name] = el("td", { class: cls });
     tr.append(cells[name]);
   };
-  add("model", "l name");
+  add("model", "l name col-model");
   add("index");
   add("fref");
   add("f");
@@ -685,6 +713,8 @@ function renderTable() {
     c.f.textContent = fmt(r.frequency_hz);
     const df = r.frequency_hz !== null && r.reference_frequency_hz ? (100 * (r.frequency_hz - r.reference_frequency_hz)) / r.reference_frequency_hz : null;
     c.df.textContent = df === null ? "–" : `${df >= 0 ? "+" : ""}${df.toFixed(2)}`;
+    // Alarms are statistical (sigma from the reference period), not a fixed percentage.
+    c.df.title = r.drift_sigma === null ? "" : `${r.drift_sigma >= 0 ? "+" : ""}${r.drift_sigma.toFixed(1)} σ from the reference`;
     c.zref.textContent = fmt(r.reference_damping_ratio, 3);
     c.z.textContent = fmt(r.damping_ratio, 3);
     c.amp.title = `amplitude ${fmt(r.amplitude)}`;
@@ -702,9 +732,33 @@ function renderTable() {
     }
     row.tr.classList.toggle("selected", key === state.selected);
   }
+  const shown = new Set(keys.map((k) => state.modeRows.get(k).model));
+  $("#mode-table").classList.toggle("one-model", shown.size <= 1);
   const bad = [...state.health.values()].filter((h) => !h.ok);
-  $("#models-in-session").textContent = state.session
-    ? `${state.session.models.map(modelName).join(", ")}${bad.length ? ` · observer health: ${bad.map((h) => modelName(h.model)).join(", ")} out of bounds` : ""}`
+  const hint = $("#models-in-session");
+  if (!state.session) {
+    hint.textContent = "";
+    hint.title = "";
+    return;
+  }
+  // The server tracks resonances only: say which modes of the models have no row, and why.
+  const notes = [];
+  const untracked = [];
+  for (const id of state.session.models) {
+    const m = state.models.get(id);
+    if (!m || !m.modes.length || !keys.some((k) => state.modeRows.get(k).model === id)) continue;
+    const missing = m.modes.filter((md) => !state.modeRows.has(keyOf(id, md.index)));
+    if (!missing.length) continue;
+    notes.push(`${m.modes.length - missing.length} of ${m.modes.length} modes tracked`);
+    for (const md of missing) {
+      const why = md.is_real ? "real pole" : `ζ = ${fmt(md.damping_ratio, 2)}`;
+      untracked.push(`${modelName(id)} mode ${md.index}: ${fmt(md.frequency_hz, 3)} Hz, ${why}`);
+    }
+  }
+  if (bad.length) notes.push(`observer health: ${bad.map((h) => modelName(h.model)).join(", ")} out of bounds`);
+  hint.textContent = [state.session.models.map(modelName).join(", "), ...notes].join(" · ");
+  hint.title = untracked.length
+    ? `Only resonances are tracked (oscillating, lightly damped, well below Nyquist). Not tracked:\n${untracked.join("\n")}`
     : "";
 }
 
@@ -718,6 +772,7 @@ function selectMode(key) {
   state.dirty.hsv = true;
   state.dirty.modal = true;
   state.urgent.add("table");
+  state.urgent.add("modal");
 }
 
 // ------------------------------------------------------------------ trend figure
@@ -879,7 +934,9 @@ function renderModal() {
   const plot = $("#modal-plot");
   const id = state.focusModel;
   const b = id ? state.bode.get(id) : null;
-  if (unchanged(plot, `${id}|${Boolean(state.session)}|${b && b.modal ? b.modal_freq_hz.length : 0}|${state.models.has(id)}`)) return;
+  const sel = state.selected ? state.modeRows.get(state.selected) : null;
+  const highlight = sel && sel.model === id ? sel.index : null;
+  if (unchanged(plot, `${id}|${Boolean(state.session)}|${b && b.modal ? b.modal_freq_hz.length : 0}|${state.models.has(id)}|${highlight}`)) return;
   if (!b || !b.modal) {
     drawMessage(plot, state.session ? "Waiting for the modal transfer functions…" : "Start a session to see actuator → mode responses.");
     $("#modal-title").textContent = id ? modelName(id) : "";
@@ -897,6 +954,7 @@ function renderModal() {
   const mapped = explicit || sizes.reduce((x, y) => x + y, 0) === nStates;
   let magnitude;
   let labels;
+  let selectedTrace = null;
   if (mapped) {
     magnitude = [];
     labels = [];
@@ -906,13 +964,14 @@ function renderModal() {
       const rows = idx.map((i) => b.modal.magnitude[i]);
       s0 += sizes[k];
       magnitude.push(rows[0].map((col, j) => col.map((_, f) => Math.hypot(...rows.map((r) => r[j][f])))));
+      if (md.index === highlight) selectedTrace = labels.length;
       labels.push(`mode ${md.index} (${fmt(md.frequency_hz, 3)} Hz)`);
     });
   } else {
     magnitude = b.modal.magnitude;
     labels = magnitude.map((_, s) => `state ${s}`);
   }
-  drawModal(plot, { freq_hz: b.modal_freq_hz, inputs: b.inputs, magnitude }, labels);
+  drawModal(plot, { freq_hz: b.modal_freq_hz, inputs: b.inputs, magnitude }, labels, selectedTrace);
   $("#modal-title").textContent = `${modelName(id)} · |H| from each actuator to each estimated mode`;
 }
 

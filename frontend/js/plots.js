@@ -274,8 +274,11 @@ export function drawHsv(el, values, order, label) {
 
 // ------------------------------------------------------------------ actuator -> mode
 
-/** |H| from each actuator (one panel per input) to each estimated mode (a trace per mode), Fig. 6. */
-export function drawModal(el, resp, modeLabels) {
+/**
+ * |H| from each actuator (one panel per input) to each estimated mode (a trace per mode),
+ * Fig. 6; the trace numbered `selected` (the mode chosen in the table) is drawn bold.
+ */
+export function drawModal(el, resp, modeLabels, selected = null) {
   const nIn = resp.inputs.length;
   if (!nIn || !resp.magnitude) {
     drawMessage(el, "No modal transfer functions for this model.");
@@ -295,7 +298,9 @@ export function drawModal(el, resp, modeLabels) {
         y: rows[j],
         xaxis: xa,
         yaxis: ya,
-        line: { width: 1.2, color: color(s) },
+        // The mode selected in the table stands out; the others step back.
+        line: { width: s === selected ? 2.6 : 1.2, color: color(s) },
+        opacity: selected === null || s === selected ? 1 : 0.45,
         name: modeLabels[s] ?? `state ${s}`,
         legendgroup: String(s),
         showlegend: j === 0,

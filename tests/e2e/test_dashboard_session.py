@@ -209,8 +209,12 @@ def test_drift_fires_an_alarm_that_can_be_acknowledged(
     assert severity in ("MINOR", "MAJOR")
     # The title-bar cue names the worst unacknowledged firing severity.
     p.wait_for_function("(sev) => document.title.includes(sev)", arg=severity)
-    # The mode row carries the alarm's colour and severity too (the table redraws at 4 Hz).
-    p.locator(f"[data-testid=mode-table] tr[data-severity={severity}]").first.wait_for()
+    # The mode row carries the alarm's colour and severity too (the table redraws at 4 Hz);
+    # by then the alarm may have escalated from MINOR to MAJOR.
+    p.locator(
+        "[data-testid=mode-table] tr[data-severity=MINOR], "
+        "[data-testid=mode-table] tr[data-severity=MAJOR]"
+    ).first.wait_for()
     # At this very moment (one read of the page, no waiting) the trend of the selected mode
     # ends on the tracked values its table row shows, and Fig. 6 shows the session's model.
     seen = _selected_mode_view(tab)
