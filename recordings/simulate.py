@@ -68,7 +68,12 @@ DEMO_T0_NS: Final = 1_767_261_600_000_000_000  # 2026-01-01T10:00:00Z
 N_STAGES: Final = 5
 
 ScenarioName = Literal[
-    "stationary", "temperature_drift", "damping_change", "sensor_gain_step", "dead_sensor"
+    "stationary",
+    "temperature_drift",
+    "damping_change",
+    "sensor_gain_step",
+    "dead_sensor",
+    "frequency_step",
 ]
 SCENARIOS: Final[tuple[str, ...]] = (
     "stationary",
@@ -76,6 +81,7 @@ SCENARIOS: Final[tuple[str, ...]] = (
     "damping_change",
     "sensor_gain_step",
     "dead_sensor",
+    "frequency_step",
 )
 
 
@@ -402,6 +408,7 @@ def superattenuator_plant(
     params: PlantParameters | None = None,
     ip_temperature_k: float = 0.0,
     damping_scale: ArrayLike | None = None,
+    frequency_scale: ArrayLike | None = None,
 ) -> Plant:
     """Build the superattenuator plant (seeded: anisotropy and calibration errors).
 
@@ -417,6 +424,9 @@ def superattenuator_plant(
         ``ip_temperature_coefficient_per_k`` per K).
     damping_scale : (15,) sequence, optional
         Multiplies each mode's damping ratio (mode order by frequency).
+    frequency_scale : (15,) sequence, optional
+        Multiplies each mode's frequency, keeping the mode shapes: the stiffness becomes
+        ``M Phi diag(s^2 w^2) Phi^T M`` (mass-normalised ``Phi``).
 
     Returns
     -------
@@ -428,6 +438,16 @@ def superattenuator_plant(
         raise RecordingError(f"sample_rate_hz must be positive, got {sample_rate_hz}")
     b = _build(pr, seed, ip_temperature_k)
     M, K = b["M"], b["K"]
+    if frequency_scale is not None:
+        fsc = np.asarray(frequency_scale, dtype=np.float64)
+        w2_0, Phi_0 = la.eigh(K, M)
+        if fsc.shape != w2_0.shape or not np.all(fsc > 0):
+            raise RecordingError(
+                f"frequency_scale has shape {fsc.shape}, expected {w2_0.shape} positive factors"
+            )
+        MP = M @ Phi_0
+        K = MP @ np.diag(w2_0 * fsc**2) @ MP.T
+        K = 0.5 * (K + K.T)
     scale = None if damping_scale is None else np.asarray(damping_scale, dtype=np.float64)
     w, zeta, C, groups, part = _modes_and_damping(M, K, pr, scale)
     nd = M.shape[0]
@@ -578,7 +598,8 @@ class Scenario:
     ----------
     name : str
         One of ``stationary``, ``temperature_drift``, ``damping_change``,
-        ``sensor_gain_step``, ``dead_sensor``.
+        ``sensor_gain_step``, ``dead_sensor``, ``frequency_step`` (one mode's frequency
+        times ``frequency_factor``, shapes kept; a ramp when ``ramp_s > 0``).
     start_s, ramp_s : float
         When the change begins and how long it takes, s (steps have ``ramp_s = 0``).
     temperature_k : float
@@ -589,6 +610,10 @@ class Scenario:
         Factor on one LVDT readout (``sensor_gain_step``).
     channel : str
         The readout affected (``sensor_gain_step``, ``dead_sensor``).
+    mode : int
+        The plant mode (index by frequency) whose frequency changes (``frequency_step``).
+    frequency_factor : float
+        Factor on that mode's frequency (``frequency_step``).
     """
 
     name: str = "stationary"
@@ -598,6 +623,8 @@ class Scenario:
     damping_factor: float = 0.4
     gain_factor: float = 1.1
     channel: str = "zLvdt"
+    mode: int = 3
+    frequency_factor: float = 1.01
 
     def __post_init__(self) -> None:
         if self.name not in SCENARIOS:
@@ -828,7 +855,7 @@ def simulate_ambient(
             )
     g = _ground(rng, total, plant)
     t_s = (np.arange(total) - warm) / fs
-    varying = sc.name in ("temperature_drift", "damping_change")
+    varying = sc.name in ("temperature_drift", "damping_change", "frequency_step")
     seg = max(1, round(segment_s * fs)) if varying else total
     x = np.zeros(plant.n_states)
     y = np.empty((3, total))
@@ -836,6 +863,10 @@ def simulate_ambient(
     current = plant
     last_level = -1.0
     ip_modes = [m.index for m in plant.modes if m.name.startswith("IP-")]
+    if sc.name == "frequency_step" and not 0 <= sc.mode < len(plant.modes):
+        raise RecordingError(
+            f"scenario mode {sc.mode} is not one of the plant's {len(plant.modes)}"
+        )
     for a in range(0, total, seg):
         b = min(total, a + seg)
         if varying:
@@ -848,6 +879,16 @@ def simulate_ambient(
                         sample_rate_hz=fs,
                         params=plant.params,
                         ip_temperature_k=plant.ip_temperature_k + lev * sc.temperature_k,
+                    )
+                elif sc.name == "frequency_step":
+                    fscale = np.ones(len(plant.modes))
+                    fscale[sc.mode] = 1.0 + lev * (sc.frequency_factor - 1.0)
+                    current = superattenuator_plant(
+                        plant.seed,
+                        sample_rate_hz=fs,
+                        params=plant.params,
+                        ip_temperature_k=plant.ip_temperature_k,
+                        frequency_scale=fscale,
                     )
                 else:
                     scale = np.ones(len(plant.modes))
@@ -888,6 +929,14 @@ def simulate_ambient(
             {"t_s": sc.start_s, "event": f"IP temperature starts rising by {sc.temperature_k} K"},
             {"t_s": sc.start_s + sc.ramp_s, "event": "IP temperature settled"},
         ]
+    elif sc.name == "frequency_step":
+        timeline += [
+            {
+                "t_s": sc.start_s,
+                "event": f"mode {sc.mode} frequency starts changing x{sc.frequency_factor:g}",
+            },
+            {"t_s": sc.start_s + sc.ramp_s, "event": "mode frequency settled"},
+        ]
     elif sc.name == "damping_change":
         timeline += [
             {"t_s": sc.start_s, "event": f"IP damping starts changing x{sc.damping_factor:g}"},
@@ -907,6 +956,8 @@ def simulate_ambient(
             "damping_factor": sc.damping_factor,
             "gain_factor": sc.gain_factor,
             "channel": sc.channel,
+            "mode": sc.mode,
+            "frequency_factor": sc.frequency_factor,
         },
         "timeline": timeline,
         "tracks": tracks,
@@ -968,6 +1019,9 @@ def write_demo(
     ambient_s: float = 7200.0,
     suspension: str = "WE",
     progress: Callable[[float], None] | None = None,
+    drift_k: float = 3.0,
+    drift_ramp_s: float = 2400.0,
+    drift_start_s: float = 900.0,
 ) -> DemoSet:
     """Write the demo set: the paper's three 1800 s experiments and a drifting ambient session.
 
@@ -985,6 +1039,9 @@ def write_demo(
     suspension : str
     progress : callable, optional
         Called with the fraction done (0..1) after each file.
+    drift_k, drift_ramp_s, drift_start_s : float
+        The ambient session's IP temperature rise (K), its duration (s, capped at a
+        third of the session) and its start (s, capped at an eighth of the session).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -1013,8 +1070,9 @@ def write_demo(
         ambient_s,
         scenario=Scenario(
             "temperature_drift",
-            start_s=min(900.0, ambient_s / 8),
-            ramp_s=min(2400.0, ambient_s / 3),
+            start_s=min(drift_start_s, ambient_s / 8),
+            ramp_s=min(drift_ramp_s, ambient_s / 3),
+            temperature_k=drift_k,
         ),
         seed=seed * 100 + 10,
         excitation_rms=0.02,

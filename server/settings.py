@@ -42,13 +42,19 @@ class Settings(BaseSettings):
     client_queue_frames: int = Field(256, gt=0)
     demo: bool = True
     demo_speed: float = Field(
-        60.0,
+        120.0,
         ge=0,
-        description="Replay speed of the demo: 60 shows the 2-hour drift session in 2 minutes.",
+        description="Replay speed of the demo: 120 shows the 2-hour drift session in 1 minute.",
     )
     worker: Literal["process", "thread"] = "process"
     tick_s: float = Field(0.1, gt=0, description="Wall-clock period of the replay loop.")
     block_s: float = Field(1.0, gt=0, description="Session time per observer block.")
     tracking_window_s: float = Field(1800.0, gt=0)
-    tracking_step_s: float = Field(60.0, gt=0)
-    reference_period_s: float = Field(900.0, ge=0)
+    tracking_step_s: float = Field(
+        30.0, gt=0, description="Least interval between two tracked estimates of a mode."
+    )
+    reference_period_s: float = Field(
+        1800.0,
+        ge=0,
+        description="Session time whose tracked modes calibrate the alarms (a full IP window).",
+    )

@@ -6,16 +6,32 @@ threshold for ``hold_s``; a pending alarm that falls back below clear is resolve
 having fired (``fired_s`` null). Severity (EPICS): MINOR above ``set_sigma``, MAJOR above
 ``major_sigma``, INVALID for no data or a broken observer (NIS non-finite or far off).
 
-Scores are drifts in units of a calibrated spread: during the first ``reference_period_s``
-of a session the tracked values are collected; their median is the baseline and their
-robust spread, never below ``floor_factor`` (1.5) times the physics limit reported with
-each estimate, is the unit (:func:`observer.calibrate`). Frequency alarms set at 4 and
-clear at 2.5 units, damping alarms (whose estimates scatter more) at 6 and 4. With Gaussian
-estimates one window exceeds 4 units with probability 6.3e-5; counting one independent
-window per mode per window length (150 periods, 120 s to 30 min; about 3000 a day for
-the 15 modes of the demo model) that is about 0.2 false frequency alarms a day. Estimates
-are not Gaussian at low SNR, so the figure that counts is the one measured by
-``bench/server.py`` on the simulator's sessions.
+The statistic is a running median of the last ``smooth_estimates`` (5) tracked relative
+drifts ``f / f_model - 1`` of a mode. A median, not a mean: the tracker sometimes matches a
+neighbouring mode's pole for one or two windows (the two IP translation modes are 11 %
+apart), and those isolated windows must not reset a pending alarm. Successive windows
+overlap, so five of them rest on ``W + 4 dt`` seconds of data, not ``5 W``: the physics
+limit of the median is the single window's times ``sqrt(W / (W + 4 dt))``. During the
+first ``reference_period_s`` (1800 s, one full IP window) of a session the estimates are
+collected; their median is the baseline and their robust spread (of single windows, so
+conservative for the median), never below ``floor_factor`` (1.5) times the median's
+limit, is the unit (:func:`observer.calibrate`).
+Frequency alarms set at the threshold that gives ``false_alarms_per_day`` (0.1) per mode
+for Gaussian medians decorrelating over ``W + 4 dt`` (:func:`_set_for_rate`: 3.0 sigmas for
+an IP mode's 30-minute windows, 3.3 to 3.5 for the chain modes' 5- to 10-minute ones) and
+clear 1.5 sigmas lower; damping alarms (whose estimates scatter more) at 6 and 4. The hold
+is ``hold_estimates`` (2) estimate intervals of the mode (``hold_s`` for health and data
+alarms), so an IP mode updated every 3 minutes must stay above set for two more
+estimates, a 0.6 Hz mode for one minute.
+
+Only modes the tracker locks on alarm (:meth:`AlarmEngine.trackable`): over the reference
+period the tracked damping's median within a factor 3 of the model's, and the single-window
+frequency scatter at most 1.5 times its physics limit. The rest (weakly excited or spurious
+modes of an identified model) are tracked and published but never alarm.
+
+False-alarm rate: the stated 0.1 per trackable mode per day (0.6 a day for the demo
+model's six) assumes Gaussian, calibrated medians; ``bench/detection.py`` measured none in
+4 h of stationary data and one in 3 h of the step sessions' other modes.
 
 Every change is written to ``alarms.sqlite`` (stdlib ``sqlite3``) under the data dir, so
 the alarms of a session survive a server or worker restart; acknowledge and shelve
@@ -32,6 +48,8 @@ import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
+
+import scipy.special
 
 from observer import Calibration, calibrate, drift_score
 
@@ -71,7 +89,7 @@ class Thresholds:
     clear_sigma: float = 2.5
     major_sigma: float = 8.0
     hold_s: float = 180.0
-    reference_period_s: float = 900.0
+    reference_period_s: float = 1800.0
     min_reference_points: int = 5
     floor_factor: float = 1.5
     damping_set_sigma: float = 6.0
@@ -79,6 +97,12 @@ class Thresholds:
     health_set: float = 4.0
     health_clear: float = 2.0
     health_invalid: float = 50.0
+    smooth_estimates: int = 5
+    hold_estimates: int = 2
+    max_excess: float = 1.5
+    min_gate_points: int = 10
+    false_alarms_per_day: float | None = 0.1
+    max_damping_ratio_error: float = 3.0
 
 
 class AlarmDB:
@@ -142,6 +166,32 @@ class _Track:
     alarm: AlarmInfo | None = None
     above_since: float | None = None
     below_since: float | None = None
+    recent: list[tuple[float, float]] = field(default_factory=list)
+    raw: list[tuple[float, float]] = field(default_factory=list)
+    excess: float = math.nan
+    span_s: float = 0.0
+
+
+def _set_for_rate(per_day: float, independent_s: float) -> float:
+    """Return the set threshold (sigmas) giving ``per_day`` false alarms of one mode.
+
+    The running median decorrelates over about ``independent_s`` (a window plus the
+    median's span), so a day holds ``86400 / independent_s`` independent values; each
+    exceeds ``z`` in magnitude with probability ``erfc(z / sqrt 2)``. Never below 2.5.
+    """
+    n = 86400.0 / max(independent_s, 1.0)
+    p = min(0.5, per_day / n)
+    return max(2.5, float(scipy.special.ndtri(1.0 - p / 2.0)))
+
+
+def _excess(raw: builtins.list[tuple[float, float]]) -> float:
+    """Robust spread of ``(value - median) / sigma``: scatter in units of the physics limit."""
+    if len(raw) < 3:
+        return math.inf
+    vals = sorted(v for v, _ in raw)
+    med = vals[len(vals) // 2]
+    r = sorted(abs(v - med) / s for v, s in raw)
+    return 1.4826 * r[len(r) // 2]
 
 
 class AlarmEngine:
@@ -157,6 +207,27 @@ class AlarmEngine:
         for a in self.alarms.values():
             if a.state != "resolved":
                 self._tracks.setdefault((a.model, a.mode, a.kind), _Track()).alarm = a
+
+    def new_pass(self, t_s: float, reason: str) -> list[AlarmInfo]:
+        """Start the session's data again (a replay looped or restarted from its start).
+
+        Session time goes back, so the open alarms of the previous pass are resolved (their
+        message says why; history is kept) and every mode is calibrated again from the new
+        pass's reference period. Returns the alarms that changed.
+        """
+        changed = []
+        for a in list(self.alarms.values()):
+            if a.state == "resolved":
+                continue
+            a = a.model_copy(
+                update={"state": "resolved", "since_s": t_s, "message": f"{a.message} ({reason})"}
+            )
+            self.alarms[a.id] = a
+            self.db.save(self.session, a)
+            changed.append(a)
+        self._tracks = {}
+        self._start_s = None
+        return changed
 
     # ------------------------------------------------------------------ inputs
     def observe_mode(
@@ -180,12 +251,17 @@ class AlarmEngine:
         if self._start_s is None:
             self._start_s = t_s
         tr = self._tracks.setdefault((model, mode, kind), _Track())
-        rel = value / reference - 1.0 if reference else math.nan
-        rel_sigma = sigma / abs(reference) if reference else math.nan
+        raw = value / reference - 1.0 if reference else math.nan
+        raw_sigma = sigma / abs(reference) if reference else math.nan
+        rel, rel_sigma, step_s = self._smooth(tr, t_s, raw, raw_sigma, window_s)
         if tr.calibration is None:
-            if math.isfinite(rel):
-                tr.values.append(rel)
-                tr.floors.append(rel_sigma)
+            if math.isfinite(raw) and raw_sigma > 0:
+                tr.raw.append((raw, raw_sigma))
+            # the reference spread is that of single windows (a conservative unit for the
+            # median, which scatters less); the floor is the median's physics limit
+            if math.isfinite(raw):
+                tr.values.append(raw)
+                tr.floors.append(rel_sigma if math.isfinite(rel_sigma) else raw_sigma)
                 tr.windows.append(window_s)
             if (
                 t_s - self._start_s >= self.th.reference_period_s
@@ -197,10 +273,11 @@ class AlarmEngine:
                 mid = sorted(finite)[len(finite) // 2] if finite else 0.0
                 floor = self.th.floor_factor * mid
                 tr.calibration = calibrate(tr.values, floor=floor)
+                tr.excess = _excess(tr.raw)
                 wins = sorted(w for w in tr.windows if math.isfinite(w))
                 tr.ref_window_s = wins[len(wins) // 2] if wins else math.nan
             return []
-        if not math.isfinite(rel):
+        if not math.isfinite(rel) or not self.trackable(model, mode):
             return []
         cal = tr.calibration
         if math.isfinite(tr.ref_window_s) and math.isfinite(window_s) and window_s > 0:
@@ -209,6 +286,10 @@ class AlarmEngine:
             cal = Calibration(cal.baseline, spread, cal.n)
         z = abs(drift_score(rel, cal))
         set_at, clear_at = self.th.set_sigma, self.th.clear_sigma
+        fa = self.th.false_alarms_per_day
+        if fa is not None and fa > 0 and kind == "frequency" and math.isfinite(window_s):
+            set_at = _set_for_rate(fa, window_s + tr.span_s)
+            clear_at = set_at - (self.th.set_sigma - self.th.clear_sigma)
         if kind == "damping":  # damping estimates scatter far more than frequencies
             set_at, clear_at = self.th.damping_set_sigma, self.th.damping_clear_sigma
         sev = "MAJOR" if z >= max(self.th.major_sigma, 2 * set_at) else "MINOR"
@@ -229,7 +310,69 @@ class AlarmEngine:
             value,
             reference,
             msg,
+            hold_s=self.th.hold_estimates * step_s if step_s > 0 else self.th.hold_s,
         )
+
+    def trackable(self, model: str, mode: int) -> bool:
+        """Whether the tracker locks on this mode (judged from the reference period).
+
+        A mode is alarmed on only when, over the reference period, its tracked damping's
+        median is within ``max_damping_ratio_error`` times the model's (a tracker that
+        reports ten times the damping is fitting noise or a neighbour, not this mode) and
+        the robust spread of its single-window frequencies, in units of each window's
+        physics limit, is at most ``max_excess`` (``bench/detection.py``: in the
+        simulator the well-excited modes' reference scatter is 0.2 to 1.0 times the limit,
+        the weak or spurious ones 1.9 to 14 times). Modes that fail this raise no frequency
+        or damping alarm; their estimates are still published.
+        """
+        f = self._tracks.get((model, mode, "frequency"))
+        d = self._tracks.get((model, mode, "damping"))
+        if f is None or f.calibration is None:
+            return False
+        if len(f.raw) < self.th.min_gate_points:
+            return True  # too short a reference to judge the tracker: the benefit of the doubt
+        if d is None or d.calibration is None:
+            return False
+        r = self.th.max_damping_ratio_error
+        ratio = 1.0 + d.calibration.baseline
+        if not (1.0 / r <= ratio <= r):
+            return False
+        return bool(f.excess <= self.th.max_excess)
+
+    def _smooth(
+        self, tr: _Track, t_s: float, rel: float, rel_sigma: float, window_s: float
+    ) -> tuple[float, float, float]:
+        """Return the running median of the last ``smooth_estimates`` relative drifts.
+
+        Also returns its physics-limit sigma and the interval between estimates.
+        A median of ``k`` windows of length ``W`` taken every ``dt`` rests on
+        ``W + (k - 1) dt`` seconds of data, so its limit is the single window's times
+        ``sqrt(W / (W + (k - 1) dt))`` (the windows overlap: averaging them gains only the
+        new data they bring). The median, unlike a mean, ignores the isolated windows in
+        which the tracker matched a neighbouring mode's pole.
+        """
+        k = max(1, int(self.th.smooth_estimates))
+        if tr.recent and t_s < tr.recent[-1][0]:
+            tr.recent.clear()  # the session was sought back: start the median again
+        last_t = tr.recent[-1][0] if tr.recent else math.nan
+        tr.recent.append((t_s, rel))
+        del tr.recent[:-k]
+        step = t_s - last_t if math.isfinite(last_t) else 0.0
+        vals = [v for _, v in tr.recent if math.isfinite(v)]
+        if k == 1:
+            return rel, rel_sigma, step
+        if len(vals) < (k + 1) // 2 or not math.isfinite(rel):
+            return math.nan, rel_sigma, step
+        med = (
+            float(sorted(vals)[len(vals) // 2])
+            if len(vals) % 2
+            else float(0.5 * (sorted(vals)[len(vals) // 2 - 1] + sorted(vals)[len(vals) // 2]))
+        )
+        span = tr.recent[-1][0] - tr.recent[0][0]
+        tr.span_s = span
+        if math.isfinite(window_s) and window_s > 0:
+            rel_sigma = rel_sigma * math.sqrt(window_s / (window_s + span))
+        return med, rel_sigma, step
 
     def observe_health(self, t_s: float, model: str, nis_per_output: float) -> list[AlarmInfo]:
         """Feed the mean NIS per output of one block; return changed alarms."""
@@ -297,7 +440,10 @@ class AlarmEngine:
         value: float,
         reference: float,
         message: str,
+        *,
+        hold_s: float | None = None,
     ) -> list[AlarmInfo]:
+        hold = self.th.hold_s if hold_s is None else hold_s
         a = tr.alarm
         changed: AlarmInfo | None = None
         val = value if math.isfinite(value) else None
@@ -322,7 +468,7 @@ class AlarmEngine:
         elif a.state == "pending":
             if score < clear_at:
                 changed = a.model_copy(update={"state": "resolved", "since_s": t, "value": val})
-            elif score > set_at and t - a.since_s >= self.th.hold_s:
+            elif score > set_at and t - a.since_s >= hold:
                 changed = a.model_copy(
                     update={
                         "state": "firing",
@@ -337,7 +483,7 @@ class AlarmEngine:
             if score < clear_at:
                 if tr.below_since is None:
                     tr.below_since = t
-                if t - tr.below_since >= self.th.hold_s:
+                if t - tr.below_since >= hold:
                     changed = a.model_copy(update={"state": "resolved", "since_s": t, "value": val})
             else:
                 tr.below_since = None

@@ -1,8 +1,10 @@
 """The embedded demo: simulated recordings, identified models, a looping replay.
 
 On a first start (no ``demo/ready.json`` under the data dir) a background task writes the
-demo set with :func:`recordings.write_demo` (three 1800 s excitations of suspension WE and
-a two-hour ambient session with an IP temperature drift from 900 s on), identifies one
+demo set with :func:`recordings.write_demo` (three 900 s excitations of suspension WE and
+a two-hour ambient session with an IP temperature drift of 4.4 K, -3 % on IP-x, over 30
+minutes from 1800 s on, after the alarms' reference period: the detection floor of
+``bench/detection.py``), identifies one
 observer model from the three excitations together with :func:`observer.n4sid` (in a
 worker process), and starts a looping replay of the ambient session (session id
 ``demo``). Later starts find ``ready.json`` and only start the replay. ``/api/health``
@@ -34,7 +36,16 @@ def _write_demo(out_dir: str) -> dict[str, Any]:  # pragma: no cover - worker pr
     from . import backend
 
     write_demo = backend.api(recordings, "write_demo")
-    demo = write_demo(out_dir, seed=0)
+    # 900 s excitations identify the demo's model as well as the paper's 1800 s for the
+    # tracked modes (bench/detection.py uses the same) and halve the first start
+    demo = write_demo(
+        out_dir,
+        seed=0,
+        experiment_s=900.0,
+        drift_k=4.4,
+        drift_ramp_s=1800.0,
+        drift_start_s=1800.0,
+    )
     return {
         "experiments": {k: str(v) for k, v in demo.experiments.items()},
         "ambient": str(demo.ambient),

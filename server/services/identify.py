@@ -59,6 +59,19 @@ def identify_recordings(
         us.append(u[:, ok])
         ys.append(y[:, ok])
     assert fs is not None
+    # a single-excitation recording holds the other coils at exactly zero: an input that
+    # never moves cannot be identified (its columns of B and D are unobservable), so it
+    # is left out, and the job result says so
+    silent = [s for i, s in enumerate(inputs) if all(not np.any(u[i]) for u in us)]
+    notes: list[str] = []
+    if silent and len(silent) < len(inputs):
+        keep = [i for i, s in enumerate(inputs) if s not in silent]
+        us = [u[keep] for u in us]
+        inputs = [inputs[i] for i in keep]
+        notes.append(
+            f"left out the input{'s' if len(silent) > 1 else ''} {', '.join(silent)}: "
+            "all zero in every recording, so not identifiable"
+        )
     n4sid = backend.api(observer, "n4sid")
     res = n4sid(
         us,
@@ -74,6 +87,7 @@ def identify_recordings(
         "singular_values": np.asarray(res.singular_values).tolist(),
         "order_reason": str(res.order_reason),
         "identified_from": [Path(p).stem for p in paths],
+        "notes": notes,
     }
     return {"document": doc, "extra": extra, "suspension": suspension}
 
@@ -252,7 +266,10 @@ class IdentificationManager:
         job.model = entry.id
         job.progress = 1.0
         job.state = "done"
-        job.extra = {"order_reason": result["extra"].get("order_reason")}
+        job.extra = {
+            "order_reason": result["extra"].get("order_reason"),
+            "notes": result["extra"].get("notes", []),
+        }
 
     async def close(self) -> None:
         """Stop every running job."""

@@ -41,7 +41,7 @@ class PipelineConfig:
     fast_block_s: float = 10.0
     tracking_window_s: float = 1800.0
     tracking_min_window_s: float = 120.0
-    tracking_periods: float = 150.0
+    tracking_periods: float = 200.0
     tracking_step_s: float = 30.0
     bode_every_s: float = 120.0
     health_window_s: float = 60.0
@@ -209,7 +209,9 @@ class Pipeline:
         return {
             "sample_rate_hz": self.fs,
             "duration_s": self.duration_s,
-            "suspension": self.source.suspension if self.source else "",
+            "suspension": (
+                self.source.suspension if self.source else str(self.cfg.extra.get("suspension", ""))
+            ),
             "signals": self.signals,
             "models": [self._static(rt) for rt in self.models],
         }

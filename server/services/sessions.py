@@ -118,6 +118,10 @@ class Session:
             queue_frames=settings.client_queue_frames,
         )
         self.alarms = AlarmEngine(alarm_db, sid, thresholds)
+        if kind == "replay" and start_s == 0.0:
+            # a replay that starts from the beginning again (the demo after a server
+            # restart): the previous run's open alarms are closed, history kept
+            self.alarms.new_pass(0.0, "closed: the session started again")
         self.trends = TrendStore()
         self.info: dict[str, Any] = {}
         self.static_frames: list[BaseModel] = []
@@ -293,7 +297,10 @@ class Session:
                 if self.loop:
                     async with self._lock:
                         await self.worker.seek(0.0)
+                        closed = self.alarms.new_pass(0.0, "closed: the replay looped")
                     self._target_s = 0.0
+                    for a in closed:
+                        self.publish(AlarmMessage(t=0.0, alarm=a))
                     self.publish(self.status_message())
                 else:
                     self._transition("end")
@@ -592,7 +599,9 @@ class SessionManager:
             and set(m.get("inputs", [])) | set(m.get("outputs", [])) <= set(signals)
             and abs(float(m.get("sample_rate_hz", sample_rate_hz)) - sample_rate_hz) < 1e-6
         ]
-        cfg = self._config(sid, None, ids, sample_rate_hz)
+        cfg = dataclasses.replace(
+            self._config(sid, None, ids, sample_rate_hz), extra={"suspension": suspension}
+        )
         sess = Session(
             sid=sid,
             kind="live",

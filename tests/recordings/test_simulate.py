@@ -232,3 +232,25 @@ def test_unknown_scenario_and_drive_are_refused(plant) -> None:  # type: ignore[
         Scenario("earthquake")
     with pytest.raises(RecordingError, match="drive must be one of"):
         simulate_experiment(plant, "yCorr", 10)
+
+
+def test_frequency_step_scenario_moves_one_mode_and_keeps_its_shape(plant) -> None:  # type: ignore[no-untyped-def]
+    from recordings import RecordingError
+
+    sc = Scenario("frequency_step", start_s=60, ramp_s=0, mode=5, frequency_factor=1.01)
+    sim = simulate_ambient(plant, 120, scenario=sc, seed=3, segment_s=20)
+    first, last = sim.truth["tracks"][0], sim.truth["tracks"][-1]
+    ratio = np.array(last["frequency_hz"]) / np.array(first["frequency_hz"])
+    expected = np.ones(len(plant.modes))
+    expected[5] = 1.01
+    np.testing.assert_allclose(ratio, expected, rtol=1e-9)
+    # the stiffness is rebuilt from the same mass-normalised shapes: K Phi = M Phi w^2
+    s = np.ones(len(plant.modes))
+    s[5] = 1.01
+    moved = superattenuator_plant(plant.seed, frequency_scale=s)
+    w2, Phi = la.eigh(moved.K, moved.M)
+    w2_0, Phi_0 = la.eigh(plant.K, plant.M)
+    np.testing.assert_allclose(np.abs(np.sum(Phi * (plant.M @ Phi_0), axis=0)), 1.0, atol=1e-8)
+    np.testing.assert_allclose(w2 / w2_0, s**2, rtol=1e-9)
+    with pytest.raises(RecordingError, match="scenario mode 99"):
+        simulate_ambient(plant, 10, scenario=Scenario("frequency_step", mode=99))

@@ -9,17 +9,31 @@ import pytest
 
 from server.services.alarms import AlarmDB, AlarmEngine, Thresholds
 
-TH = Thresholds(set_sigma=4, clear_sigma=2.5, major_sigma=8, hold_s=60, reference_period_s=1500)
+TH = Thresholds(
+    set_sigma=4,
+    clear_sigma=2.5,
+    major_sigma=8,
+    hold_s=60,
+    reference_period_s=1500,
+    false_alarms_per_day=None,
+)
 F0 = 0.5
 
 
 def _feed(eng: AlarmEngine, t0: float, t1: float, rel: float, rng: np.random.Generator) -> list:
-    """Tracked frequency every 30 s with 0.1 % noise and a relative offset ``rel``."""
+    """Tracked frequency every 30 s with 0.1 % noise (its stated sigma) and an offset ``rel``."""
     out = []
     for t in np.arange(t0, t1, 30.0):
         f = F0 * (1 + rel + 1e-3 * rng.standard_normal())
-        out += eng.observe_mode(float(t), "m", 0, "frequency", f, F0, 1e-4)
+        out += eng.observe_mode(float(t), "m", 0, "frequency", f, F0, 1e-3 * F0)
+        # a damping estimate near the model's, so that the mode counts as trackable
+        out += eng.observe_mode(float(t), "m", 0, "damping", 0.01, 0.01, 1e-3)
     return out
+
+
+def _damping(eng: AlarmEngine, t: float) -> None:
+    """A damping estimate equal to the model's: the mode counts as trackable."""
+    eng.observe_mode(t, "m", 0, "damping", 0.01, 0.01, 1e-3)
 
 
 @pytest.fixture
@@ -58,13 +72,64 @@ def test_pending_firing_resolved_lifecycle(db: AlarmDB) -> None:
 
 
 def test_short_excursion_never_fires(db: AlarmDB) -> None:
-    eng = AlarmEngine(db, "s", TH)
+    th = Thresholds(**{**TH.__dict__, "hold_estimates": 4})
+    eng = AlarmEngine(db, "s", th)
     rng = np.random.default_rng(2)
     _feed(eng, 0, 1800, 0.0, rng)
-    changes = _feed(eng, 1800, 1830, 0.02, rng)  # one window only
-    changes += _feed(eng, 1830, 2100, 0.0, rng)
+    # three windows of five: the running median stays displaced for three estimates (90 s),
+    # shorter than the hold
+    changes = _feed(eng, 1800, 1890, 0.02, rng)
+    changes += _feed(eng, 1890, 2100, 0.0, rng)
     assert [a.state for a in changes] == ["pending", "resolved"]
     assert changes[-1].fired_s is None
+
+
+def test_isolated_outlier_window_is_ignored(db: AlarmDB) -> None:
+    """The tracker sometimes matches a neighbour's pole for one window: the median drops it."""
+    eng = AlarmEngine(db, "s", TH)
+    rng = np.random.default_rng(6)
+    _feed(eng, 0, 1800, 0.0, rng)
+    changes = _feed(eng, 1800, 1860, 0.10, rng)  # two of five windows 100 sigma off
+    changes += _feed(eng, 1860, 2400, 0.0, rng)
+    assert changes == []
+    single = Thresholds(**{**TH.__dict__, "smooth_estimates": 1})
+    eng1 = AlarmEngine(db, "s1", single)
+    _feed(eng1, 0, 1800, 0.0, rng)
+    assert [a.state for a in _feed(eng1, 1800, 1830, 0.10, rng)] == ["pending"]
+
+
+def test_hold_lasts_at_least_two_estimates(db: AlarmDB) -> None:
+    """An IP mode's estimate comes every few minutes: one estimate above set never fires."""
+    eng = AlarmEngine(db, "s", TH)
+    rng = np.random.default_rng(7)
+    states = []
+    for t in np.arange(0, 6000, 180.0):  # one estimate every 180 s, hold_s is only 60
+        rel = 0.02 if t >= 3000 else 0.0
+        f = F0 * (1 + rel + 1e-3 * rng.standard_normal())
+        _damping(eng, float(t))
+        states += [
+            (float(t), a.state)
+            for a in eng.observe_mode(float(t), "m", 0, "frequency", f, F0, 1e-3 * F0)
+        ]
+    pending = next(t for t, s in states if s == "pending")
+    fired = next(t for t, s in states if s == "firing")
+    assert fired - pending >= 2 * 180.0
+
+
+def test_untrackable_mode_raises_nothing(db: AlarmDB) -> None:
+    """A tracker reporting ten times the model's damping is not locked on the mode."""
+    eng = AlarmEngine(db, "s", TH)
+    rng = np.random.default_rng(8)
+    out = []
+    for t in np.arange(0, 4000, 30.0):
+        rel = 0.05 if t > 2000 else 0.0
+        f = F0 * (1 + rel + 1e-3 * rng.standard_normal())
+        out += eng.observe_mode(float(t), "m", 0, "frequency", f, F0, 1e-4)
+        out += eng.observe_mode(
+            float(t), "m", 0, "damping", 0.05 * (1 + 0.1 * rng.random()), 0.005, 1e-4
+        )
+    assert not eng.trackable("m", 0)
+    assert out == []
 
 
 def test_hysteresis_between_set_and_clear(db: AlarmDB) -> None:
@@ -132,22 +197,77 @@ def test_reference_spread_is_rescaled_to_longer_windows(db: AlarmDB) -> None:
     rng = np.random.default_rng(5)
     for t in np.arange(0, 1800, 30.0):  # 200 s windows, 1 % scatter
         f = F0 * (1 + 0.01 * rng.standard_normal())
-        eng.observe_mode(float(t), "m", 0, "frequency", f, F0, 1e-4, 200.0)
-    # 1800 s windows: scatter sqrt(200/1800) = 1/3 of that; a 2 % shift is 6 such sigmas
+        _damping(eng, float(t))
+        eng.observe_mode(float(t), "m", 0, "frequency", f, F0, 0.01 * F0, 200.0)
+    # 1800 s windows: scatter sqrt(200/1800) = 1/3 of that; a 3 % shift is 9 such sigmas
     states = []
     for t in np.arange(1800, 2400, 30.0):
-        f = F0 * (1.02 + 0.003 * rng.standard_normal())
+        f = F0 * (1.03 + 0.0033 * rng.standard_normal())
+        _damping(eng, float(t))
         states += [
-            a.state for a in eng.observe_mode(float(t), "m", 0, "frequency", f, F0, 1e-4, 1800.0)
+            a.state
+            for a in eng.observe_mode(float(t), "m", 0, "frequency", f, F0, 0.0033 * F0, 1800.0)
         ]
     assert "firing" in states
     # the same shift seen through the short windows stays below 4 sigma
     eng2 = AlarmEngine(db, "s2", TH)
     for t in np.arange(0, 1800, 30.0):
+        _damping(eng2, float(t))
         eng2.observe_mode(
-            float(t), "m", 0, "frequency", F0 * (1 + 0.01 * rng.standard_normal()), F0, 1e-4, 200.0
+            float(t),
+            "m",
+            0,
+            "frequency",
+            F0 * (1 + 0.01 * rng.standard_normal()),
+            F0,
+            0.01 * F0,
+            200.0,
         )
     quiet = []
     for t in np.arange(1800, 2400, 30.0):
-        quiet += eng2.observe_mode(float(t), "m", 0, "frequency", F0 * 1.02, F0, 1e-4, 200.0)
+        _damping(eng2, float(t))
+        quiet += eng2.observe_mode(float(t), "m", 0, "frequency", F0 * 1.03, F0, 0.01 * F0, 200.0)
+    assert eng2.trackable("m", 0)
     assert [a.state for a in quiet if a.state == "firing"] == []
+
+
+def test_new_pass_closes_open_alarms_and_recalibrates(db: AlarmDB, tmp_path: Path) -> None:
+    """A looping replay goes back in time: the last pass's alarms close, history stays."""
+    eng = AlarmEngine(db, "s", TH)
+    rng = np.random.default_rng(9)
+    _feed(eng, 0, 1800, 0.0, rng)
+    fired = _feed(eng, 1800, 2100, 0.02, rng)[-1]
+    assert fired.state == "firing"
+    pending = _feed(eng, 2100, 2130, 0.2, rng)  # nothing new: the same alarm keeps firing
+    assert pending == []
+    [closed] = eng.new_pass(0.0, "closed: the replay looped")
+    assert closed.id == fired.id
+    assert closed.state == "resolved"
+    assert closed.message.endswith("(closed: the replay looped)")
+    assert eng.limits("m", 0, "frequency", F0) is None  # calibrated again from the new pass
+    assert _feed(eng, 0, 1800, 0.0, rng) == []
+    # a later engine on the same database sees the whole history, nothing open
+    again = AlarmEngine(AlarmDB(tmp_path / "alarms.sqlite"), "s", TH)
+    assert [(a.id, a.state) for a in again.list()] == [(fired.id, "resolved")]
+
+
+def test_seeking_back_restarts_the_running_median(db: AlarmDB) -> None:
+    eng = AlarmEngine(db, "s", TH)
+    rng = np.random.default_rng(10)
+    _feed(eng, 0, 1800, 0.0, rng)
+    assert _feed(eng, 600, 900, 0.0, rng) == []  # session time went back by 20 minutes
+    changes = _feed(eng, 900, 1200, 0.02, rng)
+    assert [a.state for a in changes][:2] == ["pending", "firing"]
+
+
+def test_set_threshold_follows_the_stated_false_alarm_rate() -> None:
+    """``per_day`` false alarms over ``86400 / T`` independent values: two-sided normal tail."""
+    import scipy.stats
+
+    from server.services.alarms import _set_for_rate
+
+    for per_day, T in [(0.1, 2520.0), (0.1, 442.0), (0.27, 864.0)]:
+        z = _set_for_rate(per_day, T)
+        assert 2 * scipy.stats.norm.sf(z) * 86400.0 / T == pytest.approx(per_day, rel=1e-9)
+    assert _set_for_rate(0.27, 864.0) == pytest.approx(3.0, abs=1e-3)
+    assert _set_for_rate(100.0, 3600.0) == 2.5  # never below 2.5

@@ -174,6 +174,7 @@ def test_ingest_feeds_a_live_session(client: TestClient) -> None:
         assert "same number" in json.loads(ws.receive_text())["detail"]
     st = client.get("/api/sessions/live-WE").json()
     assert st["kind"] == "live"
+    assert st["suspension"] == "WE"
     assert st["models"] == [mid]
     assert st["position_s"] == pytest.approx(200.0)
     r = client.post("/api/sessions/live-WE/control", json={"action": "pause"})

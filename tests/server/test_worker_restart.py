@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 from pathlib import Path
 
 import pytest
@@ -24,12 +25,20 @@ def test_dead_worker_is_restarted_and_the_session_resumes(tmp_path: Path) -> Non
             suspension="WE", sample_rate_hz=10.0, data=simulate_plant(900, seed=4)
         )
         mid = hub.models.add(parse_document(model_document())).id
-        th = Thresholds(reference_period_s=0.0, min_reference_points=1, set_sigma=0.0)
+        th = Thresholds(
+            reference_period_s=0.0,
+            min_reference_points=1,
+            set_sigma=0.0,
+            max_excess=math.inf,  # every mode alarms: there must be alarms to keep
+            max_damping_ratio_error=math.inf,
+            false_alarms_per_day=None,
+        )
         sess = await hub.sessions.create_replay(rec["id"], [mid], speed=0, thresholds=th)
         client = sess.fanout.add()
         while sess.position_s < 300:
             await asyncio.sleep(0.05)
         before = {a.id: a for a in sess.alarms.list()}
+        assert before
         await sess.control("pause")
         pos = sess.position_s
         await sess.crash_worker()

@@ -1,0 +1,211 @@
+"""Detection floors of the drift alarms, measured on the simulator's ambient sessions.
+
+Run by hand (not a test): ``OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/detection.py``.
+It identifies the demo model (N4SID, order 30) from three simulated excitations, then
+replays ambient sessions through the server's own :class:`Pipeline` and
+:class:`AlarmEngine` (as fast as possible, no server) and prints each floor of issue 4
+with PASS/FAIL and the numbers:
+
+- an IP frequency drift of 3 % spread over 30 minutes fires within 60 minutes of its onset;
+- a 1 % frequency step of a well-excited chain mode above 0.3 Hz fires within 10 minutes;
+- no alarm over 2 hours of stationary data (several seeds).
+
+It also prints, for every tracked mode of the stationary runs, the observed scatter of
+the tracked frequency against the physics limit ``sqrt(zeta / (2 pi f T))``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np
+
+from recordings.simulate import (
+    Scenario,
+    simulate_ambient,
+    superattenuator_plant,
+    write_demo,
+    write_simulation,
+)
+from server.services.alarms import AlarmDB, AlarmEngine, Thresholds
+from server.services.identify import default_signals, identify_recordings
+from server.services.pipeline import Pipeline, PipelineConfig
+from server.services.sources import open_source
+from server.settings import Settings
+
+T_ON = 2700.0  # onset of every change: after the 1800 s reference period and a margin
+
+
+def identify(tmp: Path, experiment_s: float) -> dict[str, Any]:
+    demo = write_demo(tmp / "demo", seed=0, experiment_s=experiment_s, ambient_s=60.0)
+    paths = [str(p) for p in demo.experiments.values()]
+    ins, outs = default_signals(open_source(Path(paths[0])).signals)
+    t = time.perf_counter()
+    res = identify_recordings(paths, ins, outs, 30)
+    print(f"identified the model from 3 x {experiment_s:.0f} s in {time.perf_counter() - t:.1f} s")
+    doc: dict[str, Any] = res["document"]
+    return doc
+
+
+def replay(
+    tmp: Path, doc: dict[str, Any], scenario: Scenario, duration_s: float, seed: int
+) -> dict[str, Any]:
+    """Replay one ambient session; return the alarms and the tracked estimates."""
+    plant = superattenuator_plant(0)
+    sim = simulate_ambient(plant, duration_s, scenario=scenario, seed=seed, excitation_rms=0.02)
+    path, _ = write_simulation(sim, tmp / f"amb_{scenario.name}_{seed}.mcap", chunk_duration_s=10.0)
+    st = Settings()  # the server's own defaults, as SessionManager builds them
+    cfg = PipelineConfig(
+        session_id="bench",
+        source_path=str(path),
+        models=(("m", doc),),
+        block_s=st.block_s,
+        fast_block_s=max(st.block_s, 30.0),
+        tracking_window_s=st.tracking_window_s,
+        tracking_step_s=st.tracking_step_s,
+    )
+    pipe = Pipeline(cfg)
+    info = pipe.info()
+    refs = {r["index"]: r for r in info["models"][0]["modes"]}
+    db = AlarmDB(tmp / f"alarms_{scenario.name}_{seed}.sqlite")
+    eng = AlarmEngine(db, "bench", Thresholds(reference_period_s=st.reference_period_s))
+    fired: list[dict[str, Any]] = []
+    tracks: dict[int, list[tuple[float, float, float, float]]] = {}
+    for ev in pipe.advance(duration_s, fast=True):
+        if ev["kind"] != "track":
+            continue
+        mode = int(ev["mode"])
+        ref = refs[mode]
+        t = float(ev["t"])
+        f = float(ev["frequency_hz"])
+        tracks.setdefault(mode, []).append((t, f, float(ev["frequency_sigma_hz"]), ev["window_s"]))
+        for kind, value, refv, sig in (
+            ("frequency", f, ref["frequency_hz"], ev["frequency_sigma_hz"]),
+            ("damping", ev["damping_ratio"], ref["damping_ratio"], ev["damping_sigma"]),
+        ):
+            for a in eng.observe_mode(
+                t, "m", mode, kind, float(value), refv, float(sig), ev["window_s"]
+            ):  # type: ignore[arg-type]
+                if a.state == "firing":
+                    fired.append(  # noqa: PERF401
+                        {
+                            "t": t,
+                            "mode": mode,
+                            "kind": kind,
+                            "f_ref": ref["frequency_hz"],
+                            "value": a.value,
+                            "severity": a.severity,
+                        }
+                    )
+    db.close()
+    return {"fired": fired, "tracks": tracks, "refs": refs, "truth": sim.truth, "engine": eng}
+
+
+def nearest(refs: dict[int, Any], f_hz: float) -> int:
+    return min(refs, key=lambda k: abs(math.log(refs[k]["frequency_hz"] / f_hz)))
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--experiment-s", type=float, default=900.0)
+    ap.add_argument("--stationary-seeds", type=int, default=2)
+    ap.add_argument("--only", choices=["ip", "chain", "stationary"], default=None)
+    args = ap.parse_args()
+    plant = superattenuator_plant(0)
+    results: list[tuple[str, bool, str]] = []
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        doc = identify(tmp, args.experiment_s)
+        if args.only in (None, "ip"):
+            # IP-x: -0.684 % per K, so 4.4 K is -3 %, spread over 30 minutes from t = 900 s
+            coef = plant.modes[1].frequency_hz
+            warm = superattenuator_plant(0, ip_temperature_k=1.0).modes[1].frequency_hz
+            dk = 0.03 / abs(1 - warm / coef)
+            sc = Scenario("temperature_drift", start_s=T_ON, ramp_s=1800.0, temperature_k=dk)
+            r = replay(tmp, doc, sc, 7200.0, 11)
+            ip = {nearest(r["refs"], m.frequency_hz): m.name for m in plant.modes[:3]}
+            hits = [a for a in r["fired"] if a["mode"] in ip and a["kind"] == "frequency"]
+            first = {ip[a["mode"]]: a["t"] - T_ON for a in reversed(hits)}
+            ok = "IP-x" in first and first["IP-x"] <= 3600.0
+            others = [a for a in r["fired"] if a["mode"] not in ip]
+            results.append(
+                (
+                    "IP-x -3 % over 30 min fires within 60 min of onset",
+                    ok,
+                    f"first firing after onset: {first or 'none'} s; "
+                    f"IP-z (drifts {100 * (1 - superattenuator_plant(0, ip_temperature_k=dk).modes[0].frequency_hz / plant.modes[0].frequency_hz):.1f} %) too; "
+                    f"{len(others)} alarms of non-IP modes",
+                )
+            )
+        if args.only in (None, "chain"):
+            # chain-ty2 (0.33 Hz), chain-x1 (0.62 Hz), chain-z1 (0.67 Hz): +1 % at 1800 s, one run each
+            for pm in (4, 7, 8):
+                sc = Scenario(
+                    "frequency_step", start_s=T_ON, ramp_s=0.0, mode=pm, frequency_factor=1.01
+                )
+                r = replay(tmp, doc, sc, T_ON + 1800.0, 20 + pm)
+                k = nearest(r["refs"], plant.modes[pm].frequency_hz)
+                hits = [a for a in r["fired"] if a["mode"] == k and a["kind"] == "frequency"]
+                dt = min((a["t"] - T_ON for a in hits if a["t"] >= T_ON), default=math.inf)
+                false = [a for a in r["fired"] if a["mode"] != k or a["t"] < T_ON]
+                for a in false:
+                    print(f"  other alarm ({plant.modes[pm].name} run): {a}")
+                results.append(
+                    (
+                        f"{plant.modes[pm].name} ({plant.modes[pm].frequency_hz:.3f} Hz) +1 % step fires within 10 min",
+                        dt <= 600.0,
+                        f"fired {dt:.0f} s after the step; other alarms: {len(false)}",
+                    )
+                )
+        if args.only in (None, "stationary"):
+            n_false = 0
+            ratios: dict[int, list[float]] = {}
+            for s in range(args.stationary_seeds):
+                r = replay(tmp, doc, Scenario("stationary"), 7200.0, 100 + s)
+                n_false += len(r["fired"])
+                for a in r["fired"]:
+                    print(f"  false alarm seed {100 + s}: {a}")
+                for k, tr in r["tracks"].items():
+                    arr = np.array(
+                        [(f, sg, w) for t, f, sg, w in tr if t > 1800 and math.isfinite(f)]
+                    )
+                    if arr.shape[0] < 5:
+                        continue
+                    win = float(np.median(arr[:, 2]))
+                    sub = arr[:: max(1, round(win / (tr[-1][0] - tr[-2][0]) if len(tr) > 1 else 1))]
+                    obs = float(np.std(arr[:, 0]) / np.mean(arr[:, 0]))
+                    lim = float(np.median(arr[:, 1] / arr[:, 0]))
+                    ratios.setdefault(k, []).append(obs / lim)
+                    del sub
+            hours = 2.0 * args.stationary_seeds
+            results.append(
+                (
+                    f"no alarm over 2 h of stationary data ({args.stationary_seeds} seeds)",
+                    n_false == 0,
+                    f"{n_false} firing alarms in {hours:.0f} h",
+                )
+            )
+            print(
+                "tracked frequency scatter / physics limit sqrt(zeta/(2 pi f T)) (stationary, t > 30 min):"
+            )
+            for k in sorted(ratios):
+                print(f"  mode {k}: {np.mean(ratios[k]):.2f}")
+    print()
+    for name, ok, detail in results:
+        print(f"{'PASS' if ok else 'FAIL'}  {name}: {detail}")
+    return 0 if all(ok for _, ok, _ in results) else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
