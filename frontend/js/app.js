@@ -833,6 +833,7 @@ function renderTrend(full) {
   $("#trend-title").textContent = title;
   if (view.startsWith("history")) {
     if (!full) return;
+    $("#trend-title").textContent = `${title} · server ${view === "history-1m" ? "1 min" : "1 s"} bins`;
     const h = state.history?.series.get(key);
     if (!h) {
       drawMessage(plot, "No server trend for this mode yet.");

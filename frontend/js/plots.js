@@ -76,6 +76,9 @@ export function drawTrend(el, series, { ref = {}, limits = {}, title = "" } = {}
     y: series[row.key].slice(),
     xaxis: "x",
     yaxis: i === 0 ? "y" : `y${i + 1}`,
+    // The tracker reports every few seconds, the amplitude every block: the frequency and
+    // damping series have gaps between their points (nulls) that must not hide the line.
+    connectgaps: true,
     name: row.title,
     hovertemplate: `t=%{x:.1f} s<br>${row.title}=%{y:.5g}<extra></extra>`,
   }));
@@ -87,8 +90,8 @@ export function drawTrend(el, series, { ref = {}, limits = {}, title = "" } = {}
       const yaxis = i === 0 ? "y" : `y${i + 1}`;
       const c = traces[i].line.color;
       traces.push(
-        { type: "scatter", mode: "lines", x: series.t_s, y: b.max, xaxis: "x", yaxis, line: { width: 0, color: c }, hoverinfo: "skip", name: "max" },
-        { type: "scatter", mode: "lines", x: series.t_s, y: b.min, xaxis: "x", yaxis, line: { width: 0, color: c }, fill: "tonexty", fillcolor: `${c}33`, hoverinfo: "skip", name: "min" },
+        { type: "scatter", mode: "lines", x: series.t_s, y: b.max, xaxis: "x", yaxis, connectgaps: true, line: { width: 0, color: c }, hoverinfo: "skip", name: "max" },
+        { type: "scatter", mode: "lines", x: series.t_s, y: b.min, xaxis: "x", yaxis, connectgaps: true, line: { width: 0, color: c }, fill: "tonexty", fillcolor: `${c}33`, hoverinfo: "skip", name: "min" },
       );
     });
     for (const t of traces.slice(0, 3)) t.mode = "lines";

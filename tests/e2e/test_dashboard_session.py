@@ -258,4 +258,24 @@ def test_drift_fires_an_alarm_that_can_be_acknowledged(
     assert shelved[0]["shelve_reason"] == "e2e: IP heater work until noon"
     assert shelved[0]["shelved_until_s"] is not None
     tab.screenshot("shelved")
+
+    # The server's 1 s trend bins of the same mode end on the tracked value the table shows.
+    p.select_option("[data-testid=trend-view]", "history-1s")
+    p.wait_for_function(
+        "() => document.querySelector('#trend-title').textContent.endsWith('1 s bins')"
+        " && Number(document.querySelector('[data-testid=trend-plot]').dataset.points) > 0"
+    )
+    hist = p.evaluate(
+        """() => {
+        const plot = document.querySelector("[data-testid=trend-plot]");
+        const f = plot.data[1].y.filter((v) => v !== null);
+        const row = document.querySelector("[data-testid=mode-table] tr.selected");
+        const rowF = row.querySelectorAll("td")[3].textContent;
+        return { f, gaps: plot.data[1].connectgaps === true, row_f: rowF };
+    }"""
+    )
+    assert len(hist["f"]) >= 10  # one tracked value every 10 s from 120 s to 900 s
+    assert hist["gaps"]  # bins without a tracked value do not break the line
+    assert hist["f"][-1] == pytest.approx(float(hist["row_f"]), rel=0.01)
+    tab.screenshot("history")
     assert json.dumps(tab.errors).count("uncaught") == 0
