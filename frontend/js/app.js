@@ -6,7 +6,8 @@ import { api, ApiError, connectSession, mergeSeries, stats as wsStats } from "./
 import { drawBode, drawHsv, drawMessage, drawModal, drawTrend, extendTrend } from "./plots.js";
 
 const $ = (sel) => document.querySelector(sel);
-const MAX_POINTS = 4000; // per mode and quantity in the live buffer
+const MAX_POINTS = 18000; // per mode and quantity in the live buffer: an hour of 0.2 s blocks
+const DRAW_POINTS = 3000; // at most this many points per trend trace on screen
 const SPARK_POINTS = 120;
 const INPUT_ORDER = ["xCorr", "zCorr", "tyCorr"];
 const OUTPUT_ORDER = ["xLvdt", "zLvdt", "tyLvdt"];
@@ -848,8 +849,18 @@ function renderTrend(full) {
   const { series, count } = windowed(b, span);
   const p = state.pending.get(key);
   state.pending.delete(key);
+  if (count > DRAW_POINTS) {
+    // A long window (the last hour at 5 blocks a second): every k-th sample, and the newest,
+    // redrawn in full; SVG paths of tens of thousands of points would stall the page.
+    const k = Math.ceil(count / DRAW_POINTS);
+    const thin = {};
+    for (const [q, v] of Object.entries(series)) thin[q] = v.filter((_, i) => (count - 1 - i) % k === 0);
+    drawTrend(plot, thin, { ref, limits: limitsFor(r), title });
+    plot.dataset.points = String(count);
+    return;
+  }
   // Extend in place; redraw in full when asked, or when a point leaves the panels' ranges.
-  if (full || !plot.data || plot.data.length < 3 || !(p && p.t_s.length ? extendTrend(plot, p, Math.max(count, 2)) : true)) {
+  if (full || !plot.data || plot.data.length < 3 || plot.data[0].x.length > count || !(p && p.t_s.length ? extendTrend(plot, p, Math.max(count, 2)) : true)) {
     drawTrend(plot, series, { ref, limits: limitsFor(r), title });
   }
   plot.dataset.points = String(count);
