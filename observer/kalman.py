@@ -30,20 +30,20 @@ then the tiles in parallel.
 
 from __future__ import annotations
 
-import contextlib
 import itertools
 import os
 import threading
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Any, TypeVar, cast
+from typing import TypeVar, cast
 
 import numpy as np
 import scipy.linalg as la
 import scipy.signal as sig
 from numpy.typing import ArrayLike
 
+from ._blas import one_blas_thread
 from .errors import DimensionError, NotObservableError, NumericalError
 from .types import FloatArray, StateSpaceModel, as_matrix
 
@@ -712,43 +712,6 @@ MODAL_L1, MODAL_L2 = 8, 16
 #: Shortest batch that :meth:`KalmanObserver.run` splits over worker threads.
 PARALLEL_MIN_SAMPLES = 16384
 
-try:  # optional: keeps each worker's BLAS calls single-threaded
-    from threadpoolctl import ThreadpoolController
-
-    _BLAS: ThreadpoolController | None = ThreadpoolController()
-except ImportError:  # pragma: no cover - threadpoolctl absent
-    _BLAS = None
-
-
-_BLAS_LOCK = threading.Lock()
-_BLAS_STATE: dict[str, Any] = {"depth": 0, "limiter": None}
-
-
-@contextlib.contextmanager
-def _one_blas_thread(active: bool) -> Iterator[None]:
-    """Limit BLAS to one thread while our own worker threads run (no oversubscription).
-
-    The limit is process-wide, so overlapping runs from several caller threads share it:
-    the first to enter sets it and the last to leave restores the original thread count
-    (nested threadpoolctl contexts exiting out of order would leave it at one).
-    """
-    if not active or _BLAS is None:
-        yield
-        return
-    with _BLAS_LOCK:
-        if _BLAS_STATE["depth"] == 0:
-            _BLAS_STATE["limiter"] = _BLAS.limit(limits=1, user_api="blas")
-        _BLAS_STATE["depth"] += 1
-    try:
-        yield
-    finally:
-        with _BLAS_LOCK:
-            _BLAS_STATE["depth"] -= 1
-            if _BLAS_STATE["depth"] == 0:
-                _BLAS_STATE["limiter"].restore_original_limits()
-                _BLAS_STATE["limiter"] = None
-
-
 #: Largest eigenvector condition number of ``A - K C`` for the modal engine (rounding
 #: error about ``cond * 1e-16``); above it the dense lifted engine is used.
 MODAL_MAX_CONDITION = 1e4
@@ -945,7 +908,7 @@ class KalmanObserver:
         if isinstance(self._engine, _ModalEngine) and m + p > 0:
             chans = [np.ascontiguousarray(row) for row in (*U, *Y)]
             workers = self.workers if N >= PARALLEL_MIN_SAMPLES else 1
-            with _one_blas_thread(workers > 1):
+            with one_blas_thread(workers > 1):
                 out, x_next = self._engine.run(chans, x0, post, workers)
         else:
             V = np.empty((N, m + p))

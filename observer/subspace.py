@@ -54,8 +54,8 @@ import scipy.linalg as la
 import scipy.optimize as opt
 import scipy.signal as sig
 from numpy.typing import ArrayLike, NDArray
-from threadpoolctl import threadpool_limits
 
+from ._blas import one_blas_thread
 from .errors import DimensionError, IdentificationError, NumericalError
 from .types import FloatArray, StateSpaceModel
 
@@ -1101,12 +1101,13 @@ def _one_blas_thread(func: Callable[..., IdentificationResult]) -> Any:
     where a multi-threaded BLAS spends more time waking and synchronising threads than
     computing: measured on the 2-core machines, the bench plant's 1800 s experiment took
     1.6 s with one OpenBLAS thread and 2.7 s (quiet machine) to 10 s (loaded machine)
-    with two. The limit is scoped to the call and restored afterwards.
+    with two. The limit is scoped to the call and shared with concurrent callers
+    (:func:`observer._blas.one_blas_thread`).
     """
 
     @functools.wraps(func)
     def wrapper(*args: Any, **kwargs: Any) -> IdentificationResult:
-        with threadpool_limits(limits=1, user_api="blas"):
+        with one_blas_thread():
             return func(*args, **kwargs)
 
     return wrapper
