@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import os
-
 import control as ct
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given
+from hypothesis import given
 from hypothesis import settings as hsettings
 from hypothesis import strategies as st
+from observer_hypothesis import HYPOTHESIS
 
 from observer import (
     NumericalError,
@@ -20,14 +19,6 @@ from observer import (
     observability_gramian,
     spectral_radius,
     to_control,
-)
-
-# deterministic under CI (CI=true), modest everywhere; fixtures here are pure factories
-HYPOTHESIS = hsettings(
-    derandomize=os.environ.get("CI", "").lower() in {"1", "true"},
-    max_examples=15,
-    deadline=None,
-    suppress_health_check=[HealthCheck.function_scoped_fixture],
 )
 
 

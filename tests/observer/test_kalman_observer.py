@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 import itertools
-import os
 
 import control as ct
 import numpy as np
 import pytest
 import scipy.linalg as la
-from hypothesis import HealthCheck, given
+from hypothesis import given
 from hypothesis import settings as hsettings
 from hypothesis import strategies as st
+from observer_hypothesis import HYPOTHESIS
 
 import observer.kalman as kalman
 from observer import (
@@ -24,14 +24,6 @@ from observer import (
     observer_system,
     steady_state_kalman,
     to_control,
-)
-
-# deterministic under CI (CI=true), modest everywhere; fixtures here are pure factories
-HYPOTHESIS = hsettings(
-    derandomize=os.environ.get("CI", "").lower() in {"1", "true"},
-    max_examples=15,
-    deadline=None,
-    suppress_health_check=[HealthCheck.function_scoped_fixture],
 )
 
 
