@@ -77,11 +77,11 @@ class IdentificationResult:
         ``noise_covariance`` (the innovation covariance), in real block-diagonal modal
         coordinates (2x2 blocks for complex pairs, 1x1 for real poles).
     singular_values : (i p,) array
-        Singular values of the weighted projection used to choose the order.
+        Singular values of the weighted projection the poles come from.
     order : int
         Model order ``n``.
     order_reason : str
-        Why this order (given, or the gap in ``singular_values``).
+        Why this order: given by the caller, or the criterion and its numbers.
     horizon : int
         Block rows ``i`` of the subspace step, in samples at the internal rate.
     weighting : str
@@ -97,6 +97,12 @@ class IdentificationResult:
         Levenberg-Marquardt steps taken in the refinement (0 when disabled).
     timings_s : dict
         Wall-clock seconds per stage.
+    canonical_correlations : (k,) array or None
+        When the order was chosen from the data: the canonical correlations between
+        future outputs (future inputs projected out) and the past that it was chosen
+        from, largest first.
+    order_criterion : (k,) array or None
+        Bauer's criterion ``SVC(n)`` for ``n = 0, 1, ...``; the order is its minimiser.
     """
 
     model: StateSpaceModel
@@ -110,6 +116,8 @@ class IdentificationResult:
     fit_percent: FloatArray
     refinement_iterations: int
     timings_s: dict[str, float] = field(default_factory=dict)
+    canonical_correlations: FloatArray | None = None
+    order_criterion: FloatArray | None = None
 
 
 # --------------------------------------------------------------------------- validation
@@ -289,14 +297,37 @@ def _poles_from_gamma(
     return lam.astype(np.complex128), (C @ V).astype(np.complex128)
 
 
-def _choose_order(s: FloatArray, n_max: int) -> tuple[int, str]:
-    ls = np.log(np.maximum(s[: n_max + 1], 1e-300))
-    gaps = ls[:-1] - ls[1:]
-    n = int(np.argmax(gaps)) + 1
-    return n, (
-        f"largest gap in the singular values: s[{n - 1}] / s[{n}] = "
-        f"{math.exp(gaps[n - 1]):.3g} among the first {n_max + 1}"
+def _choose_order(
+    ud: list[FloatArray], yd: list[FloatArray], n_cap: int
+) -> tuple[int, str, FloatArray, FloatArray, int]:
+    """Order from Bauer's singular value criterion on the CVA canonical correlations.
+
+    ``SVC(n) = sigma_(n+1)^2 + d(n) log(T) / T`` with ``d(n) = 2 n (m + p)`` and ``T``
+    the number of block columns; the order is its minimiser below ``n_cap``
+    (D. Bauer, "Order estimation for subspace methods", *Automatica* 37 (2001),
+    1561-1573, eq. 9 and Theorem 4, p. 1566: consistent for ``C(T) = log T``). The
+    canonical correlations are those of the future outputs (the future inputs projected
+    out) with the past, on a horizon of 40 block rows (the slow modes need the span).
+    Returns the order, the reason, the correlations, the criterion and the horizon.
+    """
+    m, p = ud[0].shape[0], yd[0].shape[0]
+    n_dec = max(a.shape[1] for a in ud)
+    i = int(min(40, max(2, (n_dec + 1) // (4 * (m + p) + 2))))
+    _, cc = _subspace(ud, yd, i, "CVA")
+    cc = np.clip(cc, 0.0, 1.0)
+    T = sum(max(0, a.shape[1] - 2 * i + 1) for a in ud)
+    n_top = int(min(n_cap, i * p - 1, cc.size - 1))
+    nn = np.arange(n_top + 1)
+    crit = cc[nn] ** 2 + 2.0 * nn * (m + p) * math.log(T) / T
+    n = max(1, int(np.argmin(crit)))
+    price = 2.0 * (m + p) * math.log(T) / T
+    reason = (
+        f"Bauer's singular value criterion (Automatica 37, 2001) on the canonical "
+        f"correlations of {i} block rows, T = {T}: minimum at order {n} of {n_top} "
+        f"(correlations {n} and {n + 1}: {cc[n - 1]:.3g}, {cc[n]:.3g}); a state is kept "
+        f"when it lowers the next squared correlation by more than {price:.2g}"
     )
+    return n, reason, cc.astype(np.float64), crit.astype(np.float64), i
 
 
 # --------------------------------------------------------------------------- modal regression
@@ -1144,7 +1175,9 @@ def n4sid(
     dt_s : float
         Sample period of the data in seconds.
     order : int, optional
-        Model order ``n``; chosen from the singular values when omitted.
+        Model order ``n``. When omitted it is chosen from the data by Bauer's singular
+        value criterion on the CVA canonical correlations (consistent, BIC-like
+        penalty; ``order_reason`` gives the numbers), at most 60.
     horizon : int, optional
         Block rows ``i`` of the subspace step at the internal rate; by default
         ``max(ceil(4 n / p), 15)`` capped by the data.
@@ -1236,10 +1269,14 @@ def n4sid(
     n_dec = [a.shape[1] for a in ud]
     tick("prepare", 0.1)
 
+    n_choice: tuple[int, str, FloatArray, FloatArray, int] | None = None
+    if order is None:
+        n_choice = _choose_order(ud, yd, 60)
     if horizon is None:
         # four times the order's block rows: the slow modes need the span, and the
         # Gram matrix costs only (2 i (m + p))^2 N
-        i = max(math.ceil(4 * (order or 10) / p), 15)
+        n_req = n_choice[0] if n_choice is not None else int(order or 10)
+        i = max(math.ceil(4 * n_req / p), 15)
         i = int(min(i, max(2, (max(n_dec) + 1) // (4 * (m + p) + 2))))
     else:
         i = int(horizon)
@@ -1260,10 +1297,10 @@ def n4sid(
             f"at most {n_max - 1} (i p - 1); give a longer horizon or a lower order"
         )
     U, s = _subspace(ud, yd, i, weighting)
-    if order is None:
-        n, reason = _choose_order(s, min(n_max - 1, max(1, cols // (m + p + 1)), 60))
+    if n_choice is not None:
+        n, reason = min(n_choice[0], n_max - 1), n_choice[1]
     else:
-        n, reason = int(order), "given by the caller"
+        n, reason = int(order or 0), "given by the caller"
     tick("subspace", 0.35)
 
     lam, shapes = _poles_from_gamma(U, s, n, p)
@@ -1370,4 +1407,6 @@ def n4sid(
         fit_percent=np.asarray(fit, dtype=np.float64),
         refinement_iterations=iters,
         timings_s=timings,
+        canonical_correlations=None if n_choice is None else n_choice[2],
+        order_criterion=None if n_choice is None else n_choice[3],
     )

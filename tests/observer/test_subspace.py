@@ -231,12 +231,39 @@ def test_order_none_picks_the_true_order_and_says_why() -> None:
     rng = np.random.default_rng(2)
     plant = modal_plant(rng, [0.7, 1.9], [0.02, 0.01], n_outputs=2)
     u = rng.standard_normal((1, 4000))
-    y = simulate(plant, u, rng, noise_rel=1e-4)
+    # 1 % sensor noise: the canonical correlations are scale-free, so on nearly
+    # noise-free data (1e-4) a drift component 2e-4 below the modes counts as a state
+    y = simulate(plant, u, rng, noise_rel=1e-2)
     res = n4sid(u, y, dt_s=plant.dt_s)
     assert res.order == 4
     assert res.model.n_states == 4
-    assert "gap" in res.order_reason
-    assert "s[3] / s[4]" in res.order_reason
+    assert "Bauer" in res.order_reason
+    assert "minimum at order 4" in res.order_reason
+    crit, cc = res.order_criterion, res.canonical_correlations
+    assert crit is not None
+    assert cc is not None
+    assert int(np.argmin(crit)) == 4
+    assert np.all(np.diff(cc) <= 1e-12)  # canonical correlations, largest first
+    assert 0.0 <= cc.min() <= cc.max() <= 1.0 + 1e-12
+    fe, _ = match([0.7, 1.9], [0.02, 0.01], res.model)
+    assert np.all(fe < 0.01)
+    given = n4sid(u, y, dt_s=plant.dt_s, order=4)
+    assert given.order_criterion is None
+    assert given.order_reason == "given by the caller"
+
+
+@pytest.mark.parametrize("f_hz", [[0.6], [0.4, 1.1, 2.3]])
+def test_order_none_follows_the_number_of_modes_under_process_noise(f_hz: list[float]) -> None:
+    """Two states per lightly damped mode, with process noise and 1 % sensor noise."""
+    rng = np.random.default_rng(11)
+    plant = modal_plant(rng, f_hz, [0.01] * len(f_hz), n_outputs=2)
+    u = rng.standard_normal((1, 8000))
+    y = simulate(plant, u, rng, process_std=0.1, noise_rel=0.01)
+    res = n4sid(u, y, dt_s=plant.dt_s)
+    assert res.order == 2 * len(f_hz), res.order_reason
+    fe, ze = match(f_hz, [0.01] * len(f_hz), res.model)
+    assert np.all(fe < 0.01)
+    assert np.all(ze < 0.3)
 
 
 def test_oversampled_slow_modes_are_identified_decimated_and_returned_at_the_data_rate() -> None:
