@@ -710,6 +710,8 @@ function renderTable() {
     }
     prev = row;
     const c = row.cells;
+    // The session time of the values this row shows (the state moves on between redraws).
+    row.tr.dataset.t = r.t === null || r.t === undefined ? "" : String(r.t);
     c.fref.textContent = fmt(r.reference_frequency_hz);
     c.f.textContent = fmt(r.frequency_hz);
     const df = r.frequency_hz !== null && r.reference_frequency_hz ? (100 * (r.frequency_hz - r.reference_frequency_hz)) / r.reference_frequency_hz : null;

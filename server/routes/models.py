@@ -5,14 +5,23 @@ from __future__ import annotations
 import json
 from typing import Any
 
-from fastapi import APIRouter, Depends, Request, Response
+from fastapi import APIRouter, Depends, Query, Request, Response
+from pydantic import BaseModel, ConfigDict, Field
 from starlette.datastructures import UploadFile
 
 from ..auth import require_token
+from ..messages import ComplexMatrix
 from ..schemas import ModelDetail, ModelSummary
 from ..services.errors import BadRequestError, PayloadTooLargeError, UnsupportedMediaError
 from ..services.hub import Hub
-from ..services.models import parse_document, parse_upload
+from ..services.models import (
+    DEFAULT_RESPONSE_POINTS,
+    MAX_RESPONSE_POINTS,
+    frequency_grid,
+    model_response,
+    parse_document,
+    parse_upload,
+)
 
 router = APIRouter(prefix="/api/models", tags=["models"])
 
@@ -115,6 +124,66 @@ async def get_model(model_id: str, request: Request) -> ModelDetail:
     hub: Hub = request.app.state.hub
     entry = hub.models.get(model_id)
     return ModelDetail(id=entry.id, document=entry.document, summary=ModelSummary(**entry.summary))
+
+
+class ResponseMode(BaseModel):
+    """One mode of the model and the rows of ``modal_response`` that are its states."""
+
+    model_config = ConfigDict(frozen=True)
+
+    index: int
+    frequency_hz: float | None
+    damping_ratio: float | None
+    is_real: bool
+    states: list[int]
+
+
+class ModelResponse(BaseModel):
+    """A model's Bode matrix and its actuator-to-modal-state responses (the paper's Fig. 6)."""
+
+    model_config = ConfigDict(frozen=True)
+
+    model: str
+    freq_hz: list[float]
+    inputs: list[str]
+    outputs: list[str]
+    response: ComplexMatrix = Field(
+        description="C (zI - A)^-1 B + D at z = exp(2 pi i f dt), (n_outputs, n_inputs, n_freq)."
+    )
+    modal_response: ComplexMatrix = Field(
+        description="From each input to each estimated modal state, (n_states, n_inputs, n_freq)."
+    )
+    modes: list[ResponseMode]
+
+
+@router.get(
+    "/{model_id}/response",
+    summary="A model's frequency responses",
+    responses={404: {}, 422: {}},
+)
+async def get_model_response(
+    model_id: str,
+    request: Request,
+    f_min_hz: float | None = Query(
+        None, description="Lowest frequency, Hz (default max(1e-3, f_max_hz / 2000))."
+    ),
+    f_max_hz: float | None = Query(
+        None, description="Highest frequency, Hz, at most Nyquist (default 0.45 x sample rate)."
+    ),
+    n: int = Query(
+        DEFAULT_RESPONSE_POINTS,
+        description=f"Number of log-spaced frequencies, 2 to {MAX_RESPONSE_POINTS}.",
+    ),
+) -> ModelResponse:
+    """Return the model's own Bode matrix and Fig. 6 (input to each estimated modal state).
+
+    What the dashboard draws for a model before any session has run; a session's ``bode``
+    frames then add the measured transfer functions.
+    """
+    hub: Hub = request.app.state.hub
+    entry = hub.models.get(model_id)
+    freq_hz = frequency_grid(entry.model.sample_rate_hz, f_min_hz=f_min_hz, f_max_hz=f_max_hz, n=n)
+    return ModelResponse(model=entry.id, **model_response(entry.model, freq_hz))
 
 
 @router.delete(

@@ -26,7 +26,19 @@ from . import backend
 from .errors import InvalidInputError, LimitError, NotFoundError, UnsupportedMediaError
 from .storage import atomic_write_bytes
 
-__all__ = ["ModelStore", "StoredModel", "parse_upload"]
+__all__ = [
+    "MAX_RESPONSE_POINTS",
+    "ModelStore",
+    "StoredModel",
+    "frequency_grid",
+    "model_response",
+    "parse_upload",
+]
+
+#: Upper bound on the frequencies of one ``/api/models/{id}/response`` answer.
+MAX_RESPONSE_POINTS = 2000
+#: Default number of frequencies (log-spaced) of that answer.
+DEFAULT_RESPONSE_POINTS = 160
 
 
 @dataclass(frozen=True)
@@ -231,3 +243,113 @@ class ModelStore:
     def check_ids(self, ids: builtins.list[str]) -> builtins.list[StoredModel]:
         """Resolve a list of ids (NotFoundError names the first unknown one)."""
         return [self.get(i) for i in ids]
+
+
+# ------------------------------------------------------------------ frequency responses
+def frequency_grid(
+    sample_rate_hz: float,
+    *,
+    f_min_hz: float | None = None,
+    f_max_hz: float | None = None,
+    n: int = DEFAULT_RESPONSE_POINTS,
+) -> np.ndarray:
+    """Log-spaced frequencies for a model's Bode plots, validated.
+
+    Parameters
+    ----------
+    sample_rate_hz : float
+        The model's sample rate; the grid stays at or below Nyquist, ``sample_rate_hz / 2``.
+    f_min_hz, f_max_hz : float, optional
+        Ends of the grid in Hz. Defaults: ``0.45 * sample_rate_hz`` (what the session's
+        Bode frames use) and ``max(1e-3, f_max_hz / 2000)``.
+    n : int
+        Number of frequencies, 2 to :data:`MAX_RESPONSE_POINTS`.
+
+    Returns
+    -------
+    freq_hz : (n,) array
+        ``numpy.logspace`` from ``f_min_hz`` to ``f_max_hz``.
+
+    Raises
+    ------
+    InvalidInputError
+        Naming the parameter that is out of range, and the range.
+    """
+    nyquist = sample_rate_hz / 2
+    if not 2 <= n <= MAX_RESPONSE_POINTS:
+        raise InvalidInputError(f"n is {n}: ask for 2 to {MAX_RESPONSE_POINTS} frequencies")
+    for name, value in (("f_min_hz", f_min_hz), ("f_max_hz", f_max_hz)):
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise InvalidInputError(
+                f"{name} is {value}: it must be a positive finite frequency in Hz "
+                "(the grid is logarithmic)"
+            )
+    hi = 0.45 * sample_rate_hz if f_max_hz is None else f_max_hz
+    if hi > nyquist:
+        raise InvalidInputError(
+            f"f_max_hz is {hi:g} Hz, above this model's Nyquist frequency of {nyquist:g} Hz"
+        )
+    lo = max(1e-3, hi / 2000) if f_min_hz is None else f_min_hz
+    if not lo < hi:
+        raise InvalidInputError(f"f_min_hz ({lo:g} Hz) must be below f_max_hz ({hi:g} Hz)")
+    return np.logspace(math.log10(lo), math.log10(hi), n)
+
+
+def _rounded(H: np.ndarray, digits: int = 7) -> dict[str, Any]:
+    """``{"re", "im"}`` nested lists, each number to ``digits`` significant digits."""
+    out: dict[str, Any] = {}
+    for key, part in (("re", H.real), ("im", H.imag)):
+        mag = np.where(part == 0, 1.0, np.abs(part))
+        scale = 10.0 ** (digits - 1 - np.floor(np.log10(mag)))
+        out[key] = (np.round(part * scale) / scale).tolist()
+    return out
+
+
+def model_response(model: StateSpaceModel, freq_hz: np.ndarray) -> dict[str, Any]:
+    """Compute a model's own Bode matrix and the paper's Fig. 6.
+
+    Parameters
+    ----------
+    model : StateSpaceModel
+        A stored (stable, observable) model.
+    freq_hz : (n_freq,) array
+        Frequencies in Hz, e.g. from :func:`frequency_grid`.
+
+    Returns
+    -------
+    dict
+        ``freq_hz``; ``inputs``, ``outputs``; ``response`` ``{"re", "im"}`` of shape
+        ``(n_outputs, n_inputs, n_freq)`` from :func:`observer.bode_matrix`;
+        ``modal_response`` of shape ``(n_states, n_inputs, n_freq)``, from each input to
+        each estimated modal state (``bode_matrix(..., modal_states=True)``); ``modes``
+        (``index``, ``frequency_hz``, ``damping_ratio``, ``is_real``, ``states``: the rows
+        of ``modal_response`` that belong to the mode). Numbers to 7 significant digits.
+
+    Raises
+    ------
+    observer.ObserverError
+        When a pole lies on an evaluation frequency or the modal form fails.
+    """
+    H = np.asarray(observer.bode_matrix(model, freq_hz))
+    Hm = np.asarray(observer.bode_matrix(model, freq_hz, modal_states=True))
+    modes = [
+        {
+            "index": int(md.index),
+            "frequency_hz": float(md.frequency_hz),
+            "damping_ratio": float(md.damping_ratio),
+            "is_real": bool(md.is_real),
+            "states": [int(i) for i in md.states],
+        }
+        for md in observer.modal_form(model).modes
+    ]
+    out: dict[str, Any] = _finite_json(
+        {
+            "freq_hz": [float(f) for f in freq_hz],
+            "inputs": list(model.input_names),
+            "outputs": list(model.output_names),
+            "response": _rounded(H),
+            "modal_response": _rounded(Hm),
+            "modes": modes,
+        }
+    )
+    return out

@@ -101,7 +101,7 @@ def _selected_mode_view(page: Page) -> dict[str, Any]:
         const modal = document.querySelector("[data-testid=modal-plot]");
         return {
             mode: Number(row.dataset.mode),
-            row_f: cells[3], row_zeta: cells[6], row_t: window.modescope.modeTime(row.dataset.key),
+            row_f: cells[3], row_zeta: cells[6], row_t: Number(row.dataset.t),
             trend_title: document.querySelector("#trend-title").textContent,
             trend_f: fmt(f, 4), trend_zeta: fmt(z, 3), trend_t: tf,
             modal_title: document.querySelector("#modal-title").textContent,

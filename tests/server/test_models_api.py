@@ -167,3 +167,74 @@ def test_placeholder_page(client: TestClient) -> None:
     r = client.get("/")
     assert r.status_code == 200
     assert "modescope" in r.text
+
+
+def _complex(m: dict[str, list[object]]) -> np.ndarray:
+    return np.asarray(m["re"], dtype=float) + 1j * np.asarray(m["im"], dtype=float)
+
+
+def test_model_response_matches_python_control(client: TestClient) -> None:
+    import control
+
+    import observer
+
+    mid = client.post("/api/models", json=model_document()).json()["id"]
+    r = client.get(
+        f"/api/models/{mid}/response", params={"f_min_hz": 0.01, "f_max_hz": 4.0, "n": 50}
+    )
+    assert r.status_code == 200, r.text
+    body = r.json()
+    f = np.asarray(body["freq_hz"])
+    np.testing.assert_allclose(f, np.logspace(-2, np.log10(4.0), 50))
+    assert body["inputs"] == ["xCorr"]
+    assert body["outputs"] == ["xLvdt", "zLvdt"]
+    model = observer.model_from_document(model_document())
+    # The oracle: python-control's frequency response of the same discrete system.
+    want = control.frequency_response(observer.to_control(model), 2 * np.pi * f).frdata
+    H = _complex(body["response"])
+    assert H.shape == (2, 1, 50)
+    np.testing.assert_allclose(H, want.reshape(2, 1, 50), rtol=1e-5, atol=1e-9)
+    # Fig. 6: input to each modal state, from python-control on the modal form with C = I;
+    # and the defining equation, the outputs are C_modal times the modal states plus D.
+    mm = observer.modal_form(model).model
+    Hm = _complex(body["modal_response"])
+    assert Hm.shape == (4, 1, 50)
+    modal_sys = control.ss(mm.A, mm.B, np.eye(4), np.zeros((4, 1)), mm.dt_s)
+    want_m = control.frequency_response(modal_sys, 2 * np.pi * f).frdata.reshape(4, 1, 50)
+    np.testing.assert_allclose(Hm, want_m, rtol=1e-5, atol=1e-9)
+    recombined = np.einsum("os,sif->oif", mm.C, Hm) + mm.D[:, :, None]
+    np.testing.assert_allclose(recombined, H, rtol=1e-4, atol=1e-8)
+    # Each mode names its states; every mode peaks in its own states near its frequency.
+    modes = body["modes"]
+    assert sorted(i for md in modes for i in md["states"]) == [0, 1, 2, 3]
+    for md, (f0, _) in zip(sorted(modes, key=lambda m: m["frequency_hz"]), MODES_HZ, strict=True):
+        assert md["frequency_hz"] == pytest.approx(f0, rel=1e-6)
+        assert md["is_real"] is False
+        mag = np.sqrt(np.sum(np.abs(Hm[md["states"], 0, :]) ** 2, axis=0))
+        assert f[np.argmax(mag)] == pytest.approx(f0, rel=0.1)
+
+
+def test_model_response_default_grid_and_bad_queries(client: TestClient) -> None:
+    mid = client.post("/api/models", json=model_document()).json()["id"]
+    body = client.get(f"/api/models/{mid}/response").json()
+    f = np.asarray(body["freq_hz"])
+    assert f.size >= 2
+    assert f[-1] == pytest.approx(0.45 * 10.0)  # FS_HZ = 10: up to 0.45 fs, below Nyquist
+    assert np.all(np.diff(f) > 0)
+    cases = [
+        ({"n": 1}, "n is 1"),
+        ({"n": 100_000}, "2 to"),
+        ({"f_max_hz": 6.0}, "Nyquist"),
+        ({"f_min_hz": 0}, "f_min_hz"),
+        ({"f_min_hz": -1}, "positive"),
+        ({"f_min_hz": "nan"}, "f_min_hz"),
+        ({"f_min_hz": 2.0, "f_max_hz": 1.0}, "below f_max_hz"),
+        ({"n": "many"}, "n"),
+    ]
+    for params, words in cases:
+        r = client.get(f"/api/models/{mid}/response", params=params)
+        assert r.status_code == 422, (params, r.text)
+        assert words in r.json()["detail"], (params, r.json())
+    r = client.get("/api/models/nope/response")
+    assert r.status_code == 404
+    assert "nope" in r.json()["detail"]
