@@ -579,6 +579,7 @@ class _Spectra:
     zinv: ComplexArray
     U: ComplexArray
     Y: ComplexArray
+    duration_s: float
 
 
 def _spectra(
@@ -592,7 +593,7 @@ def _spectra(
         norm = 1.0 / math.sqrt(N)
         Uf = np.fft.rfft(u, axis=1)[:, sel] * norm
         Yf = np.fft.rfft(y, axis=1)[:, sel].T * norm
-        out.append(_Spectra(np.exp(-2j * np.pi * f[sel] * dt), Uf, Yf))
+        out.append(_Spectra(np.exp(-2j * np.pi * f[sel] * dt), Uf, Yf, N * dt))
     return out
 
 
@@ -740,7 +741,19 @@ def _refine(
     # record's lowest bin
     wn0 = np.maximum(np.abs(spp), float(np.min(np.abs(np.angle(sp[0].zinv[:1])))) / dt)
     z0 = np.clip(-spp.real / np.maximum(np.abs(spp), 1e-300), 1e-5, 0.95)
-    theta = np.column_stack([np.log(wn0), z0])
+    lo = np.array([-np.inf, 1e-5])
+    hi = np.array([math.log(s_max), 0.95])
+    # a resonance narrower than the record's frequency resolution (half-power bandwidth
+    # 2 zeta f below 1 / T) is a sinusoid to these data: its damping is not identifiable,
+    # so it is held at that resolution rather than left to fit a noise line
+    T = max(x.duration_s for x in sp)
+
+    def bounded(th: FloatArray) -> FloatArray:
+        th = np.clip(th, lo, hi)
+        th[:, 1] = np.maximum(th[:, 1], np.minimum(math.pi / (np.exp(th[:, 0]) * T), 0.95))
+        return th
+
+    theta = bounded(np.column_stack([np.log(wn0), z0]))
     s[pairs] = _s_of(theta)
     _, fit = _fproject(sp, _lam(s, dt), poles, lay, W)
     cost = float(sum(np.sum(r**2) for r in fit.res))
@@ -754,8 +767,6 @@ def _refine(
         return _Poles(s=s, real=poles.real), 0, cost
     mu = 1e-4
     it = 0
-    lo = np.array([-np.inf, 1e-5])
-    hi = np.array([math.log(s_max), 0.95])
     npar = 2 * len(pairs)
     for it in range(1, max_iter + 1):  # noqa: B007
         lam = _lam(s, dt)
@@ -793,7 +804,7 @@ def _refine(
             if not np.all(np.isfinite(step)):
                 mu *= 10
                 continue
-            thn = np.clip(theta + step.reshape(-1, 2), lo, hi)
+            thn = bounded(theta + step.reshape(-1, 2))
             sn = s.copy()
             sn[pairs] = _s_of(thn)
             _, fn = _fproject(sp, _lam(sn, dt), poles, lay, W)

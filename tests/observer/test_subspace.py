@@ -158,6 +158,31 @@ def test_returned_model_is_stable_and_carries_a_stable_predictor(
     assert m.dt_s == plant.dt_s
 
 
+@pytest.mark.parametrize("order", [8, 10])
+def test_a_mode_the_input_does_not_drive_is_never_damped_below_the_record_resolution(
+    order: int,
+) -> None:
+    """The 1.7 Hz mode sees only the disturbance: without a floor it fit a noise line."""
+    rng = np.random.default_rng(0)
+    f, z = [0.4, 1.1, 1.7, 2.3], [0.02, 0.01, 0.01, 0.015]
+    plant = modal_plant(rng, f, z, n_inputs=2, n_outputs=2)
+    B = plant.B.copy()
+    B[4:6, 0] = 0.0  # the excitation does not reach the 1.7 Hz mode
+    B[:, 1] *= 0.3  # the disturbance input
+    plant = StateSpaceModel(A=plant.A, B=B, C=plant.C, D=plant.D, dt_s=plant.dt_s)
+    n = 8000
+    u = rng.standard_normal((1, n))
+    y = simulate(plant, np.vstack([u, rng.standard_normal((1, n))]), rng, noise_rel=0.01)
+    m = n4sid(u, y, dt_s=plant.dt_s, order=order).model
+    f_id, z_id = poles_hz(m)
+    T = n * plant.dt_s
+    # half-power bandwidth 2 zeta f at least the record's resolution 1 / T
+    assert np.all(2.0 * z_id * f_id * T >= 1.0 - 1e-6), (f_id, z_id)
+    fe, ze = match([0.4, 1.1, 2.3], [0.02, 0.01, 0.015], m)
+    assert np.all(fe < 0.01)
+    assert np.all(ze < 0.3)
+
+
 def test_innovation_covariance_matches_a_kalman_predictor_on_validation_data() -> None:
     rng = np.random.default_rng(3)
     plant = modal_plant(rng, F3, Z3, n_outputs=2)
