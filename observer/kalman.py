@@ -32,16 +32,22 @@ from __future__ import annotations
 
 import itertools
 import os
+import sys
 import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import TypeVar, cast
+from typing import Any, TypeVar, cast
 
 import numpy as np
 import scipy.linalg as la
 import scipy.signal as sig
 from numpy.typing import ArrayLike
+
+try:
+    from threadpoolctl import ThreadpoolController
+except ImportError:  # pragma: no cover - threadpoolctl absent
+    ThreadpoolController = None
 
 from ._blas import one_blas_thread
 from .errors import DimensionError, NotObservableError, NumericalError
@@ -678,6 +684,33 @@ def _pool(workers: int) -> ThreadPoolExecutor | None:
     return _POOL
 
 
+_BLAS_PROBE: dict[str, Any] = {"modules": -1, "controller": None}
+_BLAS_PROBE_LOCK = threading.Lock()
+
+
+def _blas_needs_limit() -> bool:
+    """Whether some loaded BLAS runs more than one thread (so the workers must limit it).
+
+    Building a ``threadpoolctl.ThreadpoolController`` scans every loaded shared library
+    (5-8 ms here, a third of a batch), so the scan is cached and repeated only when
+    ``sys.modules`` has grown (a new BLAS arrives with the extension that loads it);
+    reading the thread counts from the cached controller is a microsecond. With BLAS
+    already at one thread (``OPENBLAS_NUM_THREADS=1``, or another caller holding the
+    shared limit) the workers skip :func:`observer._blas.one_blas_thread`. A limit
+    another caller releases meanwhile only costs speed (BLAS threads compete with the
+    workers), never numbers.
+    """
+    if ThreadpoolController is None:  # pragma: no cover - threadpoolctl absent
+        return False
+    with _BLAS_PROBE_LOCK:
+        n_mod = len(sys.modules)
+        ctl = _BLAS_PROBE["controller"]
+        if ctl is None or _BLAS_PROBE["modules"] != n_mod:
+            ctl = ThreadpoolController().select(user_api="blas")
+            _BLAS_PROBE["controller"], _BLAS_PROBE["modules"] = ctl, n_mod
+    return any(lib.num_threads > 1 for lib in ctl.lib_controllers)
+
+
 def _modal_engine(
     F: FloatArray,
     G: FloatArray,
@@ -908,7 +941,7 @@ class KalmanObserver:
         if isinstance(self._engine, _ModalEngine) and m + p > 0:
             chans = [np.ascontiguousarray(row) for row in (*U, *Y)]
             workers = self.workers if N >= PARALLEL_MIN_SAMPLES else 1
-            with one_blas_thread(workers > 1):
+            with one_blas_thread(workers > 1 and _blas_needs_limit()):
                 out, x_next = self._engine.run(chans, x0, post, workers)
         else:
             V = np.empty((N, m + p))

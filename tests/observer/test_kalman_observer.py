@@ -208,6 +208,16 @@ def test_concurrent_parallel_runs_agree_and_restore_blas_threads(plant_factory, 
         assert np.abs(g - r).max() <= 1e-12 * np.abs(r).max()
 
 
+def test_blas_probe_reads_the_live_thread_count():
+    from threadpoolctl import ThreadpoolController
+
+    ctl = ThreadpoolController()
+    with ctl.limit(limits=1, user_api="blas"):
+        assert not kalman._blas_needs_limit()  # already one thread: no limit to take
+    with ctl.limit(limits=2, user_api="blas"):
+        assert kalman._blas_needs_limit()  # two threads: the workers must limit them
+
+
 def test_shared_map_keeps_order_and_raises_from_either_thread():
     pool = kalman._pool(2)
     items = list(range(7))
