@@ -128,7 +128,7 @@ def worker(args: argparse.Namespace) -> None:
     res = None
     for _ in range(args.reps):
         t0, c0 = time.perf_counter(), time.process_time()
-        res = n4sid(u_in, y_in, dt_s=0.02, order=30)
+        res = n4sid(u_in, y_in, dt_s=0.02, order=None if args.order == "auto" else 30)
         times.append(time.perf_counter() - t0)
         cpu.append(time.process_time() - c0)
     assert res is not None
@@ -148,12 +148,17 @@ def worker(args: argparse.Namespace) -> None:
         "decimation": res.decimation,
         "timings_s": res.timings_s,
         "noise_model": m.metadata.get("noise_model"),
+        "order": res.order,
+        "order_reason": res.order_reason,
     }
     print(json.dumps(out))
 
 
-def run_ours(exp: str, reps: int, data: Path, shared: Path, env: dict[str, str]) -> dict[str, Any]:
+def run_ours(
+    exp: str, reps: int, data: Path, shared: Path, env: dict[str, str], order: str = "30"
+) -> dict[str, Any]:
     cmd = [sys.executable, __file__, "--worker", "--exp", exp, "--reps", str(reps)]
+    cmd += ["--order", order]
     cmd += ["--data", str(data), "--shared", str(shared)]
     p = subprocess.run(cmd, capture_output=True, text=True, env=env, check=False)
     if p.returncode:
@@ -209,6 +214,7 @@ def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--exp", default="x", help=argparse.SUPPRESS)
+    ap.add_argument("--order", default="30", help=argparse.SUPPRESS)
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--anchor-reps", type=int, default=1)
     ap.add_argument("--anchors", default=",".join(NATIVE))
@@ -238,17 +244,22 @@ def main() -> int:
     for exp in EXPS:
         print(f"\n### experiment {exp}\n\n{HEADER}", flush=True)
         rows: list[tuple[str, dict[str, Any]]] = []
-        jobs = [("modescope n4sid (50 Hz)", None, 1)]
+        jobs: list[tuple[str, str | None, int]] = [("modescope n4sid (50 Hz)", None, 1)]
+        jobs.append(("modescope n4sid, order=None (50 Hz)", "auto", 1))
         jobs += [(f"{a} (50 Hz)", a, 1) for a in native]
         jobs += [(f"{a} (10 Hz, q=5)", a, 5) for a in decim]
         for label, anchor, q in jobs:
             if anchor is None:
                 r = run_ours(exp, args.reps, data, shared, env)
+            elif anchor == "auto":
+                r = run_ours(exp, args.reps, data, shared, env, order="auto")
             else:
                 r = run_anchor(anchor, exp, args.anchor_reps, q, data, shared, env)
             rows.append((label, r))
             results.append({"label": label, **r})
             print(row(r, label), flush=True)
+            if anchor == "auto" and "order" in r:
+                print(f"|  -> order {r['order']}: {r['order_reason']} | | | | | | |", flush=True)
         summary[exp] = dict(rows)
         print_ratios(rows)
     merged = run_ours("merged", args.reps, data, shared, env)
