@@ -60,6 +60,17 @@ async function request(method, path, body, { form = false } = {}) {
   return parsed;
 }
 
+/**
+ * Whether the server tracks a mode, and why not: {tracked: true | false | null, untracked_reason}.
+ * null when the server does not say (an older server sends rows of tracked modes only).
+ */
+function trackedOf(md) {
+  const t = md.tracked;
+  const tracked = t === undefined || t === null ? null : Boolean(t);
+  const why = md.tracked_reason ?? md.untracked_reason ?? md.not_tracked_reason ?? md.reason ?? md.tracking?.reason ?? null;
+  return { tracked, untracked_reason: tracked === false ? (why ? String(why) : "not tracked") : null };
+}
+
 const asList = (x, key) => (Array.isArray(x) ? x : x && Array.isArray(x[key]) ? x[key] : x && Array.isArray(x.items) ? x.items : []);
 const num = (x) => (typeof x === "number" && Number.isFinite(x) ? x : x === null || x === undefined ? null : Number.isFinite(Number(x)) ? Number(x) : null);
 
@@ -73,6 +84,7 @@ export function normModel(m) {
     damping_ratio: num(md.damping_ratio),
     is_real: Boolean(md.is_real),
     states: Array.isArray(md.states) ? md.states : null,
+    ...trackedOf(md),
   }));
   return {
     ...m,
@@ -169,6 +181,7 @@ function normModeRows(msg) {
       reference_frequency_hz: num(md.reference_frequency_hz ?? md.reference?.frequency_hz),
       reference_damping_ratio: num(md.reference_damping_ratio ?? md.reference?.damping_ratio),
       severity: md.severity || null,
+      ...trackedOf(md),
       drift_sigma: num(md.drift_sigma),
       frequency_sigma_hz: num(md.frequency_sigma_hz),
       damping_sigma: num(md.damping_sigma),
@@ -189,6 +202,35 @@ function normModeRows(msg) {
   return rows;
 }
 
+/**
+ * GET /api/models/{id}/response: the model's own Bode matrix and Fig. 6, in the shape of a
+ * `bode` frame's item (no measured part), with each mode's modal states.
+ */
+export function normModelResponse(body) {
+  const freq = body.freq_hz || [];
+  return {
+    model: String(body.model ?? ""),
+    freq_hz: freq,
+    inputs: body.inputs || [],
+    outputs: body.outputs || [],
+    model_response: magPhase(body.response),
+    model_freq_hz: freq,
+    measured: null,
+    coherence: null,
+    measured_freq_hz: null,
+    modal: magPhase(body.modal_response),
+    modal_freq_hz: freq,
+    modes: (body.modes || []).map((md) => ({
+      index: md.index,
+      frequency_hz: num(md.frequency_hz),
+      damping_ratio: num(md.damping_ratio),
+      is_real: Boolean(md.is_real),
+      states: Array.isArray(md.states) ? md.states : null,
+    })),
+    source: "model",
+  };
+}
+
 /** Turn one websocket frame into {type, t, ...normalised payload}. */
 export function normFrame(msg) {
   const t = num(msg.t);
@@ -196,7 +238,9 @@ export function normFrame(msg) {
     case "status":
       return { type: "status", t, session: normSession({ position_s: t, ...msg, id: typeof msg.session === "string" && msg.session ? msg.session : null }) };
     case "modes":
-      return { type: "modes", t, rows: normModeRows(msg) };
+    case "summary":
+      // A summary frame (per model and mode, as modes) is read like a modes frame.
+      return { type: "modes", t, summary: msg.type === "summary", rows: normModeRows(msg) };
     case "bode": {
       const list = Array.isArray(msg.models) ? msg.models : [msg];
       return {
@@ -376,6 +420,16 @@ export const api = {
   getModel: async (id) => {
     const body = await request("GET", `/models/${encodeURIComponent(id)}`);
     return normModel({ ...(body.summary || {}), ...body, document: body.document || null });
+  },
+  /** The model's own responses (no session needed); null from a server without the route. */
+  modelResponse: async (id, { f_min_hz = null, f_max_hz = null, n = null } = {}) => {
+    if (capabilities && !capabilities.has("GET /api/models/{model_id}/response")) return null;
+    const q = new URLSearchParams();
+    if (f_min_hz !== null) q.set("f_min_hz", String(f_min_hz));
+    if (f_max_hz !== null) q.set("f_max_hz", String(f_max_hz));
+    if (n !== null) q.set("n", String(n));
+    const qs = q.toString();
+    return normModelResponse(await request("GET", `/models/${encodeURIComponent(id)}/response${qs ? `?${qs}` : ""}`));
   },
   deleteModel: (id) => request("DELETE", `/models/${encodeURIComponent(id)}`),
   uploadModelFile: async (file) => {

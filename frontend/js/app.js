@@ -3,7 +3,7 @@
 // replay cannot flood the page.
 
 import { api, ApiError, connectSession, mergeSeries, stats as wsStats } from "./api.js";
-import { drawBode, drawHsv, drawMessage, drawModal, drawTrend, extendTrend } from "./plots.js";
+import { color, drawBode, drawHsv, drawMessage, drawModal, drawTrend, extendTrend } from "./plots.js";
 
 const $ = (sel) => document.querySelector(sel);
 const MAX_POINTS = 18000; // per mode and quantity in the live buffer: an hour of 0.2 s blocks
@@ -32,9 +32,12 @@ const state = {
   alarms: new Map(),
   firingSeen: new Set(),
   bode: new Map(), // model -> latest bode item
+  modelResp: new Map(), // model -> its own responses (GET /api/models/{id}/response), no session needed
+  respLoading: new Set(),
   hsv: new Map(), // model -> values
   health: new Map(),
   focusModel: null, // model for the HSV and Fig. 6 panels
+  modalPick: null, // {model, index} chosen in Fig. 6's legend when the table has no row for it
   bodeQuantity: "magnitude",
   dirty: { history: false, table: true, trend: true, trendFull: true, bode: true, modal: true, hsv: true, alarms: true, models: true },
   last: {},
@@ -57,6 +60,15 @@ function fmtClock(s) {
   const m = String(Math.floor((t % 3600) / 60)).padStart(2, "0");
   const sec = String(t % 60).padStart(2, "0");
   return `${h}:${m}:${sec}`;
+}
+
+/** A recording's length as an operator reads it: "2 h 00 min", "15 min", "45 s". */
+function fmtDuration(s) {
+  if (s === null || s === undefined || !Number.isFinite(s)) return "";
+  const t = Math.round(s);
+  if (t >= 3600) return `${Math.floor(t / 3600)} h ${String(Math.round((t % 3600) / 60)).padStart(2, "0")} min`;
+  if (t >= 60) return t % 60 ? `${Math.floor(t / 60)} min ${t % 60} s` : `${t / 60} min`;
+  return `${t} s`;
 }
 
 function el(tag, attrs = {}, ...children) {
@@ -92,7 +104,28 @@ function focusOn(id) {
   state.dirty.models = true;
   // A change of model is the operator's doing (or a new session's): show it at the next frame,
   // not after the panels' throttling periods, so the HSV, Fig. 6 and the list never disagree.
-  if (changed) for (const k of ["hsv", "modal"]) state.urgent.add(k);
+  if (changed) for (const k of ["hsv", "modal", "bode"]) state.urgent.add(k);
+  if (id) loadModelResponse(id);
+}
+
+/** Fetch a model's own Bode matrix and Fig. 6 once (they never change for a stored model). */
+async function loadModelResponse(id) {
+  if (state.modelResp.has(id) || state.respLoading.has(id)) return;
+  state.respLoading.add(id);
+  try {
+    const r = await api.modelResponse(id, { n: 120 });
+    if (r) state.modelResp.set(id, r);
+  } catch (err) {
+    if (!(err instanceof ApiError && err.status === 404)) toast(`model response: ${errorText(err)}`);
+  } finally {
+    state.respLoading.delete(id);
+  }
+  if (state.focusModel === id) {
+    state.dirty.bode = true;
+    state.dirty.modal = true;
+    state.urgent.add("bode");
+    state.urgent.add("modal");
+  }
 }
 
 const modelName = (id) => state.models.get(id)?.name || id;
@@ -163,26 +196,39 @@ async function loadRecordings() {
   const prev = sel.value;
   sel.replaceChildren();
   if (!state.recordings.length && !live.length) sel.append(el("option", { value: "", text: "no recordings yet" }));
+  // Full names, the suspension and the length: an operator picks a recording by what it is.
+  const liveGroup = el("optgroup", { label: "running sessions (join)" });
   for (const x of live) {
     const isLive = x.kind === "live" || x.state === "live";
     const rec = state.recordings.find((r) => r.id === x.recording);
-    const text = isLive ? `● live ${x.suspension || x.id.replace(/^live-/, "")}` : `▶ running ${x.id}: ${rec ? rec.name : x.recording || ""}`;
-    sel.append(el("option", { value: `live:${x.id}`, text }));
+    const speed = x.speed ? ` · ${x.speed}×` : "";
+    const text = isLive ? `● live ${x.suspension || x.id.replace(/^live-/, "")}` : `▶ ${x.id} replay: ${rec ? rec.name : x.recording || ""}${speed}`;
+    liveGroup.append(el("option", { value: `live:${x.id}`, text, title: rec?.metadata?.description || text }));
   }
+  if (live.length) sel.append(liveGroup);
+  const recGroup = el("optgroup", { label: "recordings (replay)" });
   for (const r of state.recordings) {
-    const dur = r.duration_s ? ` · ${fmtClock(r.duration_s)}` : "";
-    sel.append(el("option", { value: r.id, text: `${r.name}${r.suspension ? ` (${r.suspension})` : ""}${dur}` }));
+    const dur = r.duration_s ? ` · ${fmtDuration(r.duration_s)}` : "";
+    const text = `${r.name}${r.suspension ? ` · ${r.suspension}` : ""}${dur}`;
+    recGroup.append(el("option", { value: r.id, text, title: r.metadata?.description ? `${text}: ${r.metadata.description}` : text }));
   }
+  if (state.recordings.length) sel.append(recGroup);
   if (prev && state.recordings.some((r) => r.id === prev)) sel.value = prev;
   else {
     // Prefer an ambient (monitoring) recording: that is what a replay is for.
     const ambient = state.recordings.find((r) => /ambient|drift|monitor/i.test(`${r.name} ${r.scenario} ${r.id}`));
     if (ambient) sel.value = ambient.id;
   }
+  sourceTitle();
   const ident = $("#ident-recordings");
   const chosen = new Set([...ident.selectedOptions].map((o) => o.value));
   ident.replaceChildren();
   for (const r of state.recordings) ident.append(el("option", { value: r.id, text: r.name, selected: chosen.has(r.id) }));
+}
+
+function sourceTitle() {
+  const sel = $("#source-select");
+  sel.title = sel.selectedOptions[0]?.title || "A recording to replay, or a running session to join";
 }
 
 async function loadModels() {
@@ -435,7 +481,7 @@ function onFrame(f) {
         state.modeRows.set(key, { ...prev, ...r, t: f.t });
         if (key === state.selected && JSON.stringify(prev?.limits) !== JSON.stringify(r.limits)) state.dirty.trendFull = true;
         if (f.t !== null) pushPoint(key, f.t, r);
-        if (!state.selected) {
+        if (!state.selected && r.tracked !== false) {
           state.selected = key;
           state.dirty.trendFull = true;
           state.dirty.modal = true; // Fig. 6 draws the selected mode bold
@@ -724,16 +770,26 @@ function renderTable() {
     const b = state.buffers.get(key);
     c.poly.setAttribute("points", b ? sparkPath(b.amplitude) : "");
     const a = worstAlarm(r.model, r.index);
-    const sevKey = a ? `${a.severity}|${a.state}|${a.acknowledged}` : "NO_ALARM";
+    const sevKey = a ? `${a.severity}|${a.state}|${a.acknowledged}` : r.tracked === false ? "UNTRACKED" : "NO_ALARM";
     if (row.sev !== sevKey) {
       row.sev = sevKey;
       const sev = a ? a.severity : "NO_ALARM";
-      c.sev.replaceChildren(sevBadge(sev, { pending: a?.state === "pending", unacked: a?.state === "firing" && !a.acknowledged }));
+      c.sev.replaceChildren(
+        sevKey === "UNTRACKED"
+          ? el("span", { class: "sev sev-untracked", text: "untracked" })
+          : sevBadge(sev, { pending: a?.state === "pending", unacked: a?.state === "firing" && !a.acknowledged }),
+      );
       row.tr.className = a && a.state !== "pending" ? `row-${sev}` : "";
       row.tr.dataset.severity = sev;
       c.df.className = a && a.kind === "frequency" ? `delta-${sev}` : "";
     }
     row.tr.classList.toggle("selected", key === state.selected);
+    // A mode the server does not track (a real pole, a heavily damped pair): greyed, with why.
+    const untracked = r.tracked === false;
+    row.tr.classList.toggle("untracked", untracked);
+    row.tr.dataset.tracked = r.tracked === null || r.tracked === undefined ? "" : String(r.tracked);
+    if (untracked) row.tr.title = `not tracked: ${r.untracked_reason}`;
+    else row.tr.removeAttribute("title");
   }
   const shown = new Set(keys.map((k) => state.modeRows.get(k).model));
   $("#mode-table").classList.toggle("one-model", shown.size <= 1);
@@ -750,11 +806,16 @@ function renderTable() {
   for (const id of state.session.models) {
     const m = state.models.get(id);
     if (!m || !m.modes.length || !keys.some((k) => state.modeRows.get(k).model === id)) continue;
-    const missing = m.modes.filter((md) => !state.modeRows.has(keyOf(id, md.index)));
+    // A server that says `tracked` per mode sends every mode; an older one only the tracked.
+    const missing = m.modes.filter((md) => {
+      const row = state.modeRows.get(keyOf(id, md.index));
+      return !row || row.tracked === false;
+    });
     if (!missing.length) continue;
     notes.push(`${m.modes.length - missing.length} of ${m.modes.length} modes tracked`);
     for (const md of missing) {
-      const why = md.is_real ? "real pole" : `ζ = ${fmt(md.damping_ratio, 2)}`;
+      const row = state.modeRows.get(keyOf(id, md.index));
+      const why = row?.untracked_reason || (md.is_real ? "real pole" : `ζ = ${fmt(md.damping_ratio, 2)}`);
       untracked.push(`${modelName(id)} mode ${md.index}: ${fmt(md.frequency_hz, 3)} Hz, ${why}`);
     }
   }
@@ -767,6 +828,7 @@ function renderTable() {
 
 function selectMode(key) {
   state.selected = key;
+  state.modalPick = null;
   const r = state.modeRows.get(key);
   if (r) focusOn(r.model);
   state.pending.delete(key);
@@ -889,27 +951,51 @@ function renderBode() {
   const outputs = new Set();
   const cells = new Map();
   const q = state.bodeQuantity;
-  const models = state.session ? state.session.models : [];
-  const items = models.map((m) => state.bode.get(m)).filter(Boolean);
-  for (const b of state.bode.values()) if (!items.includes(b)) items.push(b);
-  for (const b of items) {
+  const sessionModels = state.session ? state.session.models : [];
+  const frames = sessionModels.map((m) => state.bode.get(m)).filter(Boolean);
+  for (const b of state.bode.values()) if (!frames.includes(b)) frames.push(b);
+  // Lines: the model chosen in the list (or the session's first), from its session frame or,
+  // before any frame (or without a session), from its own response. Dots: what the session
+  // measured for that excitation and sensor, whichever model's frame carried it (the measured
+  // transfer function belongs to the recording, not to a model).
+  const lineId = state.focusModel || sessionModels[0] || null;
+  const lineSrc = lineId ? (state.bode.get(lineId)?.model_response ? state.bode.get(lineId) : state.modelResp.get(lineId)) : null;
+  const lineItems = [lineSrc, ...frames].filter((b) => b && b.model_response);
+  const pick = (resp, o, i) => (resp && resp[q] ? resp[q][o]?.[i] ?? null : null);
+  for (const b of lineItems) {
     b.inputs.forEach((inp, i) => {
-      inputs.add(inp);
       b.outputs.forEach((out, o) => {
+        inputs.add(inp);
         outputs.add(out);
         const key = `${inp}|${out}`;
         if (cells.has(key)) return;
-        const pick = (resp) => (resp && resp[q] ? resp[q][o]?.[i] ?? null : null);
-        cells.set(key, {
-          freq_hz: b.model_freq_hz || b.freq_hz,
-          measured_freq_hz: b.measured_freq_hz,
-          model: q === "coherence" ? null : pick(b.model_response),
-          measured: q === "coherence" ? null : pick(b.measured),
-          coherence: b.coherence ? b.coherence[o]?.[i] ?? null : b.measured?.coherence?.[o]?.[i] ?? null,
-        });
+        cells.set(key, { freq_hz: b.model_freq_hz || b.freq_hz, model: q === "coherence" ? null : pick(b.model_response, o, i), lineModel: b.model });
       });
     });
   }
+  let measuredFrom = 0;
+  for (const b of frames) {
+    if (!b.measured && !b.coherence) continue;
+    b.inputs.forEach((inp, i) => {
+      b.outputs.forEach((out, o) => {
+        const key = `${inp}|${out}`;
+        const cell = cells.get(key) || { freq_hz: b.measured_freq_hz || b.freq_hz, model: null };
+        if (cell.measured || cell.coherence) return;
+        inputs.add(inp);
+        outputs.add(out);
+        cell.measured_freq_hz = b.measured_freq_hz || b.freq_hz;
+        cell.measured = q === "coherence" ? null : pick(b.measured, o, i);
+        cell.coherence = b.coherence ? b.coherence[o]?.[i] ?? null : b.measured?.coherence?.[o]?.[i] ?? null;
+        cells.set(key, cell);
+        measuredFrom += 1;
+      });
+    });
+  }
+  const lineName = lineItems.length ? modelName(lineItems[0].model) : "";
+  $("#bode-title").textContent = !cells.size
+    ? "rows excitations, columns sensors"
+    : `lines: ${lineName}${measuredFrom ? " · dots: measured (Welch H1)" : state.session ? " · measured dots once the session has enough data" : " · start a session for the measured dots"}`;
+  plot.dataset.measured = String(measuredFrom);
   // The paper's full 3x3 grid whenever the names are the Virgo ones; missing excitations stay empty.
   const full = (names, order) => (names.size && [...names].every((n) => order.includes(n)) ? new Set(order) : names);
   drawBode(plot, sortNames(full(inputs, INPUT_ORDER), INPUT_ORDER), sortNames(full(outputs, OUTPUT_ORDER), OUTPUT_ORDER), cells, q);
@@ -947,46 +1033,84 @@ function renderHsv() {
 function renderModal() {
   const plot = $("#modal-plot");
   const id = state.focusModel;
-  const b = id ? state.bode.get(id) : null;
+  const frame = id ? state.bode.get(id) : null;
+  const own = id ? state.modelResp.get(id) : null;
+  // The session's frame when it carries the modal responses, else the model's own (same numbers).
+  const b = frame && frame.modal ? frame : own && own.modal ? own : null;
   const sel = state.selected ? state.modeRows.get(state.selected) : null;
-  const highlight = sel && sel.model === id ? sel.index : null;
-  if (unchanged(plot, `${id}|${Boolean(state.session)}|${b && b.modal ? b.modal_freq_hz.length : 0}|${state.models.has(id)}|${highlight}`)) return;
-  if (!b || !b.modal) {
-    drawMessage(plot, state.session ? "Waiting for the modal transfer functions…" : "Start a session to see actuator → mode responses.");
+  const highlight = sel && sel.model === id ? sel.index : state.modalPick && state.modalPick.model === id ? state.modalPick.index : null;
+  if (unchanged(plot, `${id}|${Boolean(state.session)}|${b ? `${b.source || "frame"}:${b.modal_freq_hz.length}` : 0}|${state.models.has(id)}|${highlight}`)) return;
+  const legend = $("#modal-legend");
+  if (!b) {
+    legend.replaceChildren();
+    drawMessage(plot, !id ? "Select a model to see actuator → mode responses." : state.respLoading.has(id) ? "Loading the model's responses…" : "No modal transfer functions for this model.");
     $("#modal-title").textContent = id ? modelName(id) : "";
     return;
   }
   const nStates = b.modal.magnitude.length;
   const m = state.models.get(id);
-  const modes = m?.modes || [];
-  // Real modal form: a 2x2 block per oscillating mode, a 1x1 block per real one, in the
-  // order of the mode table. Fig. 6 shows each mode once: the magnitude of its block,
-  // sqrt(|H_a|^2 + |H_b|^2), from each actuator.
-  // A summary that lists each mode's states is used as it is.
+  // Each mode's modal states: from the response itself, else the summary's, else by size (a
+  // 2x2 block per oscillating mode, a 1x1 block per real one, in the order of the mode table).
+  const withStates = (list) => list && list.length && list.every((md) => md.states && md.states.every((x) => x < nStates)) ? list : null;
+  const modes = withStates(b.modes) || withStates(own?.modes) || withStates(m?.modes) || m?.modes || [];
+  const explicit = Boolean(withStates(modes));
   const sizes = modes.map((md) => (md.is_real ? 1 : 2));
-  const explicit = modes.length > 0 && modes.every((md) => md.states && md.states.every((x) => x < nStates));
   const mapped = explicit || sizes.reduce((x, y) => x + y, 0) === nStates;
   let magnitude;
   let labels;
+  let indices;
   let selectedTrace = null;
-  if (mapped) {
+  if (mapped && modes.length) {
     magnitude = [];
     labels = [];
+    indices = [];
     let s0 = 0;
     modes.forEach((md, k) => {
       const idx = explicit ? md.states : Array.from({ length: sizes[k] }, (_, i) => s0 + i);
       const rows = idx.map((i) => b.modal.magnitude[i]);
       s0 += sizes[k];
+      // Fig. 6 shows each mode once: the magnitude of its block, sqrt(|H_a|^2 + |H_b|^2).
       magnitude.push(rows[0].map((col, j) => col.map((_, f) => Math.hypot(...rows.map((r) => r[j][f])))));
       if (md.index === highlight) selectedTrace = labels.length;
-      labels.push(`mode ${md.index} (${fmt(md.frequency_hz, 3)} Hz)`);
+      labels.push(`mode ${md.index}  ${fmt(md.frequency_hz, 3)} Hz${md.is_real ? " (real)" : ""}`);
+      indices.push(md.index);
     });
   } else {
     magnitude = b.modal.magnitude;
     labels = magnitude.map((_, s) => `state ${s}`);
+    indices = magnitude.map((_, s) => s);
   }
   drawModal(plot, { freq_hz: b.modal_freq_hz, inputs: b.inputs, magnitude }, labels, selectedTrace);
-  $("#modal-title").textContent = `${modelName(id)} · |H| from each actuator to each estimated mode`;
+  // A compact legend that doubles as a mode picker: 15 modes in Plotly's legend took half the panel.
+  legend.replaceChildren(
+    ...labels.map((text, k) =>
+      el(
+        "button",
+        {
+          class: `chip${k === selectedTrace ? " on" : ""}`,
+          "data-mode": indices[k],
+          title: k === selectedTrace ? `${text} (selected)` : `show ${text} in bold`,
+          onclick: () => pickModalMode(id, indices[k]),
+        },
+        el("span", { class: "swatch", style: `background:${color(k)}` }),
+        text,
+      ),
+    ),
+  );
+  $("#modal-title").textContent = `${modelName(id)} · |H| from each actuator to each estimated mode${b === own && !frame?.modal ? " (model)" : ""}`;
+}
+
+/** A mode chosen in Fig. 6's legend: the table's row when it has one, else only in Fig. 6. */
+function pickModalMode(model, index) {
+  const key = keyOf(model, index);
+  if (state.modeRows.has(key)) {
+    selectMode(key);
+    return;
+  }
+  state.modalPick = { model, index };
+  if (state.selected && state.modeRows.get(state.selected)?.model === model) state.selected = null;
+  state.dirty.modal = true;
+  state.urgent.add("modal");
 }
 
 // ------------------------------------------------------------------ models panel
@@ -1268,6 +1392,7 @@ function wire() {
     for (const k of ["trendFull", "bode", "hsv", "modal"]) state.dirty[k] = true;
   });
   $("#source-select").addEventListener("change", () => {
+    sourceTitle();
     const rec = state.recordings.find((r) => r.id === $("#source-select").value);
     if (!rec || !rec.suspension) return;
     for (const m of state.models.values()) {

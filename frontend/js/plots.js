@@ -15,7 +15,8 @@ export const COLORS = {
   invalid: "#ff00ff",
   ok: "#3fb950",
 };
-const PALETTE = ["#4aa3ff", "#ffb14a", "#8fd694", "#d08cff", "#ff7b72", "#56d4dd", "#e3b341", "#a5d6ff", "#f778ba", "#b0bec5"];
+// 16 colours, one per mode of the demo model before any repeats.
+const PALETTE = ["#4aa3ff", "#ffb14a", "#8fd694", "#d08cff", "#ff7b72", "#56d4dd", "#e3b341", "#a5d6ff", "#f778ba", "#b0bec5", "#ff9e3d", "#3fdf9f", "#c9a0ff", "#ff5fa2", "#9fd3ff", "#e6e06a"];
 export const color = (i) => PALETTE[i % PALETTE.length];
 
 const CONFIG = { displaylogo: false, responsive: true, modeBarButtonsToRemove: ["lasso2d", "select2d"] };
@@ -187,7 +188,7 @@ export function extendTrend(el, points, maxPoints) {
  */
 export function drawBode(el, inputs, outputs, cells, quantity) {
   if (!inputs.length || !outputs.length) {
-    drawMessage(el, "The Bode matrix appears once a session streams transfer functions.");
+    drawMessage(el, "Select a model in the Models list to see its Bode matrix.");
     return;
   }
   const nr = inputs.length;
@@ -210,12 +211,19 @@ export function drawBode(el, inputs, outputs, cells, quantity) {
         traces.push({ type: "scatter", mode: "lines", x: [0.01, 10], y: [null, null], xaxis: xa, yaxis: ya, hoverinfo: "skip" });
         layout.annotations.push({ text: `no ${inp} model`, showarrow: false, xref: `${xa} domain`, yref: `${ya} domain`, x: 0.5, y: 0.5, font: { color: COLORS.dim, size: fontPx(0.8) } });
       }
-      if (cell.model && quantity !== "coherence") {
-        traces.push({ type: "scatter", mode: "lines", x: cell.freq_hz, y: cell.model, xaxis: xa, yaxis: ya, line: { color: COLORS.accent, width: 1.5 }, name: `model ${inp}→${out}`, hovertemplate: "%{x:.3g} Hz: %{y:.4g}<extra>model</extra>" });
-      }
       const meas = quantity === "coherence" ? cell.coherence : cell.measured;
       if (meas) {
-        traces.push({ type: "scatter", mode: quantity === "coherence" ? "lines" : "markers", x: cell.measured_freq_hz || cell.freq_hz, y: meas, xaxis: xa, yaxis: ya, marker: { size: 3, color: COLORS.measured }, line: { color: COLORS.coherence, width: 1.2 }, name: `measured ${inp}→${out}`, hovertemplate: "%{x:.3g} Hz: %{y:.4g}<extra>measured</extra>" });
+        // Welch bins are linear in frequency: on a log axis they pile up in the top decade and
+        // hide the model. Dots are thinned to ~MEASURED_DOTS log-spaced bins; coherence is a line.
+        const mf = cell.measured_freq_hz || cell.freq_hz;
+        const keep = quantity === "coherence" ? null : logThin(mf);
+        const x = keep ? keep.map((i) => mf[i]) : mf;
+        const y = keep ? keep.map((i) => meas[i]) : meas;
+        traces.push({ type: "scatter", mode: quantity === "coherence" ? "lines" : "markers", x, y, xaxis: xa, yaxis: ya, marker: { size: 4, color: COLORS.measured, opacity: 0.8 }, line: { color: COLORS.coherence, width: 1.2 }, name: `measured ${inp}→${out}`, hovertemplate: "%{x:.3g} Hz: %{y:.4g}<extra>measured</extra>" });
+      }
+      // The model's line is drawn over the dots.
+      if (cell.model && quantity !== "coherence") {
+        traces.push({ type: "scatter", mode: "lines", x: cell.freq_hz, y: cell.model, xaxis: xa, yaxis: ya, line: { color: COLORS.accent, width: 1.8 }, name: `model ${inp}→${out}`, hovertemplate: "%{x:.3g} Hz: %{y:.4g}<extra>model</extra>" });
       }
       layout[k === 1 ? "xaxis" : `xaxis${k}`] = axis({ type: "log", dtick: 1, automargin: false, title: i === nr - 1 ? { text: `${out} · f / Hz`, standoff: 2 } : undefined, exponentformat: "power" });
       const span = ylog ? spanDecades([...(cell.model || []), ...(cell.measured || [])]) : 0;
@@ -234,6 +242,32 @@ export function drawBode(el, inputs, outputs, cells, quantity) {
   const label = { magnitude: "|H|", phase_deg: "phase / °", coherence: "coherence" }[quantity];
   layout.annotations.push({ text: `${label} — rows: excitation, columns: sensor`, xref: "paper", yref: "paper", x: 0, y: 1.04, xanchor: "left", showarrow: false, font: { color: COLORS.dim, size: fontPx(0.8) } });
   Plotly.react(el, traces, layout, CONFIG);
+}
+
+const MEASURED_DOTS = 240;
+const thinCache = new WeakMap();
+
+/** Indices of `freq` keeping one point per log-spaced bin (at most MEASURED_DOTS of them). */
+function logThin(freq) {
+  if (!Array.isArray(freq) || freq.length <= MEASURED_DOTS) return null;
+  const hit = thinCache.get(freq);
+  if (hit) return hit;
+  const pos = freq.filter((f) => f > 0);
+  const lo = Math.log10(Math.min(...pos));
+  const hi = Math.log10(Math.max(...pos));
+  const width = (hi - lo) / MEASURED_DOTS || 1;
+  const keep = [];
+  let last = -1;
+  freq.forEach((f, i) => {
+    if (!(f > 0)) return;
+    const bin = Math.floor((Math.log10(f) - lo) / width);
+    if (bin !== last) {
+      keep.push(i);
+      last = bin;
+    }
+  });
+  thinCache.set(freq, keep);
+  return keep;
 }
 
 // ------------------------------------------------------------------ Hankel singular values
@@ -288,12 +322,17 @@ export function drawModal(el, resp, modeLabels, selected = null) {
     return;
   }
   const traces = [];
-  const layout = baseLayout({ grid: { rows: 1, columns: nIn, pattern: "independent", xgap: 0.08 }, showlegend: true, margin: { l: 56, r: 12, t: 18, b: 40 }, legend: { orientation: "h", x: 0, y: -0.22, yanchor: "top", font: { size: fontPx(0.72) } } });
+  // The legend is the page's own (a compact mode picker under the figure).
+  const layout = baseLayout({ grid: { rows: 1, columns: nIn, pattern: "independent", xgap: 0.08 }, showlegend: false, margin: { l: Math.round(fontPx() * 5), r: 12, t: 18, b: Math.round(fontPx() * 3.4) } });
   resp.inputs.forEach((inp, j) => {
     const k = j + 1;
     const xa = k === 1 ? "x" : `x${k}`;
     const ya = k === 1 ? "y" : `y${k}`;
-    resp.magnitude.forEach((rows, s) => {
+    // The selected mode is drawn last, on top of the others.
+    const order = resp.magnitude.map((_, s) => s).filter((s) => s !== selected);
+    if (selected !== null && selected < resp.magnitude.length) order.push(selected);
+    order.forEach((s) => {
+      const rows = resp.magnitude[s];
       traces.push({
         type: "scatter",
         mode: "lines",
@@ -302,8 +341,8 @@ export function drawModal(el, resp, modeLabels, selected = null) {
         xaxis: xa,
         yaxis: ya,
         // The mode selected in the table stands out; the others step back.
-        line: { width: s === selected ? 2.6 : 1.2, color: color(s) },
-        opacity: selected === null || s === selected ? 1 : 0.45,
+        line: { width: s === selected ? 3 : selected === null ? 1.3 : 0.9, color: color(s) },
+        opacity: selected === null || s === selected ? 1 : 0.3,
         name: modeLabels[s] ?? `state ${s}`,
         legendgroup: String(s),
         showlegend: j === 0,
