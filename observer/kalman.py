@@ -21,11 +21,13 @@ recursion to rounding (tested to 1e-12 relative). When ``A - KC`` has a well-con
 eigenbasis the boundary states are carried in modal coordinates instead (one complex
 first-order recursion per mode), which removes the ``n x n`` products of the second level:
 the super-block drives are one GEMM from the inputs, their recursion one ``lfilter`` per
-mode, and the per-block states a 16-step elementwise recursion inside each cache-sized
-GEMM tile. Chunks of the batch are independent given their start states (linearity: a
-zero-start pass, then the start state's free response), so long batches run on two
-worker threads: zero-start passes in parallel, one first-order step per chunk and mode,
-then the tiles in parallel.
+mode, and the per-block states ``L2 - 1`` elementwise first-order steps over each
+cache-sized GEMM tile at once (position-major, so every step is one contiguous slab),
+whose outputs then come from a short level-1 lifting (``L1 = 4`` samples per GEMM row:
+fewer zero products in the block-Toeplitz input part than longer blocks). Chunks of
+the batch are independent given their start states (linearity: a zero-start pass, then
+the start state's free response), so long batches run on two worker threads: zero-start
+passes in parallel, one first-order step per chunk and mode, then the tiles in parallel.
 """
 
 from __future__ import annotations
@@ -464,11 +466,11 @@ class _ModalEngine:
         Per[:, 0::2], Per[:, 1::2] = Pe.real, Pe.imag
         self.Pe = [np.ascontiguousarray(Per[c::mt]) for c in range(mt)]  # (M, 2r) each
         mu = lam**L1
-        mp = mu[None, :] ** np.arange(L2 + 1)[:, None]  # (L2 + 1, r)
-        self.mu_pow = np.ascontiguousarray(mp[:L2])  # (L2, r): mu^j
-        self.mu = mu
-        self.nu = mp[L2].copy()  # mu^L2 per mode
-        self.scan_steps = [(d, mp[d].copy()) for d in (1, 2, 4, 8, 16, 32, 64) if d < L2]
+        self.S = TILE_SUPERBLOCKS
+        # mu tiled over a whole tile row: a broadcast operand halves numpy's complex
+        # multiply speed (its SIMD loop wants every operand contiguous)
+        self.mu_tile = np.ascontiguousarray(np.broadcast_to(mu, (self.S, r)))
+        self.nu = mu**L2  # per mode: the step from one super-block start to the next
         self._local_buffers = threading.local()
 
     def _local(self, chans: Sequence[FloatArray], a: int, b: int) -> tuple[np.ndarray, np.ndarray]:
@@ -492,25 +494,25 @@ class _ModalEngine:
             c_end[k] = yk[-1]
         return c_sup, c_end
 
-    def _scratch(self) -> tuple[FloatArray, FloatArray, np.ndarray, np.ndarray]:
+    def _scratch(self) -> tuple[FloatArray, np.ndarray, np.ndarray, np.ndarray]:
         """Return this thread's tile buffers, allocated once per thread (not per call).
 
         Fresh buffers above malloc's mmap threshold were mapped and unmapped on every
         call, and the page faults and unmaps of two worker threads serialise on the
-        process's memory map. ``Z`` and ``hT`` hold the per-block recursion
-        position-major, ``Z[j]`` contiguous over the tile's super-blocks (a strided
-        ``(S, r)`` slice per step cost 7 ns an element).
+        process's memory map. All are *position-major*: ``Y[j, s]`` is the GEMM row of
+        block ``j`` of the tile's super-block ``s``, so every step of the per-block
+        recursion works on one contiguous ``(S, r)`` slab.
         """
-        buf: tuple[FloatArray, FloatArray, np.ndarray, np.ndarray] | None = getattr(
+        buf: tuple[FloatArray, np.ndarray, np.ndarray, np.ndarray] | None = getattr(
             self._local_buffers, "tile", None
         )
         if buf is None:
-            S, L2, r = TILE_SUPERBLOCKS, self.L2, self.r
+            S, L2, r = self.S, self.L2, self.r
             buf = (
-                np.empty((S * L2, 2 * r + self.mt * self.L1)),
-                np.empty((S * L2, 2 * r)),
+                np.empty((L2, S, 2 * r + self.mt * self.L1)),
                 np.empty((L2, S, r), dtype=np.complex128),
                 np.empty((L2, S, r), dtype=np.complex128),
+                np.empty((S, r), dtype=np.complex128),
             )
             self._local_buffers.tile = buf
         return buf
@@ -524,10 +526,15 @@ class _ModalEngine:
         post: Callable[[FloatArray, int], None] | None,
         offset: int,
     ) -> None:
-        """Boundary states from the true super-block starts, then the outputs (phase 2)."""
-        mt, q, r, L1, L2 = self.mt, self.q, self.r, self.L1, self.L2
+        """Boundary states from the true super-block starts, then the outputs (phase 2).
+
+        Per tile of ``S`` super-blocks: the blocks' inputs into the GEMM rows, their drives
+        ``h`` by one GEMM, the block-boundary states by ``L2 - 1`` first-order steps over
+        the whole tile, and the outputs by one GEMM per block position ``j`` (a batched
+        matmul writing rows ``j, j + L2, ...`` of the tile's output in place).
+        """
+        mt, q, r, L1, L2, S = self.mt, self.q, self.r, self.L1, self.L2, self.S
         nB = c_sup.shape[0]
-        nb = nB * L2
         # free response of the chunk's start state at each super-block start: c nu^b
         s_sup = np.empty((nB, r), dtype=np.complex128)
         s_sup[0] = c_start
@@ -535,37 +542,34 @@ class _ModalEngine:
         np.cumprod(s_sup, axis=0, out=s_sup)
         s_sup += c_sup
         M = L1 * L2
-        outb = out.reshape(nb, L1 * q)
-        # tiles of TILE_SUPERBLOCKS super-blocks: the GEMM's left operand stays in cache
-        # and its buffer is reused (a fresh multi-MB one costs its page faults every call)
-        S = TILE_SUPERBLOCKS
-        Y, h, Z, hT = self._scratch()
-        # interleaved (Re, Im) columns: write the complex states through a complex view
-        Yc = Y[:, : 2 * r].view(np.complex128).reshape(S, L2, r)
-        hc = h.view(np.complex128).reshape(S, L2, r)  # drive of each level-1 block
-        Yv = Y[:, 2 * r :]  # the blocks' inputs, sample-major: (S L2, L1 mt)
-        Yvc = Yv.reshape(S * L2, L1, mt)
+        Y, hc, Z, tmp = self._scratch()
+        K = Y.shape[2]
+        Yc = Y[:, :, : 2 * r].view(np.complex128)  # (L2, S, r): interleaved (Re, Im)
+        Yv = Y[:, :, 2 * r :]  # the blocks' inputs, sample-major within a block
+        Yv2 = Y.reshape(L2 * S, K)[:, 2 * r :]  # the same as one (L2 S, L1 mt) matrix
+        Yv4 = Yv.reshape(L2, S, L1, mt)
+        h2 = hc.reshape(L2 * S, r).view(np.float64)
+        mu = self.mu_tile
         for b0 in range(0, nB, S):
             k = min(S, nB - b0)
-            rows = slice(b0 * L2, (b0 + k) * L2)
             t0 = offset + b0 * M
+            tile = out[b0 * M : (b0 + k) * M]
             for c, ch in enumerate(chans):  # straight from the channels: no (N, mt) copy
-                Yvc[: k * L2, :, c] = ch[t0 : t0 + k * M].reshape(k * L2, L1)
-            np.matmul(Yv[: k * L2], self.Ph, out=h[: k * L2])
-            # c[j + 1] = mu c[j] + h[j] in every super-block, as a scan in log2(L2)
-            # whole-tile steps (Hillis & Steele 1986, CACM 29, p. 1170):
-            # Z[j] <- Z[j] + mu^d Z[j - d] for d = 1, 2, 4, ... turns Z = [c0, h0, h1, ...]
-            # into Z[j] = sum_i mu^(j-i) Z[i]
-            Zk = Z[:, :k]
+                Yv4[:, :k, :, c] = ch[t0 : t0 + k * M].reshape(k, L2, L1).transpose(1, 0, 2)
+            if k == S:
+                np.matmul(Yv2, self.Ph, out=h2)
+            else:
+                np.matmul(Yv[:, :k], self.Ph, out=hc[:, :k].view(np.float64))
+            # c[j + 1] = mu c[j] + h[j] in every super-block of the tile at once
+            Zk, tk, muk = Z[:, :k], tmp[:k], mu[:k]
             Zk[0] = s_sup[b0 : b0 + k]
-            Zk[1:] = hc[:k, : L2 - 1].transpose(1, 0, 2)
-            for d, mu_d in self.scan_steps:
-                np.multiply(Zk[:-d], mu_d, out=hT[: L2 - d, :k])
-                Zk[d:] += hT[: L2 - d, :k]
-            Yc[:k] = Z[:, :k].transpose(1, 0, 2)
-            np.matmul(Y[: k * L2], self.W1, out=outb[rows])
+            for j in range(L2 - 1):
+                np.multiply(Zk[j], muk, out=tk)
+                np.add(tk, hc[j, :k], out=Zk[j + 1])
+            Yc[:, :k] = Zk
+            np.matmul(Y[:, :k], self.W1, out=tile.reshape(k, L2, L1 * q).transpose(1, 0, 2))
             if post is not None:  # while the tile's outputs are in cache
-                post(out[b0 * M : (b0 + k) * M], offset + b0 * M)
+                post(tile, t0)
 
     def run(
         self,
@@ -626,7 +630,7 @@ class _ModalEngine:
 CHUNKS_PER_WORKER, MIN_CHUNK_SUPERBLOCKS = 1, 64
 
 #: Super-blocks per GEMM tile in :meth:`_ModalEngine._emit`.
-TILE_SUPERBLOCKS = 32
+TILE_SUPERBLOCKS = 64
 
 _POOL: ThreadPoolExecutor | None = None
 _T = TypeVar("_T")
@@ -740,7 +744,7 @@ def _modal_engine(
     return _ModalEngine(F, G, H, J, lam[keep], Wh, Wi[keep], L1, L2, dense)
 
 
-MODAL_L1, MODAL_L2 = 8, 16
+MODAL_L1, MODAL_L2 = 4, 16
 
 #: Shortest batch that :meth:`KalmanObserver.run` splits over worker threads.
 PARALLEL_MIN_SAMPLES = 16384
@@ -789,7 +793,7 @@ class KalmanObserver:
         How :meth:`run` evaluates the recursion (both exact to rounding): ``"dense"``
         two-level block lifting with dense powers of ``A - KC``; ``"modal"`` the same
         level-1 lifting with the block-boundary states in the eigenbasis of ``A - KC``
-        (faster: about 4,500 instead of 8,200 flops per sample for the paper's size;
+        (faster: about 3,500 instead of 8,200 flops per sample for the paper's size;
         refused when that basis has a condition number above ``1e4``); ``"auto"``
         (default) the modal engine up to 100 states when allowed, else dense.
     workers : int, optional

@@ -129,8 +129,18 @@ def test_divergent_identified_gain_is_refused():
         KalmanObserver(m)
 
 
+_L1, _M = kalman.MODAL_L1, kalman.MODAL_L1 * kalman.MODAL_L2  # block, super-block
+_TILE = kalman.TILE_SUPERBLOCKS * _M  # samples per GEMM tile of the modal engine
+#: every kind of remainder of both engines (the dense one lifts 16 x 8 = 128 samples):
+#: under one block, whole blocks, one and two super-blocks, whole and partial tiles
+_LENGTHS = sorted(
+    {1, _L1 - 1, _L1, _M - 1, _M, _M + 1, 2 * _M - 1, 2 * _M + _L1 + 1, 127, 128, 255, 256}
+    | {_TILE - 1, _TILE, _TILE + _M, 2 * _TILE + 3 * _M + _L1 - 1, 9000}
+)
+
+
 @pytest.mark.parametrize("engine", ["dense", "modal"])
-@pytest.mark.parametrize("N", [1, 15, 16, 127, 128, 255, 256, 3001, 9000])
+@pytest.mark.parametrize("N", _LENGTHS)
 def test_batch_equals_plain_recursion(plant_factory, rng, N, engine):
     m = plant_factory(rng, n_modes=6, n_inputs=2, n_outputs=3, n_real=1)
     u, y = rng.standard_normal((2, N)), rng.standard_normal((3, N))
@@ -144,19 +154,44 @@ def test_batch_equals_plain_recursion(plant_factory, rng, N, engine):
     assert np.allclose(out.innovations, y - Yh, atol=1e-12 * np.abs(y).max())
 
 
+def test_modal_engine_exact_with_dead_beat_and_fast_poles(rng):
+    # A - K C (K = 0) with poles at 0 and 1e-4 beside lightly damped pairs: mu = lambda^L1
+    # underflows towards 0 and the first-order steps must stay exact (no division by mu)
+    blocks = [np.array([[0.0]]), np.array([[1e-4]]), np.array([[-0.3]])]
+    for f, r in ((0.02, 0.999), (0.2, 0.99)):
+        c, s = r * np.cos(2 * np.pi * f), r * np.sin(2 * np.pi * f)
+        blocks.append(np.array([[c, s], [-s, c]]))
+    A0 = la.block_diag(*blocks)
+    n = A0.shape[0]
+    T = la.qr(rng.standard_normal((n, n)))[0]
+    A = T.T @ A0 @ T
+    B, C = rng.standard_normal((n, 1)), rng.standard_normal((2, n))
+    m = StateSpaceModel(
+        A, B, C, np.zeros((2, 1)), 0.02, K=np.zeros((n, 2)), noise_covariance=np.eye(2)
+    )
+    N = 2 * _TILE + _M + 3
+    u, y = rng.standard_normal((1, N)), rng.standard_normal((2, N))
+    x0 = rng.standard_normal(n)
+    out = KalmanObserver(m, engine="modal").run(u, y, x0=x0)
+    X, Yh, xN = _plain_recursion(m, m.K, u, y, x0)
+    assert np.abs(out.states - X).max() < 1e-12 * np.abs(X).max()
+    assert np.abs(out.outputs - Yh).max() < 1e-12 * np.abs(Yh).max()
+    assert np.abs(out.final_state - xN).max() < 1e-12 * np.abs(X).max()
+
+
 @pytest.mark.parametrize("workers", [1, 2, 3])
 def test_chunked_parallel_batch_equals_plain_recursion(plant_factory, rng, workers):
     # long enough for several chunks of whole super-blocks, with every kind of remainder
     m = plant_factory(rng, n_modes=6, n_inputs=2, n_outputs=3, n_real=1)
     base = kalman.PARALLEL_MIN_SAMPLES
-    N_max = base + 3 * 128 + 77
+    N_max = base + _TILE + 3 * _M + 77
     u, y = rng.standard_normal((2, N_max)), rng.standard_normal((3, N_max))
     x0 = rng.standard_normal(m.n_states)
     X, Yh, _ = _plain_recursion(m, m.K, u, y, x0)
     F, Bo = m.A - m.K @ m.C, m.B - m.K @ m.D
     obs = KalmanObserver(m, engine="modal", workers=workers)
     Sinv = np.linalg.inv(m.noise_covariance)
-    for N in (base, base + 1, base + 127, base + 128, N_max):
+    for N in (base, base + 1, base + _M - 1, base + _M, base + _TILE + _L1, N_max):
         out = obs.run(u[:, :N], y[:, :N], x0=x0)
         xN = F @ X[:, N - 1] + Bo @ u[:, N - 1] + m.K @ y[:, N - 1]
         scale = np.abs(X).max()
