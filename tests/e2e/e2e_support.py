@@ -36,6 +36,8 @@ class Page:
 
     def screenshot(self, name: str) -> Path:
         path = self.out_dir / f"{name}.png"
+        # From the top: a full-page shot of a scrolled page draws the sticky bar mid-page.
+        self.page.evaluate("window.scrollTo(0, 0)")
         self.page.screenshot(path=str(path), full_page=True)
         print(f"screenshot: {path}")
         return path

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pytest
 from e2e_support import Page, Server, model_document, write_ambient_recording
 
@@ -135,3 +138,162 @@ def test_identification_from_a_recording_shows_progress_and_the_model(
     )
     dashboard.screenshot("identified")
     assert [e for e in dashboard.errors if "Failed to load resource" not in e] == []
+
+
+# Fifteen lightly damped modes, 34 % apart (a 30-state model like the demo's).
+FIFTEEN_HZ = tuple(float(f) for f in np.geomspace(0.05, 3.0, 15))
+
+
+def _model_bode(doc: dict[str, Any], freq_hz: np.ndarray) -> np.ndarray:
+    """|C (zI - A)^-1 B + D| at z = exp(2 pi i f dt): the independent oracle, (p, m, F)."""
+    A, B, C, D = (np.asarray(doc[k], dtype=float) for k in "ABCD")
+    z = np.exp(2j * np.pi * freq_hz / doc["sample_rate_hz"])
+    n = A.shape[0]
+    H = np.stack([C @ np.linalg.solve(zk * np.eye(n) - A, B) + D for zk in z], axis=-1)
+    return np.abs(H)
+
+
+def test_a_model_shows_its_bode_matrix_and_fig6_before_any_session(
+    dashboard: Page, server: Server
+) -> None:
+    doc = model_document(FIFTEEN_HZ, (0.01,) * 15, name="e2e fifteen modes")
+    r = server.http.post("/api/models", json=doc)
+    assert r.status_code == 201, r.text
+    mid = r.json()["id"]
+    page = dashboard.page
+    page.reload()
+    page.wait_for_selector("body[data-ready='1']")
+    page.click(f"[data-testid=model-list] tr[data-model='{mid}'] td.name")
+    # Fig. 3 for the model alone: the 3x3 grid (rows excitations, columns sensors), lines only,
+    # the xCorr row drawn and the two excitations this model has no input for left empty.
+    page.wait_for_function(
+        """() => {
+            const g = document.querySelector("[data-testid=bode-plot]");
+            const title = document.querySelector("[data-testid=bode-title]").textContent;
+            return title.includes("e2e fifteen modes") && g && g.data
+                && g.data.some((t) => t.mode === "lines" && t.y.some((v) => v));
+        }"""
+    )
+    bode = page.evaluate(
+        """() => {
+        const g = document.querySelector("[data-testid=bode-plot]");
+        return {
+            axes: Object.keys(g.layout).filter((k) => /^xaxis\\d*$/.test(k)).length,
+            traces: g.data.filter((t) => t.y.some((v) => v !== null))
+                .map((t) => ({ mode: t.mode, name: t.name, x: t.x, y: t.y })),
+            empty: g.layout.annotations.map((a) => a.text).filter((t) => t.startsWith("no ")),
+            title: document.querySelector("[data-testid=bode-title]").textContent,
+        };
+    }"""
+    )
+    assert bode["axes"] == 9
+    assert sorted(bode["empty"]) == ["no tyCorr model"] * 3 + ["no zCorr model"] * 3
+    assert {t["mode"] for t in bode["traces"]} == {"lines"}
+    names = sorted(t["name"] for t in bode["traces"])
+    assert names == sorted(f"model xCorr→{o}" for o in ("xLvdt", "zLvdt", "tyLvdt"))
+    assert "e2e fifteen modes" in bode["title"]
+    for t in bode["traces"]:
+        out = ("xLvdt", "zLvdt", "tyLvdt").index(t["name"].split("→")[1])
+        want = _model_bode(doc, np.asarray(t["x"]))[out, 0]
+        np.testing.assert_allclose(t["y"], want, rtol=1e-4)
+
+    # Fig. 6: one trace per mode from xCorr, each peaking at its own mode's frequency.
+    page.wait_for_function(
+        """(n) => {
+            const g = document.querySelector("[data-testid=modal-plot]");
+            return g && g.data && g.data.filter((t) => (t.xaxis || "x") === "x").length === n;
+        }""",
+        arg=len(FIFTEEN_HZ),
+    )
+    traces = page.evaluate(
+        """() => document.querySelector("[data-testid=modal-plot]").data
+            .filter((t) => (t.xaxis || "x") === "x")
+            .map((t) => ({ name: t.name, peak: t.x[t.y.indexOf(Math.max(...t.y))],
+                           width: t.line.width, opacity: t.opacity ?? 1 }))"""
+    )
+    by_name = {t["name"]: t for t in traces}
+    assert len(by_name) == len(FIFTEEN_HZ)
+    for name, t in by_name.items():
+        # Each trace is named "mode k  f Hz", f from the model (3 digits).
+        m = re.fullmatch(r"mode (\d+)  ([\d.]+) Hz", name)
+        assert m, name
+        f0 = FIFTEEN_HZ[int(m.group(1))]
+        assert float(m.group(2)) == pytest.approx(f0, rel=5e-3)
+        assert t["peak"] == pytest.approx(f0, rel=0.05)
+    # A compact legend: one chip per mode, named as the trace; clicking one draws it bold.
+    chips = page.locator("[data-testid=modal-legend] .chip")
+    assert chips.count() == len(FIFTEEN_HZ)
+    squeeze = lambda s: " ".join(s.split())  # noqa: E731 (rendered text collapses spaces)
+    assert sorted(map(squeeze, chips.all_inner_texts())) == sorted(map(squeeze, by_name))
+    chips.nth(7).click()
+    page.locator("[data-testid=modal-legend] .chip.on[data-mode='7']").wait_for()
+    styled = page.evaluate(
+        """() => document.querySelector("[data-testid=modal-plot]").data
+            .filter((t) => (t.xaxis || "x") === "x")
+            .map((t) => [t.name, t.line.width, t.opacity ?? 1])"""
+    )
+    bold = max(styled, key=lambda t: t[1])
+    assert bold[0].startswith("mode 7 ")
+    assert all(w < bold[1] and o < 1 for n, w, o in styled if n != bold[0])
+    # Fig. 4 of the same model.
+    hsv_n = page.evaluate("() => document.querySelector('[data-testid=hsv-plot]').data[0].y.length")
+    assert hsv_n == len(r.json()["hankel_singular_values"])
+    dashboard.screenshot("model-plots")
+    assert [e for e in dashboard.errors if "Failed to load resource" not in e] == []
+
+
+def test_the_source_selector_shows_full_names_and_lengths(
+    dashboard: Page, server: Server, tmp_path: Path
+) -> None:
+    name = "WE_ambient_2026-12-13_night_shift_IP_temperature_drift_check.mcap"
+    path = write_ambient_recording(
+        tmp_path / name, freqs_hz=(0.5, 1.3), damping=(0.02, 0.03), duration_s=90.0
+    )
+    with path.open("rb") as f:
+        r = server.http.post("/api/recordings", files={"file": (name, f)})
+    assert r.status_code == 201, r.text
+    rec = r.json()["id"]
+    page = dashboard.page
+    page.reload()
+    page.wait_for_selector("body[data-ready='1']")
+    page.select_option("[data-testid=source-select]", rec)
+    seen = page.evaluate(
+        """() => {
+        const sel = document.querySelector("[data-testid=source-select]");
+        const text = sel.selectedOptions[0].textContent;
+        const ctx = document.createElement("canvas").getContext("2d");
+        const cs = getComputedStyle(sel);
+        ctx.font = `${cs.fontSize} ${cs.fontFamily}`;
+        return { text, need: ctx.measureText(text).width, have: sel.clientWidth };
+    }"""
+    )
+    assert seen["text"] == f"{name} · WE · 1 min 30 s"
+    # Not cut off at 1280x800: the box is wider than its text (plus the arrow's room).
+    assert seen["have"] >= seen["need"] + 10, seen
+    dashboard.screenshot("source")
+    assert dashboard.errors == []
+
+
+def test_mode_frames_with_and_without_the_tracked_flag(dashboard: Page) -> None:
+    # api.js is the one module that knows message shapes: old frames (no flag) still work.
+    rows = dashboard.page.evaluate(
+        """async () => {
+        const { normFrame } = await import("/js/api.js");
+        const frame = (modes) => ({ v: 1, type: "modes", t: 10, seq: 1, model: "m", modes });
+        const base = { reference_frequency_hz: 0.5, reference_damping_ratio: 0.02 };
+        return [
+            ...normFrame(frame([{ index: 0, ...base, frequency_hz: 0.51 }])).rows,
+            ...normFrame(frame([
+                { index: 1, ...base, tracked: true, frequency_hz: 0.5 },
+                { index: 2, ...base, tracked: false, tracked_reason: "real pole" },
+                { index: 3, ...base, tracked: false },
+            ])).rows,
+        ].map((r) => [r.index, r.tracked, r.untracked_reason, r.frequency_hz]);
+    }"""
+    )
+    assert rows == [
+        [0, None, None, 0.51],
+        [1, True, None, 0.5],
+        [2, False, "real pole", None],
+        [3, False, "not tracked", None],
+    ]

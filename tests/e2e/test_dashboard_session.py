@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from e2e_support import Page, Server, model_document, write_ambient_recording
 
@@ -24,6 +25,7 @@ class Setup:
     model: str
     steady: str  # recording at the reference
     drift: str  # recording whose first mode steps up in frequency
+    excited: str  # an open-loop experiment: white noise on xCorr
 
 
 def _upload_recording(server: Server, path: Path) -> str:
@@ -54,7 +56,20 @@ def setup(server: Server, tmp_path_factory: pytest.TempPathFactory) -> Setup:
         drift_rel=0.08,
         seed=2,
     )
-    return Setup(model, _upload_recording(server, steady), _upload_recording(server, drift))
+    excited = write_ambient_recording(
+        d / "excited.mcap",
+        freqs_hz=FREQS_HZ,
+        damping=DAMPING,
+        duration_s=400.0,
+        excitation_rms=1.0,
+        seed=3,
+    )
+    return Setup(
+        model,
+        _upload_recording(server, steady),
+        _upload_recording(server, drift),
+        _upload_recording(server, excited),
+    )
 
 
 def _start(page: Page, setup: Setup, recording: str, speed: str) -> str:
@@ -279,3 +294,57 @@ def test_drift_fires_an_alarm_that_can_be_acknowledged(
     assert hist["f"][-1] == pytest.approx(float(hist["row_f"]), rel=0.01)
     tab.screenshot("history")
     assert json.dumps(tab.errors).count("uncaught") == 0
+
+
+def test_bode_matrix_draws_the_measured_dots_beside_the_model_lines(
+    tab: Page, setup: Setup
+) -> None:
+    p = tab.page
+    # Before the session: the model's own lines only (its row in the list is clicked).
+    p.click(f"[data-testid=model-list] tr[data-model='{setup.model}'] td.name")
+    p.wait_for_function(
+        """() => {
+            const g = document.querySelector("[data-testid=bode-plot]");
+            return g && g.data && g.data.some((t) => t.name === "model xCorr→xLvdt");
+        }"""
+    )
+    assert (
+        p.evaluate(
+            "() => document.querySelector('[data-testid=bode-plot]').data"
+            ".filter((t) => t.mode === 'markers').length"
+        )
+        == 0
+    )
+    _start(tab, setup, setup.excited, "0")
+    # The session's Welch H1 estimate arrives after a minute of data: dots beside the lines.
+    p.wait_for_function(
+        "() => Number(document.querySelector('[data-testid=bode-plot]').dataset.measured) > 0",
+        timeout=60_000,
+    )
+    cell = p.evaluate(
+        """() => {
+        const d = document.querySelector("[data-testid=bode-plot]").data;
+        const pick = (name) => d.find((t) => t.name === name);
+        const m = pick("model xCorr→xLvdt");
+        const h = pick("measured xCorr→xLvdt");
+        return { line: [m.x, m.y, m.mode], dots: [h.x, h.y, h.mode],
+                 title: document.querySelector("[data-testid=bode-title]").textContent };
+    }"""
+    )
+    assert cell["line"][2] == "lines"
+    assert cell["dots"][2] == "markers"
+    assert "dots: measured" in cell["title"]
+    # The recording is the model's own plant under white noise: around the two resonances,
+    # where the excitation dominates the noise, the dots lie on the line.
+    fx, fy = (np.asarray(v, dtype=float) for v in cell["line"][:2])
+    fy, fx = fy[fx > 0], fx[fx > 0]  # a Welch grid starts at 0 Hz
+    dx, dy = (np.asarray(v, dtype=float) for v in cell["dots"][:2])
+    near = np.zeros(dx.shape, dtype=bool)
+    for f0 in FREQS_HZ:
+        near |= np.abs(dx / f0 - 1) < 0.15
+    assert near.sum() >= 5
+    model_at = 10 ** np.interp(np.log10(dx[near]), np.log10(fx), np.log10(fy))
+    ratio = dy[near] / model_at
+    assert np.median(np.abs(np.log10(ratio))) < 0.15, ratio
+    tab.screenshot("measured")
+    assert [e for e in tab.errors if "Failed to load resource" not in e] == []
