@@ -17,6 +17,7 @@ the tracked frequency against the physics limit ``sqrt(zeta / (2 pi f T))``.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import sys
@@ -47,7 +48,11 @@ from server.settings import Settings
 T_ON = 2700.0  # onset of every change: after the 1800 s reference period and a margin
 
 
-def identify(tmp: Path, experiment_s: float) -> dict[str, Any]:
+def identify(tmp: Path, experiment_s: float, cache: Path | None = None) -> dict[str, Any]:
+    if cache is not None and cache.is_file():
+        cached: dict[str, Any] = json.loads(cache.read_text())
+        print(f"the model from {cache} (identified earlier from 3 x {experiment_s:.0f} s)")
+        return cached
     demo = write_demo(tmp / "demo", seed=0, experiment_s=experiment_s, ambient_s=60.0)
     paths = [str(p) for p in demo.experiments.values()]
     ins, outs = default_signals(open_source(Path(paths[0])).signals)
@@ -55,15 +60,24 @@ def identify(tmp: Path, experiment_s: float) -> dict[str, Any]:
     res = identify_recordings(paths, ins, outs, 30)
     print(f"identified the model from 3 x {experiment_s:.0f} s in {time.perf_counter() - t:.1f} s")
     doc: dict[str, Any] = res["document"]
+    if cache is not None:
+        cache.write_text(json.dumps(doc))
     return doc
 
 
 def replay(
-    tmp: Path, doc: dict[str, Any], scenario: Scenario, duration_s: float, seed: int
+    tmp: Path,
+    doc: dict[str, Any],
+    scenario: Scenario,
+    duration_s: float,
+    seed: int,
+    excitation_rms: float = 0.02,
 ) -> dict[str, Any]:
     """Replay one ambient session; return the alarms and the tracked estimates."""
     plant = superattenuator_plant(0)
-    sim = simulate_ambient(plant, duration_s, scenario=scenario, seed=seed, excitation_rms=0.02)
+    sim = simulate_ambient(
+        plant, duration_s, scenario=scenario, seed=seed, excitation_rms=excitation_rms
+    )
     path, _ = write_simulation(sim, tmp / f"amb_{scenario.name}_{seed}.mcap", chunk_duration_s=10.0)
     st = Settings()  # the server's own defaults, as SessionManager builds them
     cfg = PipelineConfig(
@@ -81,7 +95,7 @@ def replay(
     db = AlarmDB(tmp / f"alarms_{scenario.name}_{seed}.sqlite")
     eng = AlarmEngine(db, "bench", Thresholds(reference_period_s=st.reference_period_s))
     fired: list[dict[str, Any]] = []
-    tracks: dict[int, list[tuple[float, float, float, float]]] = {}
+    tracks: dict[int, list[tuple[float, float, float, float, float]]] = {}
     for ev in pipe.advance(duration_s, fast=True):
         if ev["kind"] != "track":
             continue
@@ -89,13 +103,22 @@ def replay(
         ref = refs[mode]
         t = float(ev["t"])
         f = float(ev["frequency_hz"])
-        tracks.setdefault(mode, []).append((t, f, float(ev["frequency_sigma_hz"]), ev["window_s"]))
-        for kind, value, refv, sig in (
-            ("frequency", f, ref["frequency_hz"], ev["frequency_sigma_hz"]),
-            ("damping", ev["damping_ratio"], ref["damping_ratio"], ev["damping_sigma"]),
+        fit_sigma = float(ev.get("fit_frequency_sigma_hz", math.nan))
+        tracks.setdefault(mode, []).append(
+            (t, f, float(ev["frequency_sigma_hz"]), ev["window_s"], fit_sigma)
+        )
+        for kind, value, refv, sig, fit in (
+            (
+                "frequency",
+                f,
+                ref["frequency_hz"],
+                ev["frequency_sigma_hz"],
+                fit_sigma,
+            ),
+            ("damping", ev["damping_ratio"], ref["damping_ratio"], ev["damping_sigma"], math.nan),
         ):
             for a in eng.observe_mode(
-                t, "m", mode, kind, float(value), refv, float(sig), ev["window_s"]
+                t, "m", mode, kind, float(value), refv, float(sig), ev["window_s"], fit
             ):  # type: ignore[arg-type]
                 if a.state == "firing":
                     fired.append(  # noqa: PERF401
@@ -121,19 +144,31 @@ def main() -> int:
     ap.add_argument("--experiment-s", type=float, default=900.0)
     ap.add_argument("--stationary-seeds", type=int, default=2)
     ap.add_argument("--only", choices=["ip", "chain", "stationary"], default=None)
+    ap.add_argument(
+        "--model-cache",
+        type=Path,
+        default=None,
+        help="JSON file to keep the identified model in between runs (identified if absent)",
+    )
+    ap.add_argument(
+        "--excitation-rms",
+        type=float,
+        default=0.02,
+        help="rms of the sessions' calibration drive (0: pure ambient, outputs-only tracking)",
+    )
     args = ap.parse_args()
     plant = superattenuator_plant(0)
     results: list[tuple[str, bool, str]] = []
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
-        doc = identify(tmp, args.experiment_s)
+        doc = identify(tmp, args.experiment_s, args.model_cache)
         if args.only in (None, "ip"):
             # IP-x: -0.684 % per K, so 4.4 K is -3 %, spread over 30 minutes from t = 900 s
             coef = plant.modes[1].frequency_hz
             warm = superattenuator_plant(0, ip_temperature_k=1.0).modes[1].frequency_hz
             dk = 0.03 / abs(1 - warm / coef)
             sc = Scenario("temperature_drift", start_s=T_ON, ramp_s=1800.0, temperature_k=dk)
-            r = replay(tmp, doc, sc, 7200.0, 11)
+            r = replay(tmp, doc, sc, 7200.0, 11, args.excitation_rms)
             ip = {nearest(r["refs"], m.frequency_hz): m.name for m in plant.modes[:3]}
             hits = [a for a in r["fired"] if a["mode"] in ip and a["kind"] == "frequency"]
             first = {ip[a["mode"]]: a["t"] - T_ON for a in reversed(hits)}
@@ -154,7 +189,7 @@ def main() -> int:
                 sc = Scenario(
                     "frequency_step", start_s=T_ON, ramp_s=0.0, mode=pm, frequency_factor=1.01
                 )
-                r = replay(tmp, doc, sc, T_ON + 1800.0, 20 + pm)
+                r = replay(tmp, doc, sc, T_ON + 1800.0, 20 + pm, args.excitation_rms)
                 k = nearest(r["refs"], plant.modes[pm].frequency_hz)
                 hits = [a for a in r["fired"] if a["mode"] == k and a["kind"] == "frequency"]
                 dt = min((a["t"] - T_ON for a in hits if a["t"] >= T_ON), default=math.inf)
@@ -170,24 +205,30 @@ def main() -> int:
                 )
         if args.only in (None, "stationary"):
             n_false = 0
-            ratios: dict[int, list[float]] = {}
+            rows: dict[int, list[tuple[float, ...]]] = {}
             for s in range(args.stationary_seeds):
-                r = replay(tmp, doc, Scenario("stationary"), 7200.0, 100 + s)
+                r = replay(tmp, doc, Scenario("stationary"), 7200.0, 100 + s, args.excitation_rms)
                 n_false += len(r["fired"])
                 for a in r["fired"]:
                     print(f"  false alarm seed {100 + s}: {a}")
                 for k, tr in r["tracks"].items():
                     arr = np.array(
-                        [(f, sg, w) for t, f, sg, w in tr if t > 1800 and math.isfinite(f)]
+                        [(f, fit, w) for t, f, _, w, fit in tr if t > 1800 and math.isfinite(f)]
                     )
                     if arr.shape[0] < 5:
                         continue
+                    ref = r["refs"][k]
+                    f0, z0 = ref["frequency_hz"], ref["damping_ratio"]
                     win = float(np.median(arr[:, 2]))
-                    sub = arr[:: max(1, round(win / (tr[-1][0] - tr[-2][0]) if len(tr) > 1 else 1))]
-                    obs = float(np.std(arr[:, 0]) / np.mean(arr[:, 0]))
-                    lim = float(np.median(arr[:, 1] / arr[:, 0]))
-                    ratios.setdefault(k, []).append(obs / lim)
-                    del sub
+                    lim = math.sqrt(z0 / (2 * math.pi * f0 * win))  # sigma_f / f, issue 4
+                    obs = float(np.std(arr[:, 0]) / f0)
+                    fit = (
+                        float(np.nanmedian(arr[:, 1]) / f0)
+                        if np.isfinite(arr[:, 1]).any()
+                        else math.nan
+                    )
+                    bias = float(np.mean(arr[:, 0]) / f0 - 1)
+                    rows.setdefault(k, []).append((f0, z0, win, lim, obs, fit, bias))
             hours = 2.0 * args.stationary_seeds
             results.append(
                 (
@@ -197,10 +238,21 @@ def main() -> int:
                 )
             )
             print(
-                "tracked frequency scatter / physics limit sqrt(zeta/(2 pi f T)) (stationary, t > 30 min):"
+                "tracked frequency scatter against the physics limit sigma_f/f = sqrt(zeta/(2 pi f T))"
+                f" (stationary, t > 30 min, mean of {args.stationary_seeds} seeds; drive rms"
+                f" {args.excitation_rms:g}):"
             )
-            for k in sorted(ratios):
-                print(f"  mode {k}: {np.mean(ratios[k]):.2f}")
+            print(
+                f"  {'mode':>4} {'plant':>10} {'f_hz':>7} {'zeta':>7} {'T_s':>5} {'limit':>8}"
+                f" {'scatter':>8} {'ratio':>6} {'fit_sig':>8} {'bias':>9}"
+            )
+            for k in sorted(rows):
+                f0, z0, win, lim, obs, fit, bias = np.mean(np.array(rows[k]), axis=0)
+                name = min(plant.modes, key=lambda m: abs(math.log(m.frequency_hz / f0))).name
+                print(
+                    f"  {k:>4} {name:>10} {f0:7.4f} {z0:7.4f} {win:5.0f} {100 * lim:7.3f}%"
+                    f" {100 * obs:7.3f}% {obs / lim:6.3f} {100 * fit:7.3f}% {100 * bias:+8.3f}%"
+                )
     print()
     for name, ok, detail in results:
         print(f"{'PASS' if ok else 'FAIL'}  {name}: {detail}")

@@ -25,6 +25,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 import scipy.optimize
 import scipy.signal
 from numpy.typing import ArrayLike, NDArray
@@ -55,9 +56,17 @@ class ModeEstimate:
     frequency_hz, damping_ratio : float
         The estimate; NaN when no pole could be matched.
     frequency_sigma_hz, damping_sigma : float
-        One-sigma uncertainty (the broad-band-excitation limit for the window length).
+        One-sigma uncertainty of the output-only estimate: the broad-band-excitation
+        limit ``sqrt(zeta / (2 pi f T))`` for the window length (Gersch 1974, p. 70).
     duration_s : float
         Window length the estimate comes from.
+    method : str
+        ``"arx"`` (the known inputs were used) or ``"ssi"`` (outputs only).
+    fit_frequency_sigma_hz, fit_damping_sigma : float
+        One-sigma uncertainty from the fit's own parameter covariance (``"arx"``: least
+        squares, white equation errors; Ljung 1999, eq. 9.17, p. 284); NaN for ``"ssi"``.
+        With a known drive far above the ambient noise it is far below the output-only
+        limit, which does not apply to an input-output fit.
     """
 
     index: int
@@ -66,6 +75,15 @@ class ModeEstimate:
     frequency_sigma_hz: float
     damping_sigma: float
     duration_s: float
+    method: str = "ssi"
+    fit_frequency_sigma_hz: float = math.nan
+    fit_damping_sigma: float = math.nan
+
+    @property
+    def best_frequency_sigma_hz(self) -> float:
+        """The fit's sigma when it has one, else the output-only limit."""
+        s = self.fit_frequency_sigma_hz
+        return s if math.isfinite(s) and s > 0 else self.frequency_sigma_hz
 
     @property
     def valid(self) -> bool:
@@ -158,6 +176,70 @@ def _ar_poles(x: FloatArray, order: int) -> NDArray[np.complex128]:
     return np.roots(np.concatenate(([1.0], -a))).astype(np.complex128)
 
 
+def _arx_poles(
+    x: FloatArray, U: FloatArray, order: int
+) -> tuple[NDArray[np.complex128], FloatArray, FloatArray]:
+    """Poles of a least-squares ARX(order, order) fit of ``x`` driven by ``U``, and their spread.
+
+    ``A(q) x = sum_j B_j(q) u_j + e`` with ``A`` and every ``B_j`` of degree ``order``
+    (Ljung 1999, eq. 4.7 and 7.34, pp. 81 and 204). Returns the poles, the parameter
+    covariance ``sigma_e^2 (Phi^T Phi)^-1`` of the ``order`` AR coefficients (Ljung 1999,
+    eq. 9.17, p. 284) and the AR coefficients ``a`` (``x_k = sum a_j x_{k-j} + ...``).
+    """
+    n = x.size
+    m = U.shape[0]
+    n_par = order * (1 + m) + m
+    if n <= 3 * n_par:
+        return np.zeros(0, dtype=np.complex128), np.zeros((0, 0)), np.zeros(0)
+    cols = [x[order - j - 1 : n - j - 1] for j in range(order)]
+    for k in range(m):
+        cols += [U[k, order - j : n - j] for j in range(order + 1)]
+    Phi = np.column_stack(cols)
+    scale = np.sqrt(np.mean(Phi * Phi, axis=0))
+    scale[scale == 0] = 1.0
+    Phi = Phi / scale
+    target = x[order:]
+    # normal equations (columns scaled to unit RMS, a whisker of ridge for rank-deficient
+    # drives): one Cholesky solve instead of an SVD, and the inverse is the covariance
+    G = Phi.T @ Phi
+    G[np.diag_indices_from(G)] += 1e-9 * float(np.trace(G)) / G.shape[0]
+    try:
+        cho = scipy.linalg.cho_factor(G)
+    except np.linalg.LinAlgError:
+        return np.zeros(0, dtype=np.complex128), np.zeros((0, 0)), np.zeros(0)
+    theta = scipy.linalg.cho_solve(cho, Phi.T @ target)
+    resid = target - Phi @ theta
+    dof = max(1, target.size - Phi.shape[1])
+    s2 = float(resid @ resid) / dof
+    cov = s2 * scipy.linalg.cho_solve(cho, np.eye(G.shape[0])[:, :order])[:order]
+    a = theta[:order] / scale[:order]
+    cov_a = cov[:, :order] / np.outer(scale[:order], scale[:order])
+    poles = np.roots(np.concatenate(([1.0], -a))).astype(np.complex128)
+    return poles, cov_a, a
+
+
+def _pole_sigma(z: complex, a: FloatArray, cov_a: FloatArray, fs_d: float) -> tuple[float, float]:
+    """One-sigma frequency (Hz) and damping of the pole ``z`` of ``z^n - sum a_j z^(n-j)``.
+
+    First-order propagation: ``dz / da_j = z^(n-j) / A'(z)`` (implicit differentiation of
+    ``A(z) = 0``), then ``s = fs log z``, ``f = |s| / 2 pi``, ``zeta = -Re s / |s|``.
+    """
+    n = a.size
+    dA = n * z ** (n - 1) - sum((n - j) * a[j - 1] * z ** (n - j - 1) for j in range(1, n))
+    if dA == 0:
+        return math.nan, math.nan
+    g = np.array([z ** (n - j) for j in range(1, n + 1)]) / dA  # dz/da_j
+    s = np.log(z) * fs_d
+    ds = fs_d * g / z
+    mag = abs(s)
+    # df = Re(conj(s) ds) / (2 pi |s|); dzeta = -Re(ds)/|s| + Re(s) Re(conj(s) ds)/|s|^3
+    r_f = (np.conj(s) * ds).real / (2 * np.pi * mag)
+    r_z = -ds.real / mag + s.real * (np.conj(s) * ds).real / mag**3
+    var_f = float(r_f @ cov_a @ r_f)
+    var_z = float(r_z @ cov_a @ r_z)
+    return math.sqrt(max(var_f, 0.0)), math.sqrt(max(var_z, 0.0))
+
+
 def track_modes(
     y: ArrayLike,
     fs_hz: float,
@@ -169,8 +251,15 @@ def track_modes(
     oversample: float = 6.0,
     band: float = 1.15,
     only: Sequence[int] | None = None,
+    u: ArrayLike | None = None,
 ) -> tuple[ModeEstimate, ...]:
     """Estimate each reference mode's frequency and damping from one window of outputs.
+
+    Without inputs (``u`` None or all zero) the outputs alone are used: covariance-driven
+    stochastic subspace identification of the filtered, decimated window (``"ssi"``).
+    With the window's known inputs (drives), the outputs projected on the mode's shape are
+    fitted by an ARX model driven by them (``"arx"``): the part of the motion the drive
+    explains is then known, not noise, and only the ambient remainder limits the estimate.
 
     Parameters
     ----------
@@ -192,6 +281,8 @@ def track_modes(
         Poles are searched in ``[f / band, f * band]``.
     only : sequence of int, optional
         Estimate only these modes (the others still compete for poles in the matching).
+    u : (m, N) array, optional
+        The window's inputs (same samples as ``y``).
 
     Returns
     -------
@@ -216,6 +307,16 @@ def track_modes(
     S = None if shapes is None else np.asarray(shapes, dtype=np.complex128)
     if S is not None and S.shape != (f_ref.size, Y.shape[0]):
         raise DimensionError(f"shapes has shape {S.shape}, expected {(f_ref.size, Y.shape[0])}")
+    Uk: FloatArray | None = None
+    if u is not None:
+        Uk = np.asarray(u, dtype=np.float64)
+        if Uk.ndim != 2 or Uk.shape[1] != Y.shape[1]:
+            raise DimensionError(f"u has shape {Uk.shape}, expected (m, {Y.shape[1]})")
+        if not np.all(np.isfinite(Uk)):
+            raise DimensionError("u holds non-finite samples")
+        Uk = Uk[np.std(Uk, axis=1) > 0]
+        if Uk.shape[0] == 0:
+            Uk = None
     fs = float(fs_hz)
     T = Y.shape[1] / fs
     out = []
@@ -224,8 +325,9 @@ def track_modes(
         if not 0 <= i < f_ref.size:
             raise DimensionError(f"only names mode {i}, but there are {f_ref.size} modes")
         f0, z0 = float(f_ref[i]), float(z_ref[i])
-        est = _track_one(Y, fs, i, f0, z0, f_ref, z_ref, S, extra_order, oversample, band)
-        f, z = est
+        f, z, sf, sz, method = _track_one(
+            Y, Uk, fs, i, f0, z0, f_ref, z_ref, S, extra_order, oversample, band
+        )
         fz = z if math.isfinite(z) else float(z0)
         ff = f if math.isfinite(f) else float(f0)
         out.append(
@@ -236,6 +338,9 @@ def track_modes(
                 frequency_sigma_hz=frequency_uncertainty(ff, fz, T),
                 damping_sigma=damping_uncertainty(ff, fz, T),
                 duration_s=T,
+                method=method,
+                fit_frequency_sigma_hz=sf,
+                fit_damping_sigma=sz,
             )
         )
     return tuple(out)
@@ -243,6 +348,7 @@ def track_modes(
 
 def _track_one(
     Y: FloatArray,
+    U: FloatArray | None,
     fs: float,
     i: int,
     f0: float,
@@ -253,8 +359,9 @@ def _track_one(
     extra_order: int,
     oversample: float,
     band: float,
-) -> tuple[float, float]:
-    nan = (math.nan, math.nan)
+) -> tuple[float, float, float, float, str]:
+    method = "ssi" if U is None else "arx"
+    nan = (math.nan, math.nan, math.nan, math.nan, method)
     if not (0 < f0 < 0.45 * fs):
         return nan
     q = max(1, int(fs / (oversample * f0)))
@@ -272,11 +379,20 @@ def _track_one(
     rows = max(math.ceil(2 * fs_d / f0), math.ceil(n_ssi / p) + 1)
     if Y.shape[1] <= 3 * (2 * sos.shape[0] + 1) or Y.shape[1] // q <= 10 * rows:
         return nan  # too short a window for the filters and the fit
-    Xf = scipy.signal.sosfiltfilt(sos, Y - Y.mean(axis=1, keepdims=True), axis=1)[:, ::q]
-    if S is not None:
-        # weight the channels by how strongly this mode shows on them (a spatial filter)
-        Xf = Xf * (0.1 + np.abs(_projection(S, i, p)))[:, None]
-    poles = _ssi_poles(Xf, n_ssi, rows)
+    YU = Y if U is None else np.vstack([Y, U])
+    # the same zero-phase filter on inputs and outputs leaves their relation unchanged
+    XUf = scipy.signal.sosfiltfilt(sos, YU - YU.mean(axis=1, keepdims=True), axis=1)[:, ::q]
+    Xf = XUf[:p]
+    cov_a = a = None
+    if U is not None:
+        Uf = XUf[p:]
+        x = _projection(S, i, p) @ Xf if S is not None else Xf.sum(axis=0)
+        poles, cov_a, a = _arx_poles(x, Uf, n_ssi)
+    else:
+        if S is not None:
+            # weight the channels by how strongly this mode shows on them (a spatial filter)
+            Xf = Xf * (0.1 + np.abs(_projection(S, i, p)))[:, None]
+        poles = _ssi_poles(Xf, n_ssi, rows)
     poles = poles[(poles.imag > 1e-9) & (np.abs(poles) < 1.0) & (np.abs(poles) > 0)]
     if poles.size == 0:
         return nan
@@ -284,7 +400,7 @@ def _track_one(
     fc = np.abs(s) / (2 * np.pi)
     zc = -s.real / np.abs(s)
     keep = (fc > lo) & (fc < hi) & (zc > 0) & (zc < 0.5)
-    fc, zc = fc[keep], zc[keep]
+    fc, zc, poles = fc[keep], zc[keep], poles[keep]
     if fc.size == 0:
         return nan
     in_band = np.flatnonzero((f_ref > lo) & (f_ref < hi))
@@ -296,7 +412,10 @@ def _track_one(
     rows, cols = scipy.optimize.linear_sum_assignment(cost)
     for r, c in zip(rows, cols, strict=True):
         if in_band[r] == i:
-            return float(fc[c]), float(zc[c])
+            sf = sz = math.nan
+            if a is not None and cov_a is not None:
+                sf, sz = _pole_sigma(complex(poles[c]), a, cov_a, fs_d)
+            return float(fc[c]), float(zc[c]), sf, sz, method
     return nan
 
 

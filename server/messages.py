@@ -90,6 +90,14 @@ class ModeSample(BaseModel):
     damping_limits: dict[str, list[float]] | None = Field(
         None, description="Alarm set limits of the damping ratio, like frequency_limits_hz."
     )
+    tracked: bool = Field(
+        True,
+        description="Whether the tracker follows this mode (false: its estimates, if any, are "
+        "not trusted and it raises no drift alarm; untracked_reason says why).",
+    )
+    untracked_reason: str | None = Field(
+        None, description="Why the mode is not tracked, a sentence; null when tracked."
+    )
 
 
 class ModesMessage(_Frame):

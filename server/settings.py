@@ -49,12 +49,17 @@ class Settings(BaseSettings):
     worker: Literal["process", "thread"] = "process"
     tick_s: float = Field(0.1, gt=0, description="Wall-clock period of the replay loop.")
     block_s: float = Field(1.0, gt=0, description="Session time per observer block.")
-    tracking_window_s: float = Field(1800.0, gt=0)
+    tracking_window_s: float = Field(
+        900.0,
+        gt=0,
+        description="Longest tracking window (the IP modes'); the input-output tracker "
+        "needs no more than 900 s, and a shorter window detects sooner.",
+    )
     tracking_step_s: float = Field(
         30.0, gt=0, description="Least interval between two tracked estimates of a mode."
     )
     reference_period_s: float = Field(
-        1800.0,
+        900.0,
         ge=0,
         description="Session time whose tracked modes calibrate the alarms (a full IP window).",
     )

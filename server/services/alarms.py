@@ -103,6 +103,12 @@ class Thresholds:
     min_gate_points: int = 10
     false_alarms_per_day: float | None = 0.1
     max_damping_ratio_error: float = 3.0
+    frequency_statistic: Literal["cusum", "median"] = "cusum"
+    design_shift: float = 0.01
+    cusum_h: float = 4.0
+    cusum_min_h: float = 0.5
+    cusum_clear: float = 0.5
+    min_unit: float = 5e-4
 
 
 class AlarmDB:
@@ -170,6 +176,15 @@ class _Track:
     raw: list[tuple[float, float]] = field(default_factory=list)
     excess: float = math.nan
     span_s: float = 0.0
+    fit: list[tuple[float, float, float]] = field(default_factory=list)
+    unit: float = math.nan
+    k: float = math.nan
+    h: float = math.nan
+    s_pos: float = 0.0
+    s_neg: float = 0.0
+    last_t: float = math.nan
+    n_seen: int = 0
+    n_valid: int = 0
 
 
 def _set_for_rate(per_day: float, independent_s: float) -> float:
@@ -182,6 +197,31 @@ def _set_for_rate(per_day: float, independent_s: float) -> float:
     n = 86400.0 / max(independent_s, 1.0)
     p = min(0.5, per_day / n)
     return max(2.5, float(scipy.special.ndtri(1.0 - p / 2.0)))
+
+
+def cusum_threshold(k: float, arl: float) -> float:
+    """Return the decision interval ``h`` of a one-sided CUSUM with average run length ``arl``.
+
+    For unit-variance normal increments and reference value ``k`` (Siegmund 1985,
+    *Sequential Analysis*, eq. 2.57, p. 27; Montgomery 2009, *Statistical Quality
+    Control*, 6th ed., p. 416): ``ARL0 = (exp(2 k b) - 2 k b - 1) / (2 k^2)`` with
+    ``b = h + 1.166``; solved for ``h`` (``arl`` in independent samples).
+    """
+
+    def arl_of(h: float) -> float:
+        b = 2 * k * (h + 1.166)
+        return (math.expm1(b) - b) / (2 * k * k)
+
+    lo, hi = -1.166, min(200.0, 700.0 / (2 * k) - 1.166)  # exp overflows past 709
+    if arl_of(0.0) >= arl or arl_of(hi) < arl:
+        return 0.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if arl_of(mid) < arl:
+            lo = mid
+        else:
+            hi = mid
+    return hi
 
 
 def _excess(raw: builtins.list[tuple[float, float]]) -> float:
@@ -240,8 +280,13 @@ class AlarmEngine:
         reference: float,
         sigma: float,
         window_s: float = math.nan,
+        fit_sigma: float = math.nan,
     ) -> list[AlarmInfo]:
         """Feed one tracked estimate; return the alarms whose state changed.
+
+        ``fit_sigma`` is the fit's own uncertainty when it has one (the input-output
+        tracker's); frequency alarms then measure drifts in it (calibrated over the
+        reference period), ``sigma`` still decides whether the tracker locks on the mode.
 
         ``sigma`` is the estimate's physics-limit uncertainty and ``window_s`` the window
         it comes from; the reference spread is rescaled to the current window by
@@ -251,6 +296,12 @@ class AlarmEngine:
         if self._start_s is None:
             self._start_s = t_s
         tr = self._tracks.setdefault((model, mode, kind), _Track())
+        tr.n_seen += 1
+        tr.n_valid += int(math.isfinite(value))
+        if kind == "frequency" and self.th.frequency_statistic == "cusum":
+            return self._observe_cusum(
+                tr, t_s, model, mode, value, reference, sigma, window_s, fit_sigma
+            )
         raw = value / reference - 1.0 if reference else math.nan
         raw_sigma = sigma / abs(reference) if reference else math.nan
         rel, rel_sigma, step_s = self._smooth(tr, t_s, raw, raw_sigma, window_s)
@@ -311,6 +362,144 @@ class AlarmEngine:
             reference,
             msg,
             hold_s=self.th.hold_estimates * step_s if step_s > 0 else self.th.hold_s,
+        )
+
+    def _observe_cusum(
+        self,
+        tr: _Track,
+        t_s: float,
+        model: str,
+        mode: int,
+        value: float,
+        reference: float,
+        sigma: float,
+        window_s: float,
+        fit_sigma: float,
+    ) -> list[AlarmInfo]:
+        """Two-sided CUSUM of the tracked relative frequency drift (Page 1954).
+
+        Each estimate ``r = f / f_model - 1`` is standardised by its unit ``u`` (the
+        fit's sigma, or the physics limit, times the reference period's excess scatter,
+        never below ``min_unit``) around the reference median ``b``: ``z = (r - b) / u``.
+        Successive windows overlap: an estimate ``dt`` after the previous one from a
+        window ``W`` brings ``dt / W`` of new data, so it enters with weight
+        ``w = min(1, dt / W)``; ``W / dt`` overlapping estimates (correlation ``1 - j dt /
+        W`` at lag ``j``) then add to the variance of one independent estimate and the sums
+        behave as a CUSUM over independent windows: ``S+ = max(0, S+ + w (z - k))``, ``S-``
+        likewise for ``-z``. ``k`` is half the design shift (``design_shift``, 1 %) in units
+        (Page's optimal reference, Montgomery 2009, p. 410); ``h`` gives
+        ``false_alarms_per_day`` per mode with two sides over ``86400 / W`` windows a day
+        (:func:`cusum_threshold`). ``z`` is clipped so that one window (a neighbour's pole
+        matched once) moves ``S`` by at most ``h / 2``. The alarm pends when ``max(S+, S-)``
+        exceeds ``h``, fires one estimate later if still above, and resolves below
+        ``cusum_clear h`` (``S`` is capped at ``2 h`` while firing, so it clears within
+        ``1.5 h / k`` windows of the drift going away).
+        """
+        raw = value / reference - 1.0 if reference else math.nan
+        raw_sigma = sigma / abs(reference) if reference else math.nan
+        fit_rel = fit_sigma / abs(reference) if reference else math.nan
+        unit_sigma = fit_rel if math.isfinite(fit_rel) and fit_rel > 0 else raw_sigma
+        if tr.calibration is None:
+            if math.isfinite(raw) and raw_sigma > 0:
+                tr.raw.append((raw, raw_sigma))
+            if math.isfinite(raw) and unit_sigma > 0:
+                tr.fit.append((raw, unit_sigma, window_s))
+                tr.values.append(raw)
+            if (
+                t_s - (self._start_s or 0.0) >= self.th.reference_period_s
+                and len(tr.values) >= self.th.min_reference_points
+            ):
+                tr.calibration = calibrate(tr.values)
+                tr.excess = _excess(tr.raw)
+                b = tr.calibration.baseline
+                e = _excess([(v, s) for v, s, _ in tr.fit])
+                sig = sorted(s for _, s, _ in tr.fit)[len(tr.fit) // 2]
+                wins = sorted(w for _, _, w in tr.fit if math.isfinite(w))
+                tr.ref_window_s = wins[len(wins) // 2] if wins else math.nan
+                # the baseline itself is known only from the reference period's
+                # independent windows: its error adds to every later comparison
+                span = t_s - (self._start_s or 0.0)
+                n_eff = max(1.0, span / tr.ref_window_s) if math.isfinite(tr.ref_window_s) else 1
+                tr.unit = max(1.0, e if math.isfinite(e) else 1.0) * math.sqrt(1 + 1 / n_eff)
+                tr.calibration = Calibration(
+                    b, max(tr.unit * sig, self.th.min_unit), len(tr.values)
+                )
+                tr.last_t = t_s
+            return []
+        if not math.isfinite(raw) or not self.trackable(model, mode):
+            return []
+        if math.isfinite(tr.last_t) and t_s < tr.last_t:
+            tr.s_pos = tr.s_neg = 0.0  # the session was sought back
+        dt = t_s - tr.last_t if math.isfinite(tr.last_t) and t_s > tr.last_t else math.nan
+        tr.last_t = t_s
+        W = window_s if math.isfinite(window_s) and window_s > 0 else tr.ref_window_s
+        w = min(1.0, dt / W) if math.isfinite(dt) and math.isfinite(W) and W > 0 else 1.0
+        unit = max(tr.unit * unit_sigma, self.th.min_unit)
+        cal = tr.calibration
+        z = (raw - cal.baseline) / unit
+        k = max(0.5, 0.5 * self.th.design_shift / unit)
+        fa = self.th.false_alarms_per_day
+        if fa is not None and fa > 0:
+            per_day = 86400.0 / (W if math.isfinite(W) and W > 0 else max(dt, 1.0))
+            h = max(self.th.cusum_min_h, cusum_threshold(k, 2.0 * per_day / fa))
+        else:
+            h = self.th.cusum_h
+        tr.k, tr.h = k, h
+        c = k + 0.5 * h / w
+        zc = max(-c, min(c, z))
+        tr.s_pos = max(0.0, tr.s_pos + w * (zc - k))
+        tr.s_neg = max(0.0, tr.s_neg + w * (-zc - k))
+        firing = tr.alarm is not None and tr.alarm.state == "firing"
+        if firing:
+            tr.s_pos, tr.s_neg = min(tr.s_pos, 2 * h), min(tr.s_neg, 2 * h)
+        score = max(tr.s_pos, tr.s_neg) / h
+        major = abs(z) >= max(self.th.major_sigma, 4 * k)
+        msg = (
+            f"frequency of mode {mode} of model {model} is {value:.6g} against {reference:.6g} "
+            f"({100 * (raw - cal.baseline):+.3g} % from the reference period, "
+            f"{z:+.1f} of its {100 * unit:.2g} % units; CUSUM {score:.1f} h)"
+        )
+        out = self._step(
+            tr,
+            t_s,
+            model,
+            mode,
+            "frequency",
+            score,
+            1.0,
+            self.th.cusum_clear,
+            "MAJOR" if major else "MINOR",
+            value,
+            reference,
+            msg,
+            hold_s=dt if math.isfinite(dt) else 0.0,
+        )
+        if tr.alarm is not None and tr.alarm.state == "resolved" and out:
+            tr.s_pos = tr.s_neg = 0.0
+        return out
+
+    def tracking_status(self, model: str, mode: int) -> tuple[bool, str | None]:
+        """Return whether a mode is tracked and, when not, why (for the dashboard)."""
+        f = self._tracks.get((model, mode, "frequency"))
+        if f is None or f.n_seen == 0:
+            return False, "no tracked estimate yet: the mode's window is still filling"
+        if f.n_valid == 0:
+            return False, "the tracker matched no pole to this mode in any window so far"
+        if f.calibration is None or self.trackable(model, mode):
+            return True, None
+        d = self._tracks.get((model, mode, "damping"))
+        r = self.th.max_damping_ratio_error
+        if d is None or d.calibration is None:
+            return False, "no damping estimate over the reference period"
+        ratio = 1.0 + d.calibration.baseline
+        if not (1.0 / r <= ratio <= r):
+            return False, (
+                f"tracked damping {ratio:.2g} times the model's over the reference period: "
+                "the tracker does not lock on this mode"
+            )
+        return False, (
+            f"tracked frequency scatter {f.excess:.2g} times the physics limit over the "
+            "reference period (weakly excited or spurious mode)"
         )
 
     def trackable(self, model: str, mode: int) -> bool:
@@ -545,6 +734,19 @@ class AlarmEngine:
         if tr is None or tr.calibration is None:
             return None
         c = tr.calibration
+        if kind == "frequency" and math.isfinite(tr.k) and math.isfinite(tr.h):
+            # a persistent drift beyond (k + h) units fires within about one window
+            u = c.spread
+            return {
+                "MINOR": [
+                    reference * (1 + c.baseline - (tr.k + tr.h) * u),
+                    reference * (1 + c.baseline + (tr.k + tr.h) * u),
+                ],
+                "MAJOR": [
+                    reference * (1 + c.baseline - max(self.th.major_sigma, 4 * tr.k) * u),
+                    reference * (1 + c.baseline + max(self.th.major_sigma, 4 * tr.k) * u),
+                ],
+            }
         out = {}
         for sev, k in (("MINOR", self.th.set_sigma), ("MAJOR", self.th.major_sigma)):
             out[sev] = [

@@ -41,7 +41,7 @@ class PipelineConfig:
     fast_block_s: float = 10.0
     tracking_window_s: float = 1800.0
     tracking_min_window_s: float = 120.0
-    tracking_periods: float = 200.0
+    tracking_periods: float = 100.0
     tracking_step_s: float = 30.0
     bode_every_s: float = 120.0
     health_window_s: float = 60.0
@@ -134,7 +134,7 @@ class ModelRuntime:
     out_idx: list[int]
     innovations: Ring
     last_track_s: dict[int, float] = field(default_factory=dict)
-    estimates: dict[int, dict[str, float]] = field(default_factory=dict)
+    estimates: dict[int, dict[str, Any]] = field(default_factory=dict)
 
 
 class Pipeline:
@@ -364,14 +364,19 @@ class Pipeline:
             if have < min(need, int(self.cfg.tracking_min_window_s * stage.fs)):
                 continue
             rt.last_track_s[k] = t
-            Y = stage.ring.last(need)[[self.signals.index(s) for s in rt.model.output_names]]
-            est = track_modes(Y, stage.fs, f_ref, z_ref, shapes=shapes, only=[k])[0]
-            d = {
+            W = stage.ring.last(need)
+            Y = W[[self.signals.index(s) for s in rt.model.output_names]]
+            # the drives are known: the tracker fits the mode's response to them (ARX)
+            U = W[[self.signals.index(s) for s in rt.model.input_names]] if rt.in_idx else None
+            est = track_modes(Y, stage.fs, f_ref, z_ref, shapes=shapes, only=[k], u=U)[0]
+            d: dict[str, Any] = {
                 "frequency_hz": est.frequency_hz,
                 "frequency_sigma_hz": est.frequency_sigma_hz,
+                "fit_frequency_sigma_hz": est.fit_frequency_sigma_hz,
                 "damping_ratio": est.damping_ratio,
                 "damping_sigma": est.damping_sigma,
                 "window_s": est.duration_s,
+                "method": est.method,
             }
             rt.estimates[k] = d
             out.append({"kind": "track", "t": t, "model": rt.model_id, "mode": r.index, **d})

@@ -422,6 +422,7 @@ class Session:
             vel = ev["velocity"][k]
             self.trends.add(f"{mid}/{r['index']}/amplitude", t, amp)
             e = st.get(r["index"], {})
+            tracked, why = self.alarms.tracking_status(mid, r["index"])
             samples.append(
                 ModeSample(
                     index=r["index"],
@@ -440,6 +441,8 @@ class Session:
                     damping_limits=self.alarms.limits(
                         mid, r["index"], "damping", r["damping_ratio"]
                     ),
+                    tracked=tracked,
+                    untracked_reason=why,
                 )
             )
         msg = ModesMessage(t=t, model=mid, modes=samples)
@@ -480,7 +483,15 @@ class Session:
         self.trends.add(f"{mid}/{mode}/damping_ratio", t, z)
         win = float(ev.get("window_s", math.nan))
         changed = self.alarms.observe_mode(
-            t, mid, mode, "frequency", f, ref["frequency_hz"], float(ev["frequency_sigma_hz"]), win
+            t,
+            mid,
+            mode,
+            "frequency",
+            f,
+            ref["frequency_hz"],
+            float(ev["frequency_sigma_hz"]),
+            win,
+            fit_sigma=float(ev.get("fit_frequency_sigma_hz", math.nan)),
         )
         changed += self.alarms.observe_mode(
             t, mid, mode, "damping", z, ref["damping_ratio"], float(ev["damping_sigma"]), win

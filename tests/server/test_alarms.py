@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +17,7 @@ TH = Thresholds(
     hold_s=60,
     reference_period_s=1500,
     false_alarms_per_day=None,
+    frequency_statistic="median",
 )
 F0 = 0.5
 
@@ -271,3 +273,148 @@ def test_set_threshold_follows_the_stated_false_alarm_rate() -> None:
         assert 2 * scipy.stats.norm.sf(z) * 86400.0 / T == pytest.approx(per_day, rel=1e-9)
     assert _set_for_rate(0.27, 864.0) == pytest.approx(3.0, abs=1e-3)
     assert _set_for_rate(100.0, 3600.0) == 2.5  # never below 2.5
+
+
+# ---------------------------------------------------------------------- CUSUM (the default)
+CU = Thresholds(reference_period_s=1500, hold_s=60)
+
+
+def _feed_w(
+    eng: AlarmEngine,
+    t0: float,
+    t1: float,
+    rel: float,
+    rng: np.random.Generator,
+    *,
+    window_s: float = 300.0,
+    step_s: float = 30.0,
+    sigma_rel: float = 1e-3,
+) -> list:
+    """Overlapping-window estimates every ``step_s``: moving averages of white noise.
+
+    Per window the scatter is ``sigma_rel`` (what a tracker would state); successive
+    windows share ``1 - step_s / window_s`` of their data, as the pipeline's do.
+    """
+    out = []
+    n = int(window_s / step_s)
+    # the white noise behind the windows: variance sigma_rel^2 n per step
+    state = getattr(eng, "_test_noise", [])
+    for t in np.arange(t0, t1, step_s):
+        state.append(sigma_rel * np.sqrt(n) * rng.standard_normal())
+        del state[:-n]
+        noise = float(np.mean(state))
+        f = F0 * (1 + rel + noise)
+        out += eng.observe_mode(
+            float(t), "m", 0, "frequency", f, F0, 0.01 * F0, window_s, fit_sigma=sigma_rel * F0
+        )
+        out += eng.observe_mode(float(t), "m", 0, "damping", 0.01, 0.01, 1e-3, window_s)
+    eng._test_noise = state  # type: ignore[attr-defined]
+    return out
+
+
+def test_cusum_threshold_solves_siegmunds_formula() -> None:
+    from server.services.alarms import cusum_threshold
+
+    for k, arl in [(0.5, 370.0), (1.0, 1e4), (3.0, 5e5)]:
+        h = cusum_threshold(k, arl)
+        b = 2 * k * (h + 1.166)
+        assert (np.expm1(b) - b) / (2 * k * k) == pytest.approx(arl, rel=1e-6)
+    # the textbook pair: k = 0.5, h = 5 gives a two-sided ARL0 of 465 (Montgomery 2009,
+    # p. 410), i.e. one-sided 930 (1 / ARL = 1 / ARL+ + 1 / ARL-)
+    assert cusum_threshold(0.5, 2 * 465.0) == pytest.approx(5.0, abs=0.05)
+
+
+def test_cusum_threshold_gives_its_run_length_on_white_noise() -> None:
+    """An independent oracle: Monte-Carlo run lengths of a CUSUM on N(0, 1) samples."""
+    from server.services.alarms import cusum_threshold
+
+    rng = np.random.default_rng(0)
+    k, arl = 1.0, 200.0
+    h = cusum_threshold(k, arl)
+    runs = 4000
+    s = np.zeros(runs)
+    stop = np.zeros(runs, dtype=int)
+    for i in range(1, 5000):
+        live = stop == 0
+        if not live.any():
+            break
+        s[live] = np.maximum(0.0, s[live] + rng.standard_normal(int(live.sum())) - k)
+        stop[live & (s > h)] = i
+    assert np.mean(stop[stop > 0]) == pytest.approx(arl, rel=0.12)
+
+
+def test_cusum_stationary_overlapping_windows_raise_nothing(db: AlarmDB) -> None:
+    rng = np.random.default_rng(20)
+    for seed in range(3):
+        eng = AlarmEngine(db, f"s{seed}", CU)
+        assert _feed_w(eng, 0, 4 * 7200, 0.0, rng) == []
+        assert eng.tracking_status("m", 0) == (True, None)
+
+
+def test_cusum_step_fires_within_a_window_and_resolves(db: AlarmDB) -> None:
+    eng = AlarmEngine(db, "s", CU)
+    rng = np.random.default_rng(21)
+    _feed_w(eng, 0, 1800, 0.0, rng)
+    changes = _feed_w(eng, 1800, 2400, 0.01, rng)  # +1 %: ten per-window sigmas
+    states = [a.state for a in changes]
+    assert states[:2] == ["pending", "firing"]
+    pending, fired = changes[0], changes[1]
+    assert fired.fired_s is not None
+    assert fired.fired_s - pending.since_s >= 30.0  # one more estimate above h
+    assert fired.fired_s - 1800 <= 300.0  # within one window of the step
+    assert fired.reference == pytest.approx(F0)
+    lim = eng.limits("m", 0, "frequency", F0)
+    assert lim is not None
+    assert lim["MINOR"][0] < F0 < lim["MINOR"][1] < F0 * 1.01
+    back = _feed_w(eng, 2400, 3600, 0.0, rng)
+    assert [a.state for a in back] == ["resolved"]
+    assert back[0].id == fired.id
+    assert back[0].since_s - 2400 <= 300.0 + 60.0
+
+
+def test_cusum_drift_of_three_sigma_is_found_by_accumulation(db: AlarmDB) -> None:
+    """A shift below any single-window threshold still fires: the CUSUM adds up windows."""
+    th = Thresholds(reference_period_s=1500, design_shift=0.003)
+    eng = AlarmEngine(db, "s", th)
+    rng = np.random.default_rng(22)
+    _feed_w(eng, 0, 1800, 0.0, rng)
+    changes = _feed_w(eng, 1800, 1800 + 6 * 3600, 0.003, rng)
+    fired = [a for a in changes if a.state == "firing"]
+    assert fired
+    assert fired[0].severity == "MINOR"
+    z = [abs(a.value / F0 - 1) / 1e-3 for a in fired]
+    assert min(z) < 6  # no single window needed to be far out
+
+
+def test_cusum_isolated_outlier_window_is_ignored(db: AlarmDB) -> None:
+    eng = AlarmEngine(db, "s", CU)
+    rng = np.random.default_rng(23)
+    _feed_w(eng, 0, 1800, 0.0, rng)
+    out = []
+    for t in np.arange(1800, 3600, 30.0):
+        rel = 0.1 if t == 2400 else 1e-3 * rng.standard_normal() / 3
+        out += eng.observe_mode(
+            float(t), "m", 0, "frequency", F0 * (1 + rel), F0, 0.01 * F0, 300.0, fit_sigma=1e-3 * F0
+        )
+    assert [a.state for a in out if a.state == "firing"] == []
+
+
+def test_cusum_untracked_mode_says_why(db: AlarmDB) -> None:
+    eng = AlarmEngine(db, "s", CU)
+    assert eng.tracking_status("m", 0)[0] is False
+    rng = np.random.default_rng(24)
+    for t in np.arange(0, 3600, 30.0):
+        rel = 0.05 if t > 2000 else 0.0
+        f = F0 * (1 + rel + 1e-3 * rng.standard_normal())
+        eng.observe_mode(float(t), "m", 0, "frequency", f, F0, 1e-3 * F0, 300.0, fit_sigma=1e-4)
+        eng.observe_mode(float(t), "m", 0, "damping", 0.05, 0.005, 1e-4, 300.0)
+    tracked, why = eng.tracking_status("m", 0)
+    assert not tracked
+    assert why is not None
+    assert "damping 10 times" in why
+    assert eng.list() == []
+    eng.observe_mode(0.0, "m", 1, "frequency", math.nan, F0, 1e-3, 300.0)
+    assert eng.tracking_status("m", 1) == (
+        False,
+        "the tracker matched no pole to this mode in any window so far",
+    )

@@ -109,3 +109,73 @@ def test_calibration_and_drift_score() -> None:
     assert calibrate([1.0, 1.0, 1.0], floor=0.5).spread == 0.5
     assert drift_score(c.baseline + 3 * c.spread, c) == pytest.approx(3.0)
     assert math.isnan(drift_score(1.0, calibrate([])))
+
+
+def _driven_mode(
+    f_hz: float, zeta: float, duration_s: float, fs: float, seed: int, noise: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """A mode driven by a known white input ``u`` and unknown forcing ``noise`` times as large."""
+    rng = np.random.default_rng(seed)
+    w = 2 * np.pi * f_hz
+    Ac = np.array([[0.0, 1.0], [-(w**2), -2 * zeta * w]])
+    Ad = scipy.linalg.expm(Ac / fs)
+    N = int(duration_s * fs)
+    u = rng.standard_normal(N)
+    drive = u + noise * rng.standard_normal(N)
+    x = np.zeros(2)
+    pos = np.empty(N)
+    for k in range(N):
+        pos[k] = x[0]
+        x = Ad @ x
+        x[1] += drive[k]
+    y = pos / pos.std()
+    return y[None, :] + 1e-3 * rng.standard_normal((1, N)), u[None, :]
+
+
+def test_known_drive_is_fitted_below_the_output_only_limit() -> None:
+    """With the drive known (ARX) the estimate beats sqrt(zeta / (2 pi f T)); its sigma holds."""
+    fs, T, f0, zeta = 5.0, 300.0, 0.6, 0.005
+    est = []
+    for seed in range(8):
+        y, u = _driven_mode(f0, zeta, T, fs, seed, noise=0.1)
+        [e] = track_modes(y, fs, [f0 * 1.005], [zeta], u=u)
+        assert e.method == "arx"
+        est.append(e)
+    limit = frequency_uncertainty(f0, zeta, T)
+    f = np.array([e.frequency_hz for e in est])
+    fit = np.median([e.fit_frequency_sigma_hz for e in est])
+    assert fit < limit / 5
+    # the scatter over seeds agrees with the fit's covariance (8 seeds: within a factor 2.5)
+    assert fit / 2.5 < f.std(ddof=1) < 2.5 * fit
+    assert abs(f.mean() - f0) < 4 * fit
+    assert all(0.5 * zeta < e.damping_ratio < 2 * zeta for e in est)
+    assert all(e.frequency_sigma_hz == pytest.approx(limit, rel=0.3) for e in est)
+
+
+def test_zero_or_absent_drive_falls_back_to_outputs_only() -> None:
+    y, u = _driven_mode(0.6, 0.005, 300.0, 5.0, 0, noise=0.1)
+    [a] = track_modes(y, 5.0, [0.6], [0.005])
+    [b] = track_modes(y, 5.0, [0.6], [0.005], u=np.zeros_like(u))
+    assert a.method == b.method == "ssi"
+    assert a.frequency_hz == pytest.approx(b.frequency_hz)
+    assert math.isnan(a.fit_frequency_sigma_hz)
+    assert a.best_frequency_sigma_hz == a.frequency_sigma_hz
+    with pytest.raises(DimensionError, match="u has shape"):
+        track_modes(y, 5.0, [0.6], [0.005], u=u[:, :-1])
+    with pytest.raises(DimensionError, match="u holds non-finite"):
+        track_modes(y, 5.0, [0.6], [0.005], u=np.full_like(u, np.nan))
+
+
+def test_read_only_inputs_are_accepted() -> None:
+    """Memory-mapped recordings and cached arrays are read-only: the tracker must not write."""
+    y, u = _driven_mode(0.6, 0.005, 300.0, 5.0, 1, noise=0.1)
+    y.setflags(write=False)
+    u.setflags(write=False)
+    shapes = np.ones((1, 1), dtype=complex)
+    shapes.setflags(write=False)
+    ref = np.array([0.6])
+    ref.setflags(write=False)
+    [a] = track_modes(y, 5.0, ref, ref * 0 + 0.005, shapes=shapes, u=u)
+    [b] = track_modes(y, 5.0, ref, ref * 0 + 0.005, shapes=shapes)
+    assert a.valid
+    assert b.valid

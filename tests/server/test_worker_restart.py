@@ -32,6 +32,7 @@ def test_dead_worker_is_restarted_and_the_session_resumes(tmp_path: Path) -> Non
             max_excess=math.inf,  # every mode alarms: there must be alarms to keep
             max_damping_ratio_error=math.inf,
             false_alarms_per_day=None,
+            frequency_statistic="median",  # set_sigma 0: every estimate alarms
         )
         sess = await hub.sessions.create_replay(rec["id"], [mid], speed=0, thresholds=th)
         client = sess.fanout.add()
