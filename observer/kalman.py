@@ -361,12 +361,18 @@ class _LiftedEngine:
         """Rows ``Y`` = [boundary state, L1 inputs] -> ``out`` (len(Y) * L1, q), C-contiguous."""
         np.matmul(Y, self.W1, out=out.reshape(Y.shape[0], self.L1 * self.q))
 
-    def run(self, V: FloatArray, x0: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """``V`` (N, mt) C-contiguous, ``x0`` (n,) -> outputs (N, q), next state (n,)."""
+    def run(
+        self, V: FloatArray, x0: FloatArray, out: FloatArray | None = None
+    ) -> tuple[FloatArray, FloatArray]:
+        """``V`` (N, mt) C-contiguous, ``x0`` (n,) -> outputs (N, q), next state (n,).
+
+        ``out``, when given, is the C-contiguous (N, q) array written and returned.
+        """
         n, mt, q, L1, L2 = self.n, self.mt, self.q, self.L1, self.L2
         M = L1 * L2
         N = V.shape[0]
-        out = np.empty((N, q))
+        if out is None:
+            out = np.empty((N, q))
         x = np.array(x0, dtype=np.float64)
         nB = N // M
         pos = 0
@@ -577,6 +583,7 @@ class _ModalEngine:
         x0: FloatArray,
         post: Callable[[FloatArray, int], None] | None = None,
         workers: int = 1,
+        out: FloatArray | None = None,
     ) -> tuple[FloatArray, FloatArray]:
         """``mt`` contiguous (N,) input channels, ``x0`` (n,) -> outputs (N, q), state (n,).
 
@@ -592,14 +599,15 @@ class _ModalEngine:
         M = L1 * L2
         nB = N // M
         if nB < 2:
-            out, x = self.dense.run(np.stack(chans, axis=1), x0)
+            out, x = self.dense.run(np.stack(chans, axis=1), x0, out)
             if post is not None:
                 post(out, 0)
             return out, x
         n_chunks = max(1, min(workers * CHUNKS_PER_WORKER, nB // MIN_CHUNK_SUPERBLOCKS))
         edges = [(nB * i // n_chunks) * M for i in range(n_chunks + 1)]
         spans = [(a, b) for a, b in itertools.pairwise(edges) if b > a]
-        out = np.empty((N, q))
+        if out is None:
+            out = np.empty((N, q))
         pool = _pool(workers) if len(spans) > 1 else None
 
         def phase1(ab: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
@@ -618,8 +626,8 @@ class _ModalEngine:
         _shared_map(pool, workers, lambda job: self._emit(*job), jobs)
         x = np.real(self.Wh @ c)
         if nB * M < N:
-            tail, x = self.dense.run(np.stack([ch[nB * M :] for ch in chans], axis=1), x)
-            out[nB * M :] = tail
+            V = np.stack([ch[nB * M :] for ch in chans], axis=1)
+            _, x = self.dense.run(V, x, out[nB * M :])
             if post is not None:
                 post(out[nB * M :], nB * M)
         return out, x
@@ -884,7 +892,12 @@ class KalmanObserver:
         self._x = self._x0.copy() if x0 is None else self._initial(x0)
 
     def run(
-        self, u: ArrayLike | None, y: ArrayLike, *, x0: ArrayLike | None = None
+        self,
+        u: ArrayLike | None,
+        y: ArrayLike,
+        *,
+        x0: ArrayLike | None = None,
+        out: np.ndarray | None = None,
     ) -> ObserverOutput:
         """Run the observer over whole arrays.
 
@@ -896,6 +909,13 @@ class KalmanObserver:
             Measurements (1-D for one output).
         x0 : (n,) array_like, optional
             Initial prediction; default the constructor's ``x0``.
+        out : (N, n + p) float64 ndarray, optional
+            A C-contiguous, writeable buffer for the state and output estimates, sample
+            by sample (row ``k`` is ``[x^[k], y^[k]]``), not overlapping ``u`` or ``y``.
+            The result's ``states`` and ``outputs`` are then views of it, so a caller
+            that runs block after block (a server worker) can reuse one buffer instead
+            of a fresh 24 MB one per 90,000 samples; its previous contents are
+            overwritten. Default: a new buffer per call.
 
         Returns
         -------
@@ -904,26 +924,55 @@ class KalmanObserver:
         Raises
         ------
         DimensionError
-            On wrong shapes, mismatched lengths or non-finite samples.
+            On wrong shapes, mismatched lengths or non-finite samples; on an ``out`` of
+            the wrong shape or dtype, not C-contiguous, read-only, or sharing memory
+            with the signals.
         """
         start = self._x0 if x0 is None else self._initial(x0)
-        return self._step(u, y, start)
+        return self._step(u, y, start, out)
 
-    def update(self, u_chunk: ArrayLike | None, y_chunk: ArrayLike) -> ObserverOutput:
+    def update(
+        self, u_chunk: ArrayLike | None, y_chunk: ArrayLike, *, out: np.ndarray | None = None
+    ) -> ObserverOutput:
         """Process the next chunk of a stream, carrying the state across calls.
 
-        Parameters and result as :meth:`run`; chunks may have any length, including 1.
+        Parameters and result as :meth:`run` (``out`` sized for the chunk); chunks may
+        have any length, including 1.
         """
-        out = self._step(u_chunk, y_chunk, self._x)
-        self._x = out.final_state.copy()
-        return out
+        res = self._step(u_chunk, y_chunk, self._x, out)
+        self._x = res.final_state.copy()
+        return res
 
-    def _step(self, u: ArrayLike | None, y: ArrayLike, x0: FloatArray) -> ObserverOutput:
+    def _out_buffer(
+        self, out: np.ndarray | None, N: int, signals: Sequence[np.ndarray]
+    ) -> FloatArray:
+        """Check a caller's result buffer (see :meth:`run`), or allocate one."""
+        q = self.model.n_states + self.model.n_outputs
+        if out is None:
+            return np.empty((N, q))
+        if not isinstance(out, np.ndarray):
+            raise DimensionError(f"out must be a numpy array, got {type(out).__name__}")
+        if out.shape != (N, q):
+            raise DimensionError(f"out has shape {out.shape}, expected {(N, q)} (samples, n + p)")
+        if out.dtype != np.float64:
+            raise DimensionError(f"out has dtype {out.dtype}, expected float64")
+        if not out.flags.c_contiguous:
+            raise DimensionError("out is not C-contiguous")
+        if not out.flags.writeable:
+            raise DimensionError("out is read-only")
+        if any(np.may_share_memory(out, s) for s in signals):
+            raise DimensionError("out shares memory with u or y")
+        return cast("FloatArray", out)
+
+    def _step(
+        self, u: ArrayLike | None, y: ArrayLike, x0: FloatArray, out: np.ndarray | None = None
+    ) -> ObserverOutput:
         model = self.model
         n, m, p = model.n_states, model.n_inputs, model.n_outputs
         Y = _signal_block("y", y, p, None)
         N = Y.shape[1]
         U = _signal_block("u", u, m, N)
+        buf = self._out_buffer(out, N, (U, Y))
         E = np.empty((p, N))
         nis = np.empty(N)
         whiten = self._whiten
@@ -946,18 +995,18 @@ class KalmanObserver:
             chans = [np.ascontiguousarray(row) for row in (*U, *Y)]
             workers = self.workers if N >= PARALLEL_MIN_SAMPLES else 1
             with one_blas_thread(workers > 1 and _blas_needs_limit()):
-                out, x_next = self._engine.run(chans, x0, post, workers)
+                res, x_next = self._engine.run(chans, x0, post, workers, buf)
         else:
             V = np.empty((N, m + p))
             V[:, :m] = U.T
             V[:, m:] = Y.T
             eng = self._engine
             dense = eng.dense if isinstance(eng, _ModalEngine) else eng  # also without signals
-            out, x_next = dense.run(V, x0)
-            post(out, 0)
+            res, x_next = dense.run(V, x0, buf)
+            post(res, 0)
         return ObserverOutput(
-            states=out[:, :n].T,
-            outputs=out[:, n : n + p].T,
+            states=res[:, :n].T,
+            outputs=res[:, n : n + p].T,
             innovations=E,
             nis=nis,
             final_state=x_next,

@@ -131,6 +131,7 @@ def test_divergent_identified_gain_is_refused():
 
 _L1, _M = kalman.MODAL_L1, kalman.MODAL_L1 * kalman.MODAL_L2  # block, super-block
 _TILE = kalman.TILE_SUPERBLOCKS * _M  # samples per GEMM tile of the modal engine
+_PARALLEL = kalman.PARALLEL_MIN_SAMPLES
 #: every kind of remainder of both engines (the dense one lifts 16 x 8 = 128 samples):
 #: under one block, whole blocks, one and two super-blocks, whole and partial tiles
 _LENGTHS = sorted(
@@ -152,6 +153,60 @@ def test_batch_equals_plain_recursion(plant_factory, rng, N, engine):
     assert np.abs(out.outputs - Yh).max() < 1e-12 * np.abs(Yh).max()
     assert np.abs(out.final_state - xN).max() < 1e-12 * scale
     assert np.allclose(out.innovations, y - Yh, atol=1e-12 * np.abs(y).max())
+
+
+@pytest.mark.parametrize(
+    ("engine", "workers", "N"),
+    [
+        ("dense", 1, 3001),
+        ("modal", 1, _M + 5),
+        ("modal", 1, 3001),
+        ("modal", 2, _PARALLEL + _M + 3),
+    ],
+)
+def test_caller_buffer_holds_the_results_and_is_reused(plant_factory, rng, engine, workers, N):
+    m = plant_factory(rng, n_modes=4, n_inputs=1, n_outputs=3, n_real=1)
+    n, p = m.n_states, m.n_outputs
+    obs = KalmanObserver(m, engine=engine, workers=workers)
+    buf = np.full((N, n + p), np.nan)
+    for _ in range(2):  # the second run overwrites the first in the same buffer
+        u, y = rng.standard_normal((1, N)), rng.standard_normal((3, N))
+        ref = obs.run(u, y)
+        got = obs.run(u, y, out=buf)
+        assert np.shares_memory(got.states, buf)
+        assert np.shares_memory(got.outputs, buf)
+        assert np.array_equal(buf, np.hstack([ref.states.T, ref.outputs.T]))
+        for field in ("states", "outputs", "innovations", "nis", "final_state"):
+            assert np.array_equal(getattr(got, field), getattr(ref, field))
+    obs.reset()
+    half = N // 2
+    parts = [obs.update(u[:, :half], y[:, :half], out=buf[:half])]
+    parts.append(obs.update(u[:, half:], y[:, half:], out=buf[half:]))
+    assert np.abs(buf[:, :n].T - ref.states).max() <= 1e-12 * np.abs(ref.states).max()
+    assert np.allclose(obs.state, ref.final_state, rtol=1e-12, atol=1e-14)
+
+
+def test_bad_caller_buffer_is_named(plant_factory, rng):
+    m = plant_factory(rng, n_modes=2, n_inputs=1, n_outputs=3)
+    obs = KalmanObserver(m)
+    N, q = 50, m.n_states + m.n_outputs
+    u, y = rng.standard_normal((1, N)), rng.standard_normal((3, N))
+    with pytest.raises(DimensionError, match=r"out has shape \(50, 6\), expected \(50, 7\)"):
+        obs.run(u, y, out=np.empty((N, q - 1)))
+    with pytest.raises(DimensionError, match="out has dtype float32, expected float64"):
+        obs.run(u, y, out=np.empty((N, q), dtype=np.float32))
+    with pytest.raises(DimensionError, match="out is not C-contiguous"):
+        obs.run(u, y, out=np.empty((N, q), order="F"))
+    ro = np.empty((N, q))
+    ro.setflags(write=False)
+    with pytest.raises(DimensionError, match="out is read-only"):
+        obs.run(u, y, out=ro)
+    with pytest.raises(DimensionError, match="out must be a numpy array, got list"):
+        obs.run(u, y, out=np.empty((N, q)).tolist())  # type: ignore[arg-type]
+    buf = np.empty((N, q))
+    buf[:, :3] = y.T
+    with pytest.raises(DimensionError, match="out shares memory with u or y"):
+        obs.run(u, buf[:, :3].T, out=buf)  # the measurements would be overwritten
 
 
 def test_modal_engine_exact_with_dead_beat_and_fast_poles(rng):
