@@ -8,6 +8,10 @@ Methods, all on the same data, interleaved rep by rep:
   ours_batch         observer.KalmanObserver.run (exact block lifting, modal boundary states,
                      chunks on 2 worker threads with BLAS at one thread each: the default)
   ours_batch_1w      the same with workers=1 (everything in the calling thread)
+  ours_batch_out     the default run writing into one reused result buffer (run(u, y, out=buf),
+                     as a server worker running block after block can)
+  ours_batch_blas2   the default run with BLAS at two threads around the call (a user without
+                     OPENBLAS_NUM_THREADS=1: the workers then take the shared one-thread limit)
   ours_stream_1s     KalmanObserver.update on 50-sample chunks (1 s), state carried
   numpy_loop         plain per-sample recursion (the reference for the errors)
   scipy_dlsim        scipy.signal.dlsim on the observer system
@@ -162,6 +166,25 @@ def ours_batch_1w() -> ObserverOutput:
     return obs_1w.run(u, y)
 
 
+OUT_BUF = np.empty((N, q))
+
+
+def ours_batch_out() -> ObserverOutput:
+    return obs.run(u, y, out=OUT_BUF)
+
+
+try:
+    from threadpoolctl import ThreadpoolController
+
+    _BLAS_CTL = ThreadpoolController().select(user_api="blas")
+except ImportError:  # pragma: no cover
+    _BLAS_CTL = None
+
+
+def ours_batch_blas2() -> ObserverOutput:
+    return obs.run(u, y)
+
+
 def ours_stream() -> list[ObserverOutput]:
     obs.reset()
     step = int(FS_HZ)
@@ -251,14 +274,18 @@ methods = {
     "fresh_24MB_buffer": fresh_result_buffer,
     "ours_batch": ours_batch,
     "ours_batch_1w": ours_batch_1w,
+    "ours_batch_out": ours_batch_out,
     "ours_stream_1s": ours_stream,
     "numpy_loop": numpy_loop,
 }
+if _BLAS_CTL is not None:
+    methods["ours_batch_blas2"] = ours_batch_blas2
 methods["scipy_dlsim"] = scipy_dlsim
 if control_forced is not None:
     methods["control_forced"] = control_forced
 use_anchors = ANCHOR_PY.exists() and not args.no_anchors
 times: dict[str, list[float]] = {k: [] for k in methods}
+loads: dict[str, list[float]] = {k: [] for k in methods}
 ext: dict[str, list[dict[str, float]]] = {}
 outs: dict[str, np.ndarray] = {}
 ours_batch()  # warm-up (allocations, BLAS and worker threads)
@@ -268,9 +295,15 @@ for rep in range(args.reps):
     for name, fn in methods.items():
         if name == "numpy_loop" and rep >= 2:
             continue  # ~1 s each; two repetitions are enough for the reference
+        limiter = None
+        if name == "ours_batch_blas2" and _BLAS_CTL is not None:
+            limiter = _BLAS_CTL.limit(limits=2)  # set outside the timing
         t0 = time.perf_counter()
         res = fn()
         times[name].append(time.perf_counter() - t0)
+        if limiter is not None:
+            limiter.restore_original_limits()
+        loads[name].append(os.getloadavg()[0])
         outs[name] = as_matrix(res)
         del res
     if use_anchors and rep < 2:
@@ -294,12 +327,14 @@ for name, ts in times.items():
         }
         continue
     err = float(np.abs(outs[name] - ref).max()) / scale
+    ld = loads[name]
     rows[name] = {
         "samples_per_s": N / t,
         "best_samples_per_s": N / min(ts),
         "median_s": t,
         "max_rel_err": err,
         "reps": len(ts),
+        "note": f"{t * 1e3:.1f} ms median; load {min(ld):.2f}-{max(ld):.2f} over its reps",
     }
 for name, vals in ext.items():
     good = [v for v in vals if "time_s" in v]
