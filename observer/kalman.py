@@ -477,6 +477,10 @@ class _ModalEngine:
         # multiply speed (its SIMD loop wants every operand contiguous)
         self.mu_tile = np.ascontiguousarray(np.broadcast_to(mu, (self.S, r)))
         self.nu = mu**L2  # per mode: the step from one super-block start to the next
+        nu_pow = np.ones((self.S, r), dtype=np.complex128)  # nu^s, s < S
+        nu_pow[1:] = self.nu
+        self.nu_pow = np.cumprod(nu_pow, axis=0)
+        self.nu_S = self.nu_pow[-1] * self.nu  # nu^S: from one tile start to the next
         self._local_buffers = threading.local()
 
     def _local(self, chans: Sequence[FloatArray], a: int, b: int) -> tuple[np.ndarray, np.ndarray]:
@@ -530,52 +534,47 @@ class _ModalEngine:
         c_start: np.ndarray,
         out: FloatArray,
         post: Callable[[FloatArray, int], None] | None,
-        offset: int,
+        t0: int,
     ) -> None:
-        """Boundary states from the true super-block starts, then the outputs (phase 2).
+        """One GEMM tile: boundary states from the true super-block starts, then the outputs.
 
-        Per tile of ``S`` super-blocks: the blocks' inputs into the GEMM rows, their drives
-        ``h`` by one GEMM, the block-boundary states by ``L2 - 1`` first-order steps over
-        the whole tile, and the outputs by one GEMM per block position ``j`` (a batched
-        matmul writing rows ``j, j + L2, ...`` of the tile's output in place).
+        ``c_sup`` (k, r) are the zero-start states at the tile's ``k <= S`` super-block
+        starts and ``c_start`` (r,) the true state at the first of them (the free response
+        ``nu^s c_start`` is added here); ``out`` is the tile's ``k L1 L2`` output rows,
+        from sample ``t0`` of the channels. The blocks' inputs go into the GEMM rows,
+        their drives ``h`` come from one GEMM, the block-boundary states from ``L2 - 1``
+        first-order steps over the whole tile, and the outputs from one GEMM per block
+        position ``j`` (a batched matmul writing rows ``j, j + L2, ...`` in place).
         """
         mt, q, r, L1, L2, S = self.mt, self.q, self.r, self.L1, self.L2, self.S
-        nB = c_sup.shape[0]
-        # free response of the chunk's start state at each super-block start: c nu^b
-        s_sup = np.empty((nB, r), dtype=np.complex128)
-        s_sup[0] = c_start
-        s_sup[1:] = self.nu
-        np.cumprod(s_sup, axis=0, out=s_sup)
-        s_sup += c_sup
+        k = c_sup.shape[0]
         M = L1 * L2
         Y, hc, Z, tmp = self._scratch()
         K = Y.shape[2]
-        Yc = Y[:, :, : 2 * r].view(np.complex128)  # (L2, S, r): interleaved (Re, Im)
-        Yv = Y[:, :, 2 * r :]  # the blocks' inputs, sample-major within a block
-        Yv2 = Y.reshape(L2 * S, K)[:, 2 * r :]  # the same as one (L2 S, L1 mt) matrix
-        Yv4 = Yv.reshape(L2, S, L1, mt)
-        h2 = hc.reshape(L2 * S, r).view(np.float64)
-        mu = self.mu_tile
-        for b0 in range(0, nB, S):
-            k = min(S, nB - b0)
-            t0 = offset + b0 * M
-            tile = out[b0 * M : (b0 + k) * M]
-            for c, ch in enumerate(chans):  # straight from the channels: no (N, mt) copy
-                Yv4[:, :k, :, c] = ch[t0 : t0 + k * M].reshape(k, L2, L1).transpose(1, 0, 2)
-            if k == S:
-                np.matmul(Yv2, self.Ph, out=h2)
-            else:
-                np.matmul(Yv[:, :k], self.Ph, out=hc[:, :k].view(np.float64))
-            # c[j + 1] = mu c[j] + h[j] in every super-block of the tile at once
-            Zk, tk, muk = Z[:, :k], tmp[:k], mu[:k]
-            Zk[0] = s_sup[b0 : b0 + k]
-            for j in range(L2 - 1):
-                np.multiply(Zk[j], muk, out=tk)
-                np.add(tk, hc[j, :k], out=Zk[j + 1])
-            Yc[:, :k] = Zk
-            np.matmul(Y[:, :k], self.W1, out=tile.reshape(k, L2, L1 * q).transpose(1, 0, 2))
-            if post is not None:  # while the tile's outputs are in cache
-                post(tile, t0)
+        Yc = Y[:, :k, : 2 * r].view(np.complex128)  # (L2, k, r): interleaved (Re, Im)
+        Yv = Y[:, :k, 2 * r :]  # the blocks' inputs, sample-major within a block
+        Yv4 = Y[:, :, 2 * r :].reshape(L2, S, L1, mt)[:, :k]
+        for c, ch in enumerate(chans):  # straight from the channels: no (N, mt) copy
+            Yv4[..., c] = ch[t0 : t0 + k * M].reshape(k, L2, L1).transpose(1, 0, 2)
+        if k == S:  # one (L2 S, L1 mt) matrix
+            np.matmul(
+                Y.reshape(L2 * S, K)[:, 2 * r :],
+                self.Ph,
+                out=hc.view(np.float64).reshape(L2 * S, 2 * r),
+            )
+        else:
+            np.matmul(Yv, self.Ph, out=hc[:, :k].view(np.float64))
+        # c[j + 1] = mu c[j] + h[j] in every super-block of the tile at once
+        Zk, tk, muk = Z[:, :k], tmp[:k], self.mu_tile[:k]
+        np.multiply(self.nu_pow[:k], c_start, out=Zk[0])
+        Zk[0] += c_sup
+        for j in range(L2 - 1):
+            np.multiply(Zk[j], muk, out=tk)
+            np.add(tk, hc[j, :k], out=Zk[j + 1])
+        Yc[...] = Zk
+        np.matmul(Y[:, :k], self.W1, out=out.reshape(k, L2, L1 * q).transpose(1, 0, 2))
+        if post is not None:  # while the tile's outputs are in cache
+            post(out, t0)
 
     def run(
         self,
@@ -590,8 +589,10 @@ class _ModalEngine:
         The modal part is cut into chunks of whole super-blocks; each chunk's boundary
         states are first computed from a zero start (independent, so in parallel), the
         chunk start states then follow by one first-order step per chunk and mode, and
-        finally each chunk adds its start state's free response and runs its GEMM (in
-        parallel again). ``post(out_rows, first_row)`` is called on each finished
+        finally every GEMM tile adds its chunk start's free response and runs its GEMMs
+        (the tiles in parallel again, taken one by one from a shared counter, so the work
+        stays balanced when a helper thread starts late). ``post(out_rows, first_row)`` is
+        called on each finished
         stretch of output rows (from the worker threads when ``workers > 1``).
         """
         q, L1, L2 = self.q, self.L1, self.L2
@@ -619,10 +620,15 @@ class _ModalEngine:
         for (a, b), (_, c_end) in zip(spans, local, strict=True):
             starts.append(c)
             c = self.nu ** ((b - a) // M) * c + c_end
-        jobs = [
-            (chans, lc[0], s, out[a:b], post, a)
-            for (a, b), lc, s in zip(spans, local, starts, strict=True)
-        ]
+        # phase 2 by tiles (a worker that starts late still finds work: no idle tail)
+        S = self.S
+        jobs = []
+        for (a, b), (c_sup, _), c0 in zip(spans, local, starts, strict=True):
+            for b0 in range(0, (b - a) // M, S):
+                k = min(S, (b - a) // M - b0)
+                t0 = a + b0 * M
+                jobs.append((chans, c_sup[b0 : b0 + k], c0, out[t0 : t0 + k * M], post, t0))
+                c0 = c0 * self.nu_S  # the chunk start's free response at the next tile
         _shared_map(pool, workers, lambda job: self._emit(*job), jobs)
         x = np.real(self.Wh @ c)
         if nB * M < N:
