@@ -120,7 +120,7 @@ async function loadModelResponse(id) {
   } finally {
     state.respLoading.delete(id);
   }
-  if (state.focusModel === id) {
+  if (state.focusModel === id || state.session?.models.includes(id)) {
     state.dirty.bode = true;
     state.dirty.modal = true;
     state.urgent.add("bode");
@@ -224,6 +224,7 @@ async function loadRecordings() {
   const chosen = new Set([...ident.selectedOptions].map((o) => o.value));
   ident.replaceChildren();
   for (const r of state.recordings) ident.append(el("option", { value: r.id, text: r.name, selected: chosen.has(r.id) }));
+  ident.size = Math.min(6, Math.max(3, state.recordings.length)); // every demo recording in view
 }
 
 function sourceTitle() {
@@ -271,6 +272,8 @@ function resetSessionData() {
   state.health.clear();
   state.dropped = 0;
   state.gaps = 0;
+  state.droppedSeen = 0;
+  state.droppedAt = undefined;
   state.selected = null;
   for (const k of Object.keys(state.dirty)) state.dirty[k] = true;
   $("#mode-table tbody").replaceChildren();
@@ -289,6 +292,8 @@ async function joinLive(id) {
     return;
   }
   state.session = { ...s, joined: true };
+  for (const id of state.session.models) loadModelResponse(id);
+  if (state.session.models.length && !state.session.models.includes(state.focusModel)) focusOn(state.session.models[0]);
   state.dirty.alarms = true;
   renderSession();
   state.conn = connectSession(s.id, { onFrame, onState: setConn });
@@ -320,6 +325,7 @@ async function startSession() {
     return;
   }
   state.session = { ...s, models: s.models.length ? s.models : models };
+  for (const id of state.session.models) loadModelResponse(id);
   state.dirty.alarms = true;
   $("#models-in-session").textContent = state.session.models.map(modelName).join(", ");
   if (state.session.models.length) focusOn(state.session.models[0]);
@@ -423,8 +429,18 @@ function renderSession() {
   $("#clock").dataset.position = String(pos ?? "");
   const d = $("#dropped");
   const dropped = Math.max(state.dropped, state.gaps);
+  // Warn while frames are being lost (the last 10 s), not forever after one burst.
+  const now = performance.now();
+  if (dropped > (state.droppedSeen ?? 0)) {
+    state.droppedSeen = dropped;
+    state.droppedAt = now;
+  }
+  const recent = state.droppedAt !== undefined && now - state.droppedAt < 10000;
   d.textContent = `dropped ${dropped}`;
-  d.classList.toggle("warn", dropped > 0);
+  d.classList.toggle("warn", recent);
+  d.title = dropped
+    ? `${dropped} frames the server dropped because this tab read too slowly${recent ? " (still dropping)" : ""}: the table shows the newest values, the live trend has gaps`
+    : "Frames the server dropped for this tab";
 }
 
 // ------------------------------------------------------------------ frames
@@ -445,22 +461,32 @@ function pushPoint(key, t, row) {
     if (key === state.selected) state.dirty.trendFull = true;
     state.pending.delete(key);
   }
-  b.t_s.push(t);
-  b.amplitude.push(row.amplitude);
-  b.frequency_hz.push(row.frequency_hz);
-  b.damping_ratio.push(row.damping_ratio);
-  if (b.t_s.length > MAX_POINTS) for (const k of Object.keys(b)) b[k].splice(0, b[k].length - MAX_POINTS);
+  let p = null;
   if (key === state.selected) {
-    let p = state.pending.get(key);
+    p = state.pending.get(key);
     if (!p) {
       p = { t_s: [], amplitude: [], frequency_hz: [], damping_ratio: [] };
       state.pending.set(key, p);
     }
-    p.t_s.push(t);
-    p.amplitude.push(row.amplitude);
-    p.frequency_hz.push(row.frequency_hz);
-    p.damping_ratio.push(row.damping_ratio);
   }
+  const append = (tt, r) => {
+    for (const x of p ? [b, p] : [b]) {
+      x.t_s.push(tt);
+      x.amplitude.push(r.amplitude);
+      x.frequency_hz.push(r.frequency_hz);
+      x.damping_ratio.push(r.damping_ratio);
+    }
+  };
+  // Samples lost on the way (frames dropped, a forward seek) break the amplitude line
+  // instead of drawing a straight line across the gap.
+  const m = b.t_s.length;
+  if (m >= 2) {
+    const step = b.t_s[m - 1] - b.t_s[m - 2];
+    const gap = t - b.t_s[m - 1];
+    if (step > 0 && gap > 5 * step) append(b.t_s[m - 1] + step, { amplitude: null, frequency_hz: null, damping_ratio: null });
+  }
+  append(t, row);
+  if (b.t_s.length > MAX_POINTS) for (const k of Object.keys(b)) b[k].splice(0, b[k].length - MAX_POINTS);
 }
 
 function onFrame(f) {
@@ -954,13 +980,14 @@ function renderBode() {
   const sessionModels = state.session ? state.session.models : [];
   const frames = sessionModels.map((m) => state.bode.get(m)).filter(Boolean);
   for (const b of state.bode.values()) if (!frames.includes(b)) frames.push(b);
-  // Lines: the model chosen in the list (or the session's first), from its session frame or,
-  // before any frame (or without a session), from its own response. Dots: what the session
-  // measured for that excitation and sensor, whichever model's frame carried it (the measured
-  // transfer function belongs to the recording, not to a model).
+  // Lines: the model chosen in the list (or the session's first), from its own response (a log
+  // grid of 120 points; the measured frames carry the model on the Welch grid, thousands of
+  // linear points that cost a redraw dearly and crowd the top decade), else from its frames.
+  // Dots: what the session measured for that excitation and sensor, whichever model's frame
+  // carried it (the measured transfer function belongs to the recording, not to a model).
   const lineId = state.focusModel || sessionModels[0] || null;
-  const lineSrc = lineId ? (state.bode.get(lineId)?.model_response ? state.bode.get(lineId) : state.modelResp.get(lineId)) : null;
-  const lineItems = [lineSrc, ...frames].filter((b) => b && b.model_response);
+  const own = (id) => state.modelResp.get(id) || state.bode.get(id);
+  const lineItems = [lineId, ...sessionModels].map((id) => id && own(id)).concat(frames).filter((b) => b && b.model_response);
   const pick = (resp, o, i) => (resp && resp[q] ? resp[q][o]?.[i] ?? null : null);
   for (const b of lineItems) {
     b.inputs.forEach((inp, i) => {
@@ -1001,7 +1028,10 @@ function renderBode() {
   drawBode(plot, sortNames(full(inputs, INPUT_ORDER), INPUT_ORDER), sortNames(full(outputs, OUTPUT_ORDER), OUTPUT_ORDER), cells, q);
 }
 
-function unchanged(plot, key) {
+function unchanged(plot, what) {
+  // The root font is part of what is drawn: text sizes follow it (a wall display, or a first
+  // draw before the style sheet applied).
+  const key = `${what}|${getComputedStyle(document.documentElement).fontSize}`;
   if (plot.dataset.drawn === key) return true;
   plot.dataset.drawn = key;
   return false;
@@ -1035,8 +1065,8 @@ function renderModal() {
   const id = state.focusModel;
   const frame = id ? state.bode.get(id) : null;
   const own = id ? state.modelResp.get(id) : null;
-  // The session's frame when it carries the modal responses, else the model's own (same numbers).
-  const b = frame && frame.modal ? frame : own && own.modal ? own : null;
+  // The model's own responses when loaded, else the session's frame (the same numbers).
+  const b = own && own.modal ? own : frame && frame.modal ? frame : null;
   const sel = state.selected ? state.modeRows.get(state.selected) : null;
   const highlight = sel && sel.model === id ? sel.index : state.modalPick && state.modalPick.model === id ? state.modalPick.index : null;
   if (unchanged(plot, `${id}|${Boolean(state.session)}|${b ? `${b.source || "frame"}:${b.modal_freq_hz.length}` : 0}|${state.models.has(id)}|${highlight}`)) return;
@@ -1097,7 +1127,7 @@ function renderModal() {
       ),
     ),
   );
-  $("#modal-title").textContent = `${modelName(id)} · |H| from each actuator to each estimated mode${b === own && !frame?.modal ? " (model)" : ""}`;
+  $("#modal-title").textContent = `${modelName(id)} · |H| from each actuator to each estimated mode`;
 }
 
 /** A mode chosen in Fig. 6's legend: the table's row when it has one, else only in Fig. 6. */
@@ -1354,6 +1384,7 @@ function wire() {
       for (const o of document.querySelectorAll(".seg button")) o.classList.toggle("on", o === b);
       state.bodeQuantity = b.dataset.q;
       state.dirty.bode = true;
+      state.urgent.add("bode"); // the operator's click: now, not after the panel's throttling
     });
   }
   $("#alarm-form").addEventListener("submit", (ev) => {

@@ -43,6 +43,15 @@ function axis(extra = {}) {
   return { gridcolor: COLORS.grid, zerolinecolor: COLORS.grid, linecolor: COLORS.grid, automargin: true, ...extra };
 }
 
+/**
+ * Horizontal gap between subplots, as a fraction of the figure: room for the next cell's
+ * y tick labels ("10⁻⁸") and the x labels at both cells' edges, in the page's font size.
+ */
+function gapFor(el) {
+  const width = el.clientWidth || 1000;
+  return Math.min(0.2, Math.max(0.08, (6.5 * fontPx()) / width));
+}
+
 function emptyAnnotation(text) {
   return [{ text, showarrow: false, xref: "paper", yref: "paper", x: 0.5, y: 0.5, font: { color: COLORS.dim, size: fontPx(0.95) } }];
 }
@@ -79,7 +88,8 @@ export function drawTrend(el, series, { ref = {}, limits = {}, title = "" } = {}
     yaxis: i === 0 ? "y" : `y${i + 1}`,
     // The tracker reports every few seconds, the amplitude every block: the frequency and
     // damping series have gaps between their points (nulls) that must not hide the line.
-    connectgaps: true,
+    // The amplitude has a value in every block: a null there is samples lost, left as a gap.
+    connectgaps: i > 0,
     name: row.title,
     hovertemplate: `t=%{x:.1f} s<br>${row.title}=%{y:.5g}<extra></extra>`,
   }));
@@ -195,7 +205,7 @@ export function drawBode(el, inputs, outputs, cells, quantity) {
   const nc = outputs.length;
   const traces = [];
   const layout = baseLayout({
-    grid: { rows: nr, columns: nc, pattern: "independent", roworder: "top to bottom", xgap: 0.09, ygap: 0.12 },
+    grid: { rows: nr, columns: nc, pattern: "independent", roworder: "top to bottom", xgap: gapFor(el), ygap: 0.12 },
     margin: { l: Math.round(fontPx() * 6), r: 12, t: Math.round(fontPx() * 2.4), b: Math.round(fontPx() * 3.6) },
     annotations: [],
   });
@@ -323,7 +333,7 @@ export function drawModal(el, resp, modeLabels, selected = null) {
   }
   const traces = [];
   // The legend is the page's own (a compact mode picker under the figure).
-  const layout = baseLayout({ grid: { rows: 1, columns: nIn, pattern: "independent", xgap: 0.08 }, showlegend: false, margin: { l: Math.round(fontPx() * 5), r: 12, t: 18, b: Math.round(fontPx() * 3.4) } });
+  const layout = baseLayout({ grid: { rows: 1, columns: nIn, pattern: "independent", xgap: gapFor(el) }, showlegend: false, margin: { l: Math.round(fontPx() * 5), r: 12, t: 18, b: Math.round(fontPx() * 3.4) } });
   resp.inputs.forEach((inp, j) => {
     const k = j + 1;
     const xa = k === 1 ? "x" : `x${k}`;
