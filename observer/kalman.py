@@ -32,6 +32,7 @@ passes in parallel, one first-order step per chunk and mode, then the tiles in p
 
 from __future__ import annotations
 
+import functools
 import itertools
 import os
 import sys
@@ -39,7 +40,7 @@ import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Any, TypeVar, cast
+from typing import Any, cast
 
 import numpy as np
 import scipy.linalg as la
@@ -610,26 +611,38 @@ class _ModalEngine:
         if out is None:
             out = np.empty((N, q))
         pool = _pool(workers) if len(spans) > 1 else None
+        S, n_chunks = self.S, len(spans)
+        local: list[tuple[np.ndarray, np.ndarray]] = []  # per chunk: (c_sup, c_end)
+        local.extend([(np.empty(0), np.empty(0))] * n_chunks)
 
-        def phase1(ab: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-            return self._local(chans, *ab)
+        def start(k: int) -> np.ndarray:
+            """Return the true modal state at chunk ``k``'s start (phase 1 of chunks < k done)."""
+            c = self.Wih @ x0
+            for (a, b), (_, c_end) in zip(spans[:k], local[:k], strict=True):
+                c = self.nu ** ((b - a) // M) * c + c_end
+            return c
 
-        local = _shared_map(pool, workers, phase1, spans)
-        c = self.Wih @ x0
-        starts = []
-        for (a, b), (_, c_end) in zip(spans, local, strict=True):
-            starts.append(c)
-            c = self.nu ** ((b - a) // M) * c + c_end
-        # phase 2 by tiles (a worker that starts late still finds work: no idle tail)
-        S = self.S
-        jobs = []
-        for (a, b), (c_sup, _), c0 in zip(spans, local, starts, strict=True):
-            for b0 in range(0, (b - a) // M, S):
-                k = min(S, (b - a) // M - b0)
-                t0 = a + b0 * M
-                jobs.append((chans, c_sup[b0 : b0 + k], c0, out[t0 : t0 + k * M], post, t0))
-                c0 = c0 * self.nu_S  # the chunk start's free response at the next tile
-        _shared_map(pool, workers, lambda job: self._emit(*job), jobs)
+        def phase1(k: int) -> None:
+            local[k] = self._local(chans, *spans[k])
+
+        def tile(k: int, i: int) -> None:
+            a, b = spans[k]
+            b0 = i * S
+            kk = min(S, (b - a) // M - b0)
+            t0 = a + b0 * M
+            c0 = start(k) * self.nu_S**i  # the chunk start's free response at this tile
+            self._emit(chans, local[k][0][b0 : b0 + kk], c0, out[t0 : t0 + kk * M], post, t0)
+
+        # phase 1 of every chunk, then its tiles as soon as the chunks up to it are done
+        # (a chunk's tiles need its zero-start states and the ends of the chunks before it)
+        tasks: list[Callable[[], None]] = [functools.partial(phase1, k) for k in range(n_chunks)]
+        deps: list[tuple[int, ...]] = [()] * n_chunks
+        for k, (a, b) in enumerate(spans):
+            n_tiles = -(-(b - a) // (M * S))
+            tasks += [functools.partial(tile, k, i) for i in range(n_tiles)]
+            deps += [tuple(range(k + 1))] * n_tiles
+        _run_tasks(pool, workers, tasks, deps)
+        c = start(n_chunks)
         x = np.real(self.Wh @ c)
         if nB * M < N:
             V = np.stack([ch[nB * M :] for ch in chans], axis=1)
@@ -647,49 +660,71 @@ CHUNKS_PER_WORKER, MIN_CHUNK_SUPERBLOCKS = 1, 64
 TILE_SUPERBLOCKS = 64
 
 _POOL: ThreadPoolExecutor | None = None
-_T = TypeVar("_T")
-_R = TypeVar("_R")
 
 
-def _shared_map(
+def _run_tasks(
     pool: ThreadPoolExecutor | None,
     workers: int,
-    fn: Callable[[_T], _R],
-    items: Sequence[_T],
-) -> list[_R]:
-    """``[fn(i) for i in items]``, the calling thread working alongside ``workers - 1`` helpers.
+    tasks: Sequence[Callable[[], None]],
+    deps: Sequence[tuple[int, ...]],
+) -> None:
+    """Run every task once, each after the tasks it depends on, on the caller and helpers.
 
-    Items are taken from a shared counter, so the caller never idles behind a helper that
-    the OS has not scheduled yet (on a shared machine a woken thread can wait a time slice
-    behind another process): helpers that have not started when the caller runs out of
-    items are cancelled, and at worst the caller does everything itself.
+    ``deps[i]`` are the indices of the tasks that must finish before task ``i`` starts (an
+    acyclic graph). The calling thread works alongside ``workers - 1`` helpers from
+    ``pool``; each takes the first ready task in list order, so nobody waits at a phase
+    barrier while there is ready work, and the caller never idles behind a helper that the
+    OS has not scheduled yet (on a shared machine a woken thread can wait a time slice
+    behind another process): helpers that have not started when the work is gone are
+    cancelled, and at worst the caller does everything itself. The first exception raised
+    by any task stops the others from taking new tasks and is re-raised here, after every
+    running helper has finished its task.
     """
-    if pool is None or len(items) < 2:
-        return [fn(i) for i in items]
-    results: list[_R | None] = [None] * len(items)
-    lock = threading.Lock()
-    taken = [0]
+    n = len(tasks)
+    if pool is None or n < 2 or workers < 2:
+        for t in tasks:  # list order respects deps (each task only depends on earlier ones)
+            t()
+        return
+    done, taken = [False] * n, [False] * n
+    errors: list[BaseException] = []
+    cond = threading.Condition()
 
     def work() -> None:
         while True:
-            with lock:
-                k = taken[0]
-                if k >= len(items):
-                    return
-                taken[0] = k + 1
-            results[k] = fn(items[k])
+            with cond:
+                while True:
+                    if errors:
+                        return
+                    k = next(
+                        (i for i in range(n) if not taken[i] and all(done[d] for d in deps[i])),
+                        -1,
+                    )
+                    if k >= 0:
+                        taken[k] = True
+                        break
+                    if all(taken):
+                        return
+                    cond.wait()
+            try:
+                tasks[k]()
+            except BaseException as exc:
+                with cond:
+                    errors.append(exc)
+                    cond.notify_all()
+                return
+            with cond:
+                done[k] = True
+                cond.notify_all()
 
-    helpers = [pool.submit(work) for _ in range(min(workers, len(items)) - 1)]
+    helpers = [pool.submit(work) for _ in range(min(workers, n) - 1)]
     try:
         work()
-    finally:  # also on an error here: no helper left running on our buffers
+    finally:  # no helper left running on our buffers, also when the caller's task raised
         for h in helpers:
             if not h.cancel():
-                h.exception()  # running: wait for it to finish its item
-    for h in helpers:
-        if not h.cancelled():
-            h.result()  # re-raises a helper's exception
-    return cast("list[_R]", results)  # every slot filled: each item was taken once
+                h.exception()  # running: wait for it to finish its task
+    if errors:
+        raise errors[0]
 
 
 def _pool(workers: int) -> ThreadPoolExecutor | None:

@@ -308,19 +308,39 @@ def test_blas_probe_reads_the_live_thread_count():
         assert kalman._blas_needs_limit()  # two threads: the workers must limit them
 
 
-def test_shared_map_keeps_order_and_raises_from_either_thread():
-    pool = kalman._pool(2)
-    items = list(range(7))
-    assert kalman._shared_map(pool, 2, lambda i: i * i, items) == [i * i for i in items]
-    assert kalman._shared_map(None, 2, lambda i: -i, items) == [-i for i in items]
+@pytest.mark.parametrize("workers", [1, 2, 3])
+def test_task_runner_respects_dependencies_and_raises_from_any_thread(workers):
+    import threading
+    import time
 
-    def boom(i: int) -> int:
-        if i == 5:
-            raise ValueError("item 5")
-        return i
+    pool = kalman._pool(workers)
+    lock = threading.Lock()
+    log: list[int] = []
 
-    with pytest.raises(ValueError, match="item 5"):
-        kalman._shared_map(pool, 2, boom, items)
+    def task(i: int, pause: float = 0.0):
+        def run() -> None:
+            time.sleep(pause)  # the slow first tasks make a helper reach the waits
+            with lock:
+                log.append(i)
+
+        return run
+
+    deps = [(), (), (0,), (0, 1), (1,), (2, 3), ()]
+    tasks = [task(0, 0.02), task(1, 0.01), *(task(i) for i in range(2, 7))]
+    kalman._run_tasks(pool, workers, tasks, deps)
+    assert sorted(log) == list(range(7))  # every task ran exactly once
+    for i, d in enumerate(deps):
+        assert all(log.index(j) < log.index(i) for j in d)
+
+    def boom() -> None:
+        raise ValueError("task 3")
+
+    ran: list[int] = []
+    tasks = [task(0, 0.01), lambda: ran.append(1), lambda: ran.append(2), boom]
+    tasks += [lambda: ran.append(4)]
+    with pytest.raises(ValueError, match="task 3"):
+        kalman._run_tasks(pool, workers, tasks, [(), (), (), (), (3,)])
+    assert 4 not in ran  # its dependency failed: never started
 
 
 @pytest.mark.parametrize("workers", [0, -1, 1.5, "2"])
