@@ -591,10 +591,10 @@ class _ModalEngine:
         states are first computed from a zero start (independent, so in parallel), the
         chunk start states then follow by one first-order step per chunk and mode, and
         finally every GEMM tile adds its chunk start's free response and runs its GEMMs
-        (the tiles in parallel again, taken one by one from a shared counter, so the work
-        stays balanced when a helper thread starts late). ``post(out_rows, first_row)`` is
-        called on each finished
-        stretch of output rows (from the worker threads when ``workers > 1``).
+        (the tiles in parallel again, each as soon as the chunks up to its own are through
+        phase 1, taken one by one by :func:`_run_tasks`, so the work stays balanced when a
+        helper thread starts late). ``post(out_rows, first_row)`` is called on each
+        finished stretch of output rows (from the worker threads when ``workers > 1``).
         """
         q, L1, L2 = self.q, self.L1, self.L2
         N = chans[0].shape[0]
@@ -670,15 +670,16 @@ def _run_tasks(
 ) -> None:
     """Run every task once, each after the tasks it depends on, on the caller and helpers.
 
-    ``deps[i]`` are the indices of the tasks that must finish before task ``i`` starts (an
-    acyclic graph). The calling thread works alongside ``workers - 1`` helpers from
-    ``pool``; each takes the first ready task in list order, so nobody waits at a phase
-    barrier while there is ready work, and the caller never idles behind a helper that the
-    OS has not scheduled yet (on a shared machine a woken thread can wait a time slice
-    behind another process): helpers that have not started when the work is gone are
-    cancelled, and at worst the caller does everything itself. The first exception raised
-    by any task stops the others from taking new tasks and is re-raised here, after every
-    running helper has finished its task.
+    ``deps[i]`` are the indices of the tasks that must finish before task ``i`` starts,
+    all below ``i`` (so list order is a valid serial order). The calling thread works
+    alongside ``workers - 1`` helpers from ``pool``; each takes the first ready task in
+    list order, so nobody waits at a phase barrier while there is ready work, and the
+    caller never idles behind a helper that the OS has not scheduled yet (on a shared
+    machine a woken thread can wait a time slice behind another process): helpers that
+    have not started when the work is gone are cancelled, and at worst the caller does
+    everything itself. The first exception raised by any task stops the others from
+    taking new tasks and is re-raised here, after every running helper has finished its
+    task.
     """
     n = len(tasks)
     if pool is None or n < 2 or workers < 2:
@@ -848,9 +849,10 @@ class KalmanObserver:
     workers : int, optional
         Threads for a long :meth:`run` or :meth:`update` with the modal engine (at least
         ``PARALLEL_MIN_SAMPLES`` samples): the chunks' zero-start boundary states and then
-        their GEMMs run on a shared pool, with BLAS limited to one thread meanwhile (by
-        threadpoolctl). Default ``min(2, os.cpu_count())``; 1 runs everything in the
-        calling thread. The numbers do not depend on it beyond rounding.
+        their GEMM tiles run on a shared pool, with BLAS held at one thread meanwhile (by
+        threadpoolctl, when it runs more: set ``OPENBLAS_NUM_THREADS=1`` to spare that
+        limit's library scan). Default ``min(2, os.cpu_count())``; 1 runs everything in
+        the calling thread. The numbers do not depend on it beyond rounding.
 
     Notes
     -----
