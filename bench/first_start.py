@@ -3,8 +3,9 @@
 Run by hand: ``.venv/bin/python bench/first_start.py``. It starts a real server (uvicorn,
 process workers) on a fresh temporary data dir, polls ``/api/health`` until the demo
 session exists, joins ``WS /ws/sessions/demo`` and prints the wall-clock seconds from the
-server's start to: the demo built (``demo.state`` running), the first ``modes`` frame,
-and the first alarm frame in state ``firing``.
+server's start to: each phase of the demo build (``demo.state``), the demo running, the
+first ``modes`` frame, and the first alarm frame in state ``firing``. ``--hog`` runs a
+busy loop beside it (a loaded machine).
 """
 
 from __future__ import annotations
@@ -36,6 +37,9 @@ async def watch(base: str, t0: float, timeout_s: float) -> dict[str, float]:
         while time.monotonic() - t0 < timeout_s:
             try:
                 h = (await c.get("/api/health")).json()
+                phase = f"  {h.get('demo', {}).get('state')}"
+                if phase not in out:
+                    out[phase] = time.monotonic() - t0  # when each build phase began
                 if h.get("demo", {}).get("state") == "running":
                     out["demo running"] = time.monotonic() - t0
                     break
@@ -46,7 +50,7 @@ async def watch(base: str, t0: float, timeout_s: float) -> dict[str, float]:
             await asyncio.sleep(0.25)
     ws_url = base.replace("http", "ws") + "/ws/sessions/demo"
     async with websockets.connect(ws_url, max_size=None) as ws:
-        while time.monotonic() - t0 < timeout_s and len(out) < 3:
+        while time.monotonic() - t0 < timeout_s and "first firing alarm" not in out:
             msg = json.loads(await asyncio.wait_for(ws.recv(), timeout_s))
             if msg.get("type") == "modes" and "first modes frame" not in out:
                 out["first modes frame"] = time.monotonic() - t0
@@ -61,12 +65,18 @@ async def watch(base: str, t0: float, timeout_s: float) -> dict[str, float]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--timeout-s", type=float, default=300.0)
+    ap.add_argument(
+        "--hog",
+        action="store_true",
+        help="run a CPU hog (python -c 'while 1: pass') beside the server, as a loaded machine",
+    )
     args = ap.parse_args()
     root = Path(__file__).resolve().parents[1]
     exe = root / ".venv" / "bin" / "modescope"
     with tempfile.TemporaryDirectory() as d:
         port = _port()
         env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        hog = subprocess.Popen([sys.executable, "-c", "while 1: pass"]) if args.hog else None
         t0 = time.monotonic()
         proc = subprocess.Popen(
             [str(exe), "serve", "--port", str(port), "--data-dir", d],
@@ -79,8 +89,11 @@ def main() -> int:
         finally:
             proc.terminate()
             proc.wait(10)
+            if hog is not None:
+                hog.kill()
+                hog.wait(10)
     for k, v in res.items():
-        print(f"{k:>22}: {v:7.1f}")
+        print(f"{k:>50}: {v:7.1f}")
     return 0 if "first firing alarm" in res else 1
 
 

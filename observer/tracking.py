@@ -135,14 +135,25 @@ def _projection(shapes: NDArray[np.complex128] | None, i: int, p: int) -> FloatA
 
 @functools.lru_cache(maxsize=256)
 def _filters(fs: float, f_lp: float, f_hp: float) -> FloatArray:
-    """Low-pass (order 8) and high-pass (order 2) Butterworth sections, designed once."""
+    """Low-pass (order 8) and high-pass (order 2) Butterworth sections, designed once.
+
+    The cached array is shared by every later call, so it is read-only; scipy's
+    ``sosfilt`` (a Cython memoryview) refuses read-only sections with "buffer source array
+    is read-only", so callers hand it a copy (:func:`_sosfiltfilt`).
+    """
     sos = np.vstack(
         [
             scipy.signal.butter(8, f_lp, btype="lowpass", fs=fs, output="sos"),
             scipy.signal.butter(2, f_hp, btype="highpass", fs=fs, output="sos"),
         ]
     )
+    sos.setflags(write=False)
     return sos
+
+
+def _sosfiltfilt(sos: FloatArray, x: FloatArray) -> FloatArray:
+    """Zero-phase filtering along axis 1 that accepts read-only sections and samples."""
+    return np.asarray(scipy.signal.sosfiltfilt(np.array(sos), x, axis=1), dtype=np.float64)
 
 
 def _ssi_poles(X: FloatArray, n: int, rows: int) -> NDArray[np.complex128]:
@@ -381,7 +392,7 @@ def _track_one(
         return nan  # too short a window for the filters and the fit
     YU = Y if U is None else np.vstack([Y, U])
     # the same zero-phase filter on inputs and outputs leaves their relation unchanged
-    XUf = scipy.signal.sosfiltfilt(sos, YU - YU.mean(axis=1, keepdims=True), axis=1)[:, ::q]
+    XUf = _sosfiltfilt(sos, YU - YU.mean(axis=1, keepdims=True))[:, ::q]
     Xf = XUf[:p]
     cov_a = a = None
     if U is not None:

@@ -174,7 +174,7 @@ def _simulate(args: argparse.Namespace) -> int:
     bar = ProgressBar("simulate")
     t0 = time.monotonic()
     if args.kind == "demo":
-        kw: dict[str, float] = {}
+        kw: dict[str, Any] = {}
         if args.duration_s is not None:
             kw = {"experiment_s": args.duration_s, "ambient_s": 4 * args.duration_s}
         demo = write_demo(out, seed=args.seed, suspension=args.suspension, progress=bar, **kw)

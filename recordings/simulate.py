@@ -614,6 +614,11 @@ class Scenario:
         The plant mode (index by frequency) whose frequency changes (``frequency_step``).
     frequency_factor : float
         Factor on that mode's frequency (``frequency_step``).
+    step_mode : int or None
+        With ``temperature_drift``: also multiply this plant mode's frequency by
+        ``step_factor`` from ``step_start_s`` to ``step_stop_s`` (the demo's early alarm).
+    step_start_s, step_stop_s, step_factor : float
+        That extra step's interval (s) and factor.
     """
 
     name: str = "stationary"
@@ -625,6 +630,10 @@ class Scenario:
     channel: str = "zLvdt"
     mode: int = 3
     frequency_factor: float = 1.01
+    step_mode: int | None = None
+    step_start_s: float = 0.0
+    step_stop_s: float = math.inf
+    step_factor: float = 1.0
 
     def __post_init__(self) -> None:
         if self.name not in SCENARIOS:
@@ -867,18 +876,29 @@ def simulate_ambient(
         raise RecordingError(
             f"scenario mode {sc.mode} is not one of the plant's {len(plant.modes)}"
         )
+    if sc.step_mode is not None and not 0 <= sc.step_mode < len(plant.modes):
+        raise RecordingError(
+            f"scenario step_mode {sc.step_mode} is not one of the plant's {len(plant.modes)}"
+        )
+    last_step = False
     for a in range(0, total, seg):
         b = min(total, a + seg)
         if varying:
             lev = float(sc.level(np.array([max(t_s[a], 0.0)]))[0])
-            changed = lev != last_level
+            step_on = sc.step_mode is not None and sc.step_start_s <= t_s[a] < sc.step_stop_s
+            changed = lev != last_level or step_on != last_step
+            last_step = step_on
             if changed:
                 if sc.name == "temperature_drift":
+                    extra = np.ones(len(plant.modes))
+                    if step_on and sc.step_mode is not None:
+                        extra[sc.step_mode] = sc.step_factor
                     current = superattenuator_plant(
                         plant.seed,
                         sample_rate_hz=fs,
                         params=plant.params,
                         ip_temperature_k=plant.ip_temperature_k + lev * sc.temperature_k,
+                        frequency_scale=extra,
                     )
                 elif sc.name == "frequency_step":
                     fscale = np.ones(len(plant.modes))
@@ -929,6 +949,13 @@ def simulate_ambient(
             {"t_s": sc.start_s, "event": f"IP temperature starts rising by {sc.temperature_k} K"},
             {"t_s": sc.start_s + sc.ramp_s, "event": "IP temperature settled"},
         ]
+        if sc.step_mode is not None:
+            name = plant.modes[sc.step_mode].name
+            timeline.append(
+                {"t_s": sc.step_start_s, "event": f"{name} frequency x{sc.step_factor:g}"}
+            )
+            if math.isfinite(sc.step_stop_s):
+                timeline.append({"t_s": sc.step_stop_s, "event": f"{name} frequency back"})
     elif sc.name == "frequency_step":
         timeline += [
             {
@@ -958,6 +985,10 @@ def simulate_ambient(
             "channel": sc.channel,
             "mode": sc.mode,
             "frequency_factor": sc.frequency_factor,
+            "step_mode": sc.step_mode,
+            "step_start_s": sc.step_start_s,
+            "step_stop_s": sc.step_stop_s if math.isfinite(sc.step_stop_s) else None,
+            "step_factor": sc.step_factor,
         },
         "timeline": timeline,
         "tracks": tracks,
@@ -1022,6 +1053,11 @@ def write_demo(
     drift_k: float = 3.0,
     drift_ramp_s: float = 2400.0,
     drift_start_s: float = 900.0,
+    step_mode: int | None = None,
+    step_start_s: float = 0.0,
+    step_stop_s: float = math.inf,
+    step_factor: float = 1.0,
+    parts: str = "all",
 ) -> DemoSet:
     """Write the demo set: the paper's three 1800 s experiments and a drifting ambient session.
 
@@ -1042,7 +1078,16 @@ def write_demo(
     drift_k, drift_ramp_s, drift_start_s : float
         The ambient session's IP temperature rise (K), its duration (s, capped at a
         third of the session) and its start (s, capped at an eighth of the session).
+    step_mode, step_start_s, step_stop_s, step_factor
+        An optional extra frequency step of one plant mode in the ambient session
+        (:class:`Scenario`).
+    parts : {"all", "experiments", "ambient"}
+        Write only the excitations or only the ambient session (the same files as
+        ``"all"``, so two processes can write them side by side); the returned paths of
+        the part not written are where ``"all"`` puts them.
     """
+    if parts not in ("all", "experiments", "ambient"):
+        raise RecordingError(f"parts must be all, experiments or ambient, not {parts!r}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     plant = superattenuator_plant(seed)
@@ -1050,6 +1095,10 @@ def write_demo(
     truth: dict[str, Path] = {}
     t0 = DEMO_T0_NS
     for j, drive in enumerate(INPUT_NAMES):
+        if parts == "ambient":
+            experiments[drive] = out / f"{suspension}_exc_{drive}.mcap"
+            t0 += round((experiment_s + 600) * 1e9)
+            continue
         sim = simulate_experiment(
             plant, drive, experiment_s, seed=seed * 100 + 1 + j, t0_ns=t0, with_snr=True
         )
@@ -1065,6 +1114,10 @@ def write_demo(
         t0 += round((experiment_s + 600) * 1e9)
         if progress is not None:
             progress((j + 1) * experiment_s / (3 * experiment_s + ambient_s))
+    plant_path = out / f"{suspension}_plant.truth.json"
+    if parts == "experiments":
+        amb_path = out / f"{suspension}_ambient_temperature_drift.mcap"
+        return DemoSet(experiments, amb_path, truth, plant_path)
     sim = simulate_ambient(
         plant,
         ambient_s,
@@ -1073,6 +1126,10 @@ def write_demo(
             start_s=min(drift_start_s, ambient_s / 8),
             ramp_s=min(drift_ramp_s, ambient_s / 3),
             temperature_k=drift_k,
+            step_mode=step_mode,
+            step_start_s=step_start_s,
+            step_stop_s=step_stop_s,
+            step_factor=step_factor,
         ),
         seed=seed * 100 + 10,
         excitation_rms=0.02,
@@ -1086,7 +1143,6 @@ def write_demo(
         chunk_duration_s=10.0,
     )
     truth[amb.name] = tr
-    plant_path = out / f"{suspension}_plant.truth.json"
     plant_path.write_text(json.dumps(_plant_truth(plant), indent=1) + "\n")
     if progress is not None:
         progress(1.0)

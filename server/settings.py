@@ -46,6 +46,11 @@ class Settings(BaseSettings):
         ge=0,
         description="Replay speed of the demo: 120 shows the 2-hour drift session in 1 minute.",
     )
+    demo_fast_start: bool = Field(
+        True,
+        description="Replay the demo as fast as possible until its first alarm fires, then at "
+        "demo_speed (a first start shows an alarm within a minute also on a loaded machine).",
+    )
     worker: Literal["process", "thread"] = "process"
     tick_s: float = Field(0.1, gt=0, description="Wall-clock period of the replay loop.")
     block_s: float = Field(1.0, gt=0, description="Session time per observer block.")

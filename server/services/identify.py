@@ -53,8 +53,10 @@ def identify_recordings(
         if abs(src.sample_rate_hz - fs) > 1e-9 * fs:
             raise InvalidInputError("the recordings have different sample rates")
         suspension = suspension or src.suspension
-        _, u = src.read(inputs, 0.0, src.duration_s + 1.0)
-        _, y = src.read(outputs, 0.0, src.duration_s + 1.0)
+        # one pass over the file for inputs and outputs together (each read decodes
+        # every chunk: two reads took twice the time of the first start's identification)
+        _, uy = src.read([*inputs, *outputs], 0.0, src.duration_s + 1.0)
+        u, y = uy[: len(inputs)], uy[len(inputs) :]
         ok = np.all(np.isfinite(u), axis=0) & np.all(np.isfinite(y), axis=0)
         us.append(u[:, ok])
         ys.append(y[:, ok])

@@ -94,7 +94,7 @@ class _Stage:
         self.q = q
         self.fs = fs_in / q
         self.sos = (
-            scipy.signal.butter(8, 0.4 * self.fs, btype="lowpass", fs=fs_in, output="sos")
+            np.array(scipy.signal.butter(8, 0.4 * self.fs, btype="lowpass", fs=fs_in, output="sos"))
             if q > 1
             else None
         )
@@ -109,6 +109,7 @@ class _Stage:
             return x
         if self.zi is None:
             self.zi = np.zeros((self.sos.shape[0], self.n, 2))
+        # a private, writable copy of the sections: sosfilt refuses read-only ones
         y, self.zi = scipy.signal.sosfilt(self.sos, x, axis=1, zi=self.zi)
         out = y[:, self.phase :: self.q]
         self.phase = (self.phase - x.shape[1]) % self.q

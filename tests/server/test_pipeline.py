@@ -64,3 +64,19 @@ def test_blocks_cover_the_recording_and_events_are_plain(tmp_path: Path) -> None
     more = p.advance(150.0)
     assert p.position_s == 150.0
     assert all(e["t"] <= 150.0 for e in more)
+
+
+def test_stage_filters_read_only_blocks() -> None:
+    """Blocks of a memory-mapped recording are read-only: the streaming filter must not care."""
+    from server.services.pipeline import _Stage
+
+    rng = np.random.default_rng(0)
+    x = rng.standard_normal((2, 1000))
+    whole = _Stage(2, 50.0, 5, 100.0).push(x.copy())
+    st = _Stage(2, 50.0, 5, 100.0)
+    parts = []
+    for k in range(0, 1000, 130):
+        block = x[:, k : k + 130].copy()
+        block.setflags(write=False)
+        parts.append(st.push(block))
+    np.testing.assert_allclose(np.hstack(parts), whole, rtol=1e-12, atol=1e-12)

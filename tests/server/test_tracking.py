@@ -179,3 +179,25 @@ def test_read_only_inputs_are_accepted() -> None:
     [b] = track_modes(y, 5.0, ref, ref * 0 + 0.005, shapes=shapes)
     assert a.valid
     assert b.valid
+
+
+def test_cached_filters_are_read_only_and_still_used() -> None:
+    """The demo once failed with "buffer source array is read-only" in sosfilt.
+
+    scipy's sosfilt refuses read-only second-order sections; the tracker's filter cache is
+    read-only (shared by every call), so the tracker must hand scipy a copy.
+    """
+    import scipy.signal
+
+    from observer import tracking
+
+    sos = tracking._filters(10.0, 2.0, 0.1)
+    assert not sos.flags.writeable
+    with pytest.raises(ValueError, match="read-only"):
+        scipy.signal.sosfilt(sos, np.ones((1, 100)), axis=1)  # the error, reproduced
+    y = _modes([(0.5, 0.01)], np.array([[1.0]]), 300.0, 10.0, seed=4)
+    y.setflags(write=False)
+    first = track_modes(y, 10.0, [0.5], [0.01])
+    again = track_modes(y, 10.0, [0.5], [0.01])  # the cached (read-only) filter
+    assert first[0].valid
+    assert again[0].frequency_hz == first[0].frequency_hz
