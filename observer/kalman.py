@@ -458,7 +458,13 @@ class _ModalEngine:
             for i in range(j):
                 W1[2 * r + i * mt : 2 * r + (i + 1) * mt, j, :] = (H @ Fp[j - 1 - i] @ G).T
             W1[2 * r + j * mt : 2 * r + (j + 1) * mt, j, :] += J.T
-        self.W1 = W1.reshape(2 * r + mt * L1, L1 * q)
+        W1 = W1.reshape(2 * r + mt * L1, L1 * q)
+        # the GEMM rows' last inputs reach the outputs only through J = [[0, 0], [D, 0]]:
+        # the measurements' always drop out, the excitation's too when D = 0 (8 % of the
+        # GEMM for the paper's size); the block drives below still use every input
+        nz = np.flatnonzero(np.any(W1 != 0.0, axis=1))
+        self.K1 = int(nz[-1]) + 1 if nz.size else 1
+        self.W1 = np.ascontiguousarray(W1[: self.K1])
         # drive of a level-1 block: h_b = sum_i lambda^(L1-1-i) WG v_(b,i), as interleaved re/im
         Ph = np.zeros((mt * L1, r), dtype=np.complex128)
         for i in range(L1):
@@ -573,7 +579,7 @@ class _ModalEngine:
             np.multiply(Zk[j], muk, out=tk)
             np.add(tk, hc[j, :k], out=Zk[j + 1])
         Yc[...] = Zk
-        np.matmul(Y[:, :k], self.W1, out=out.reshape(k, L2, L1 * q).transpose(1, 0, 2))
+        np.matmul(Y[:, :k, : self.K1], self.W1, out=out.reshape(k, L2, L1 * q).transpose(1, 0, 2))
         if post is not None:  # while the tile's outputs are in cache
             post(out, t0)
 
