@@ -7,11 +7,13 @@ import { color, drawBode, drawHsv, drawMessage, drawModal, drawTrend, extendTren
 
 const $ = (sel) => document.querySelector(sel);
 const MAX_POINTS = 18000; // per mode and quantity in the live buffer: an hour of 0.2 s blocks
-const DRAW_POINTS = 3000; // at most this many points per trend trace on screen
+const DRAW_POINTS = 1200; // about this many points per trend trace on screen (a card is < 1000 px wide)
 const SPARK_POINTS = 120;
 const INPUT_ORDER = ["xCorr", "zCorr", "tyCorr"];
 const OUTPUT_ORDER = ["xLvdt", "zLvdt", "tyLvdt"];
-const PERIOD_MS = { table: 250, history: 2000, bode: 1000, modal: 2000, hsv: 1000 };
+// The measured transfer functions change over minutes of data: the 3x3 grid (150 ms a draw)
+// is redrawn every 3 s at most; an operator's click on it is drawn at once.
+const PERIOD_MS = { table: 250, history: 2000, bode: 3000, modal: 2000, hsv: 1000 };
 
 const state = {
   recordings: [],
@@ -879,6 +881,37 @@ function windowed(b, span) {
   return { series: s, count: n - i0 };
 }
 
+/**
+ * At most ~DRAW_POINTS samples of a trend window: per bucket, the amplitude's smallest and
+ * largest sample (its envelope survives) and the last one with a tracked value (the tracker
+ * reports every few seconds, between nulls); the newest sample is always kept, so the trend
+ * ends on the table's values.
+ */
+function thinned(series, count) {
+  const buckets = Math.ceil(DRAW_POINTS / 3);
+  const k = Math.ceil(count / buckets);
+  const keep = [];
+  for (let i0 = 0; i0 < count; i0 += k) {
+    const i1 = Math.min(count, i0 + k);
+    let lo = -1;
+    let hi = -1;
+    let tracked = -1;
+    for (let i = i0; i < i1; i++) {
+      const a = series.amplitude[i];
+      if (a !== null && (lo < 0 || a < series.amplitude[lo])) lo = i;
+      if (a !== null && (hi < 0 || a > series.amplitude[hi])) hi = i;
+      if (series.frequency_hz[i] !== null || series.damping_ratio[i] !== null) tracked = i;
+    }
+    // A bucket without any amplitude is a gap: keep one of its nulls so the line breaks.
+    const idx = lo < 0 && hi < 0 && tracked < 0 ? [i0] : [lo, hi, tracked].filter((i) => i >= 0);
+    for (const i of [...new Set(idx)].sort((x, y) => x - y)) keep.push(i);
+  }
+  if (keep[keep.length - 1] !== count - 1) keep.push(count - 1);
+  const out = {};
+  for (const [q, v] of Object.entries(series)) out[q] = keep.map((i) => v[i]);
+  return out;
+}
+
 /** Alarm limits of a mode, as the server sends them: per sample, or per session. */
 function limitsFor(r) {
   const out = { frequency_hz: [], damping_ratio: [] };
@@ -940,12 +973,9 @@ function renderTrend(full) {
   const p = state.pending.get(key);
   state.pending.delete(key);
   if (count > DRAW_POINTS) {
-    // A long window (the last hour at 5 blocks a second): every k-th sample, and the newest,
-    // redrawn in full; SVG paths of tens of thousands of points would stall the page.
-    const k = Math.ceil(count / DRAW_POINTS);
-    const thin = {};
-    for (const [q, v] of Object.entries(series)) thin[q] = v.filter((_, i) => (count - 1 - i) % k === 0);
-    drawTrend(plot, thin, { ref, limits: limitsFor(r), title });
+    // A long window (10 min at 100x is 3000 blocks, the last hour 18000): redrawn in full from
+    // a thinned copy; SVG paths of thousands of points cost a redraw dearly.
+    drawTrend(plot, thinned(series, count), { ref, limits: limitsFor(r), title });
     plot.dataset.points = String(count);
     return;
   }
@@ -1021,7 +1051,7 @@ function renderBode() {
   const lineName = lineItems.length ? modelName(lineItems[0].model) : "";
   $("#bode-title").textContent = !cells.size
     ? "rows excitations, columns sensors"
-    : `lines: ${lineName}${measuredFrom ? " · dots: measured (Welch H1)" : state.session ? " · measured dots once the session has enough data" : " · start a session for the measured dots"}`;
+    : `lines: ${lineName}${measuredFrom ? " · dots: measured (Welch H1)" : state.session ? " · no measured dots yet (they need an excited input and a minute of data)" : " · start a session for the measured dots"}`;
   plot.dataset.measured = String(measuredFrom);
   // The paper's full 3x3 grid whenever the names are the Virgo ones; missing excitations stay empty.
   const full = (names, order) => (names.size && [...names].every((n) => order.includes(n)) ? new Set(order) : names);

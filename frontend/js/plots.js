@@ -282,6 +282,18 @@ function logThin(freq) {
 
 // ------------------------------------------------------------------ Hankel singular values
 
+/**
+ * A log axis range (in decades) reaching out to whole decades, so a short range still shows a
+ * power of ten to read its "2" and "5" labels against.
+ */
+function decadeRange(values) {
+  const v = values.filter((x) => x > 0);
+  if (!v.length) return undefined;
+  const lo = Math.log10(Math.min(...v));
+  const hi = Math.log10(Math.max(...v));
+  return hi - lo > 2 ? [lo - 0.15, hi + 0.15] : [Math.floor(lo - 0.05), Math.ceil(hi + 0.05)];
+}
+
 function spanDecades(values) {
   const v = values.filter((x) => x > 0);
   return v.length ? Math.log10(Math.max(...v) / Math.min(...v)) : 0;
@@ -311,7 +323,7 @@ export function drawHsv(el, values, order, label) {
     traces,
     baseLayout({
       xaxis: axis({ title: { text: label || "index" }, rangemode: "tozero" }),
-      yaxis: axis({ type: "log", exponentformat: "power", dtick: spanDecades(values) > 2 ? 1 : "D2", title: { text: "singular value" } }),
+      yaxis: axis({ type: "log", exponentformat: "power", dtick: spanDecades(values) > 2 ? 1 : "D2", range: decadeRange(values), title: { text: "singular value" } }),
       shapes,
       annotations,
     }),
@@ -360,7 +372,9 @@ export function drawModal(el, resp, modeLabels, selected = null) {
       });
     });
     layout[k === 1 ? "xaxis" : `xaxis${k}`] = axis({ type: "log", dtick: 1, automargin: false, exponentformat: "power", title: { text: `${inp} · f / Hz`, standoff: 2 } });
-    layout[k === 1 ? "yaxis" : `yaxis${k}`] = axis({ type: "log", automargin: false, exponentformat: "power", title: j === 0 ? { text: "|H|" } : undefined });
+    // Decade ticks only: the "2" and "5" in between crowded three narrow panels.
+    const all = resp.magnitude.flatMap((rows) => rows[j]);
+    layout[k === 1 ? "yaxis" : `yaxis${k}`] = axis({ type: "log", automargin: false, exponentformat: "power", dtick: spanDecades(all) > 2 ? 1 : "D2", range: decadeRange(all), title: j === 0 ? { text: "|H|" } : undefined });
   });
   Plotly.react(el, traces, layout, CONFIG);
 }
