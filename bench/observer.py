@@ -20,8 +20,10 @@ Methods, all on the same data, interleaved rep by rep:
   filterpy_kf        filterpy KalmanFilter predict+update (anchors env, subprocess; 10,000 samples)
 
 Prints samples/s per method, our ratio against each anchor, and the max error relative to the plain
-recursion (max |out - ref| / max |ref|), with the load average before and after (the machine is
-shared: compare runs only at a similar load; the two-worker figure needs two idle cores).
+recursion (max |out - ref| / max |ref|), with the load average over each method's reps and the
+process CPU time per call beside the wall time (the machine is shared: compare runs only at a
+similar load; the two-worker figure needs two idle cores, and a wall time far above the CPU time
+means other processes held the cores).
 Usage: .venv/bin/python bench/observer.py [--reps 5] [--threads N]  (--threads sets OPENBLAS/OMP
 threads for this process only; default 1, 0 = as set).
 """
@@ -286,6 +288,7 @@ if control_forced is not None:
 use_anchors = ANCHOR_PY.exists() and not args.no_anchors
 times: dict[str, list[float]] = {k: [] for k in methods}
 loads: dict[str, list[float]] = {k: [] for k in methods}
+cpus: dict[str, list[float]] = {k: [] for k in methods}  # process CPU time, all threads
 ext: dict[str, list[dict[str, float]]] = {}
 outs: dict[str, np.ndarray] = {}
 ours_batch()  # warm-up (allocations, BLAS and worker threads)
@@ -298,9 +301,10 @@ for rep in range(args.reps):
         limiter = None
         if name == "ours_batch_blas2" and _BLAS_CTL is not None:
             limiter = _BLAS_CTL.limit(limits=2)  # set outside the timing
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = fn()
         times[name].append(time.perf_counter() - t0)
+        cpus[name].append(time.process_time() - c0)
         if limiter is not None:
             limiter.restore_original_limits()
         loads[name].append(os.getloadavg()[0])
@@ -334,7 +338,9 @@ for name, ts in times.items():
         "median_s": t,
         "max_rel_err": err,
         "reps": len(ts),
-        "note": f"{t * 1e3:.1f} ms median; load {min(ld):.2f}-{max(ld):.2f} over its reps",
+        "cpu_median_s": float(np.median(cpus[name])),
+        "note": f"{t * 1e3:.1f} ms median (CPU {np.median(cpus[name]) * 1e3:.1f} ms); "
+        f"load {min(ld):.2f}-{max(ld):.2f} over its reps",
     }
 for name, vals in ext.items():
     good = [v for v in vals if "time_s" in v]
