@@ -855,10 +855,11 @@ class KalmanObserver:
     workers : int, optional
         Threads for a long :meth:`run` or :meth:`update` with the modal engine (at least
         ``PARALLEL_MIN_SAMPLES`` samples): the chunks' zero-start boundary states and then
-        their GEMM tiles run on a shared pool, with BLAS held at one thread meanwhile (by
-        threadpoolctl, when it runs more: set ``OPENBLAS_NUM_THREADS=1`` to spare that
-        limit's library scan). Default ``min(2, os.cpu_count())``; 1 runs everything in
-        the calling thread. The numbers do not depend on it beyond rounding.
+        their GEMM tiles run on a shared pool. Such a long batch holds BLAS at one thread
+        meanwhile, whatever the worker count (by threadpoolctl, when it runs more: set
+        ``OPENBLAS_NUM_THREADS=1`` to spare that limit's library scan). Default
+        ``min(2, os.cpu_count())``; 1 runs everything in the calling thread. The numbers
+        do not depend on it beyond rounding.
 
     Notes
     -----
@@ -1042,8 +1043,13 @@ class KalmanObserver:
 
         if isinstance(self._engine, _ModalEngine) and m + p > 0:
             chans = [np.ascontiguousarray(row) for row in (*U, *Y)]
-            workers = self.workers if N >= PARALLEL_MIN_SAMPLES else 1
-            with one_blas_thread(workers > 1 and _blas_needs_limit()):
+            long = N >= PARALLEL_MIN_SAMPLES
+            workers = self.workers if long else 1
+            # a long batch holds BLAS at one thread also on one worker: two BLAS threads
+            # spinning around its thousands of small GEMMs cost 3x the CPU here, far more
+            # than taking the limit (short updates are left alone: the limit's library
+            # scan would outweigh them)
+            with one_blas_thread(long and _blas_needs_limit()):
                 res, x_next = self._engine.run(chans, x0, post, workers, buf)
         else:
             V = np.empty((N, m + p))

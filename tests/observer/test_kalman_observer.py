@@ -298,6 +298,34 @@ def test_concurrent_parallel_runs_agree_and_restore_blas_threads(plant_factory, 
         assert np.abs(g - r).max() <= 1e-12 * np.abs(r).max()
 
 
+def test_long_one_worker_run_holds_blas_at_one_thread_and_restores_it(
+    plant_factory, rng, monkeypatch
+):
+    from threadpoolctl import ThreadpoolController
+
+    m = plant_factory(rng, n_modes=4, n_inputs=1, n_outputs=3)
+    N = kalman.PARALLEL_MIN_SAMPLES + 77
+    u, y = rng.standard_normal((1, N)), rng.standard_normal((3, N))
+    obs = KalmanObserver(m, workers=1)
+    ref = obs.run(u, y).states
+    ctl = ThreadpoolController()
+    seen: list[int] = []
+    real_emit = kalman._ModalEngine._emit
+
+    def spy(self, *args):  # the BLAS thread counts while a tile runs
+        seen.extend(c.num_threads for c in ctl.select(user_api="blas").lib_controllers)
+        return real_emit(self, *args)
+
+    monkeypatch.setattr(kalman._ModalEngine, "_emit", spy)
+    with ctl.limit(limits=2, user_api="blas"):
+        got = obs.run(u, y).states
+        after = [c.num_threads for c in ctl.select(user_api="blas").lib_controllers]
+    assert seen
+    assert set(seen) == {1}
+    assert set(after) == {2}  # restored
+    assert np.abs(got - ref).max() <= 1e-12 * np.abs(ref).max()
+
+
 def test_blas_probe_reads_the_live_thread_count():
     from threadpoolctl import ThreadpoolController
 
