@@ -630,13 +630,20 @@ function updateTitle() {
 const ALARM_UNIT = { frequency: " Hz", damping: "", observer_health: " × expected NIS" };
 const KIND_TEXT = { frequency: "frequency", damping: "damping ratio", observer_health: "observer health (NIS)", no_data: "no data" };
 
-function alarmText(a) {
-  const mode = a.mode === null || a.mode === undefined ? "" : ` · mode ${a.mode}`;
+/**
+ * What an alarm is about, most telling first (mode, quantity, value against reference), so a
+ * narrow list still shows it; the model's name only when several models alarm.
+ */
+function alarmText(a, { model = alarmModels().size > 1, message = false } = {}) {
+  const mode = a.mode === null || a.mode === undefined ? "" : `mode ${a.mode} · `;
   const unit = ALARM_UNIT[a.kind] ?? "";
   const val = a.value !== null ? ` ${fmt(a.value)}${unit}` : "";
   const ref = a.reference !== null ? ` (ref ${fmt(a.reference)}${unit})` : "";
-  return `${modelName(a.model)}${mode} · ${KIND_TEXT[a.kind] || a.kind}${val}${ref} · since ${fmtClock(a.since_s)}${a.message ? ` · ${a.message}` : ""}`;
+  const who = model ? ` · ${modelName(a.model)}` : "";
+  return `${mode}${KIND_TEXT[a.kind] || a.kind}${val}${ref} · since ${fmtClock(a.since_s)}${who}${message && a.message ? `\n${a.message}` : ""}`;
 }
+
+const alarmModels = () => new Set([...state.alarms.values()].map((a) => a.model));
 
 function renderAlarms() {
   const all = [...state.alarms.values()];
@@ -648,10 +655,10 @@ function renderAlarms() {
     const shelved = a.shelved_until_s !== null && a.shelved_until_s > (state.session?.position_s ?? 0);
     const li = el(
       "li",
-      { class: `alarm ${a.acknowledged ? "acked" : ""}`, "data-alarm": a.id, "data-state": a.state, "data-severity": a.severity },
+      { class: `alarm ${a.acknowledged ? "acked" : ""}`, "data-alarm": a.id, "data-model": a.model, "data-state": a.state, "data-severity": a.severity },
       sevBadge(a.severity, { pending: a.state === "pending", unacked: a.state === "firing" && !a.acknowledged && !shelved }),
       el("span", { class: "pill", text: a.state }),
-      el("span", { class: "what", title: alarmText(a), text: alarmText(a) }),
+      el("span", { class: "what", title: alarmText(a, { model: true, message: true }), text: alarmText(a) }),
     );
     if (shelved) li.append(el("span", { class: "pill", title: a.reason, text: `shelved to ${fmtClock(a.shelved_until_s)}` }));
     li.append(
@@ -664,13 +671,15 @@ function renderAlarms() {
   $("#alarm-count").textContent = all.length ? `${firing} firing · ${active.length} active · ${all.length} total` : "";
   const tb = $("#alarm-history tbody");
   tb.replaceChildren();
+  // One model alarming: its name is in the modes panel, not repeated on every row.
+  $("#alarm-history").classList.toggle("one-model", alarmModels().size <= 1);
   for (const a of all.sort((x, y) => (y.since_s ?? 0) - (x.since_s ?? 0)).slice(0, 200)) {
     tb.append(
       el(
         "tr",
         {},
         el("td", { class: "clock", title: `${fmt(a.since_s, 6)} s of session time`, text: fmtClock(a.since_s) }),
-        el("td", { class: "l name", title: modelName(a.model), text: modelName(a.model) }),
+        el("td", { class: "l name col-model", title: modelName(a.model), text: modelName(a.model) }),
         el("td", { text: a.mode ?? "–" }),
         el("td", { class: "l", title: KIND_TEXT[a.kind] || a.kind, text: a.kind === "observer_health" ? "health" : a.kind }),
         el("td", { class: "l", text: a.state }),
@@ -690,7 +699,7 @@ function openAlarmDialog(a, action) {
   dialogAlarm = a;
   dialogAction = action;
   $("#alarm-dialog-title").textContent = action === "ack" ? "Acknowledge alarm" : "Shelve alarm";
-  $("#alarm-dialog-what").textContent = alarmText(a);
+  $("#alarm-dialog-what").textContent = alarmText(a, { model: true, message: true });
   $("#shelve-duration-label").style.display = action === "shelve" ? "" : "none";
   $("#alarm-reason").placeholder = action === "shelve" ? "required: why is it shelved?" : "optional";
   $("#alarm-reason").value = "";

@@ -109,12 +109,13 @@ export function drawTrend(el, series, { ref = {}, limits = {}, title = "" } = {}
   }
   const shapes = [];
   const annotations = [];
-  const hline = (yref, y, c, dash, label) => {
+  const hline = (yref, y, c, dash, label, below = false) => {
     if (y === null || y === undefined || !Number.isFinite(y)) return;
     shapes.push({ type: "line", xref: "paper", x0: 0, x1: 1, yref, y0: y, y1: y, line: { color: c, width: 1, dash } });
-    // The reference is labelled at the right edge, the limits at the left, so close lines stay legible.
+    // The reference is labelled at the right edge, the limits at the left (an upper limit
+    // above its line, a lower one below), so close lines stay legible.
     const left = label && label !== "reference";
-    if (label) annotations.push({ xref: "paper", x: left ? 0 : 1, xanchor: left ? "left" : "right", yref, y, yanchor: "bottom", text: label, showarrow: false, font: { color: c, size: fontPx(0.72) } });
+    if (label) annotations.push({ xref: "paper", x: left ? 0 : 1, xanchor: left ? "left" : "right", yref, y, yanchor: below ? "top" : "bottom", text: label, showarrow: false, font: { color: c, size: fontPx(0.72) } });
   };
   hline("y2", ref.frequency_hz, COLORS.fg, "dot", "reference");
   hline("y3", ref.damping_ratio, COLORS.fg, "dot", "reference");
@@ -123,7 +124,7 @@ export function drawTrend(el, series, { ref = {}, limits = {}, title = "" } = {}
       const c = lim.severity === "MAJOR" ? COLORS.major : lim.severity === "INVALID" ? COLORS.invalid : COLORS.minor;
       // A damping ratio below zero is no limit anyone can cross from a stable mode.
       const lo = key === "damping_ratio" && lim.lo !== null && lim.lo < 0 ? null : lim.lo;
-      hline(yref, lo, c, "dash", null);
+      hline(yref, lo, c, "dash", lim.severity, true);
       hline(yref, lim.hi, c, "dash", lim.severity);
     }
   }

@@ -215,7 +215,7 @@ def test_drift_fires_an_alarm_that_can_be_acknowledged(
     p.check("#cue-toggle")
     sid = _start(tab, setup, setup.drift, "0")  # as fast as possible
     firing = p.locator(
-        "[data-testid=alarm-active] li[data-state=firing]:has-text('e2e session model')"
+        f"[data-testid=alarm-active] li[data-state=firing][data-model='{setup.model}']"
     )
     firing.first.wait_for(timeout=90_000)
     li = firing.first
