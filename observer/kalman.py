@@ -621,11 +621,16 @@ class _ModalEngine:
         local: list[tuple[np.ndarray, np.ndarray]] = []  # per chunk: (c_sup, c_end)
         local.extend([(np.empty(0), np.empty(0))] * n_chunks)
 
+        starts: dict[int, np.ndarray] = {}  # memo (a race only computes one twice)
+
         def start(k: int) -> np.ndarray:
             """Return the true modal state at chunk ``k``'s start (phase 1 of chunks < k done)."""
-            c = self.Wih @ x0
-            for (a, b), (_, c_end) in zip(spans[:k], local[:k], strict=True):
-                c = self.nu ** ((b - a) // M) * c + c_end
+            c = starts.get(k)
+            if c is None:
+                c = self.Wih @ x0
+                for (a, b), (_, c_end) in zip(spans[:k], local[:k], strict=True):
+                    c = self.nu ** ((b - a) // M) * c + c_end
+                starts[k] = c
             return c
 
         def phase1(k: int) -> None:
