@@ -451,8 +451,15 @@ export const api = {
     request("POST", `/sessions/${encodeURIComponent(id)}/alarms/${encodeURIComponent(alarm)}/ack`, { author: OPERATOR, reason: reason || "" }),
   shelve: (id, alarm, reason, duration_s) =>
     request("POST", `/sessions/${encodeURIComponent(id)}/alarms/${encodeURIComponent(alarm)}/shelve`, { author: OPERATOR, reason, duration_s }),
-  trends: async (id, resolution = "1s") =>
-    normTrends(await request("GET", `/sessions/${encodeURIComponent(id)}/trends?resolution=${resolution}`)),
+  /** Server trend bins; `series` (names) and `max_points` (the newest bins) narrow the answer. */
+  trends: async (id, resolution = "1s", { series = null, max_points = null } = {}) => {
+    const q = new URLSearchParams({ resolution });
+    for (const name of series || []) q.append("series", name);
+    if (max_points !== null) q.set("max_points", String(max_points));
+    return normTrends(await request("GET", `/sessions/${encodeURIComponent(id)}/trends?${q}`));
+  },
+  /** The names of one mode's trend series, as the server's trend store calls them. */
+  modeSeries: (model, index) => ["amplitude", "frequency_hz", "damping_ratio"].map((q) => `${model}/${index}/${q}`),
   listSessions: async () => asList(await request("GET", "/sessions"), "sessions").map(normSession),
 };
 

@@ -29,6 +29,7 @@ const state = {
   modeRows: new Map(), // "model:index" -> latest sample
   buffers: new Map(), // "model:index" -> {t_s, amplitude, frequency_hz, damping_ratio}
   pending: new Map(), // "model:index" -> points not yet drawn
+  seeded: new Set(), // "model:index" whose live window was filled from the server's 1 s bins
   history: null, // server trends for the "whole session" view
   selected: null, // "model:index"
   alarms: new Map(),
@@ -204,7 +205,7 @@ async function loadRecordings() {
     const isLive = x.kind === "live" || x.state === "live";
     const rec = state.recordings.find((r) => r.id === x.recording);
     const speed = x.speed ? ` · ${x.speed}×` : "";
-    const text = isLive ? `● live ${x.suspension || x.id.replace(/^live-/, "")}` : `▶ ${x.id} replay: ${rec ? rec.name : x.recording || ""}${speed}`;
+    const text = isLive ? `● live ${x.suspension || x.id.replace(/^live-/, "")}` : `▶ ${x.id === "demo" ? "demo" : "running"} replay: ${rec ? rec.name : x.recording || x.id}${speed}`;
     liveGroup.append(el("option", { value: `live:${x.id}`, text, title: rec?.metadata?.description || text }));
   }
   if (live.length) sel.append(liveGroup);
@@ -272,6 +273,7 @@ function resetSessionData() {
   state.bode.clear();
   state.hsv.clear();
   state.health.clear();
+  state.seeded.clear();
   state.dropped = 0;
   state.gaps = 0;
   state.droppedSeen = 0;
@@ -511,6 +513,7 @@ function onFrame(f) {
         if (f.t !== null) pushPoint(key, f.t, r);
         if (!state.selected && r.tracked !== false) {
           state.selected = key;
+          seedFromHistory(key);
           state.dirty.trendFull = true;
           state.dirty.modal = true; // Fig. 6 draws the selected mode bold
         }
@@ -866,6 +869,7 @@ function renderTable() {
 function selectMode(key) {
   state.selected = key;
   state.modalPick = null;
+  seedFromHistory(key);
   const r = state.modeRows.get(key);
   if (r) focusOn(r.model);
   state.pending.delete(key);
@@ -993,6 +997,46 @@ function renderTrend(full) {
     drawTrend(plot, series, { ref, limits: limitsFor(r), title });
   }
   plot.dataset.points = String(count);
+}
+
+/**
+ * A tab that joins a running session (or picks another mode) starts its live window from the
+ * server's 1 s bins of that mode, up to the hour the live buffer holds, instead of empty: the
+ * trend shows what happened before this tab was open.
+ */
+async function seedFromHistory(key) {
+  const r = state.modeRows.get(key);
+  if (!state.session || !r || state.seeded.has(key) || !api.has("GET /api/sessions/{session_id}/trends")) return;
+  state.seeded.add(key);
+  const sid = state.session.id;
+  let h;
+  try {
+    h = await api.trends(sid, "1s", { series: api.modeSeries(r.model, r.index), max_points: 3600 });
+  } catch {
+    return; // the live window fills from the frames anyway
+  }
+  const s = h.series.get(key);
+  if (!s || !state.session || state.session.id !== sid) return;
+  let b = state.buffers.get(key);
+  if (!b) {
+    b = { t_s: [], amplitude: [], frequency_hz: [], damping_ratio: [] };
+    state.buffers.set(key, b);
+  }
+  const t0 = b.t_s.length ? b.t_s[0] : Infinity;
+  const idx = s.t_s.map((t, i) => i).filter((i) => s.t_s[i] < t0 - 0.5);
+  if (!idx.length) return;
+  const head = { t_s: idx.map((i) => s.t_s[i]) };
+  for (const q of ["amplitude", "frequency_hz", "damping_ratio"]) head[q] = idx.map((i) => s[q][i]);
+  // A break between the bins and the first live sample when they do not meet.
+  const gap = b.t_s.length && b.t_s[0] - head.t_s[head.t_s.length - 1] > 5;
+  for (const q of ["t_s", "amplitude", "frequency_hz", "damping_ratio"]) {
+    const brk = gap ? [q === "t_s" ? head.t_s[head.t_s.length - 1] + 1 : null] : [];
+    b[q] = [...head[q], ...brk, ...b[q]].slice(-MAX_POINTS);
+  }
+  if (key === state.selected) {
+    state.pending.delete(key);
+    state.dirty.trendFull = true;
+  }
 }
 
 async function loadHistory() {

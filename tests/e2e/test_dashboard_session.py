@@ -348,3 +348,43 @@ def test_bode_matrix_draws_the_measured_dots_beside_the_model_lines(
     assert np.median(np.abs(np.log10(ratio))) < 0.15, ratio
     tab.screenshot("measured")
     assert [e for e in tab.errors if "Failed to load resource" not in e] == []
+
+
+def test_a_tab_joining_a_running_replay_starts_its_trend_from_the_server_history(
+    tab: Page, setup: Setup, server: Server
+) -> None:
+    p = tab.page
+    sid = _start(tab, setup, setup.steady, "10")
+    p.wait_for_function(
+        "() => Number(document.querySelector('[data-testid=clock]').dataset.position) > 60"
+    )
+    # A second tab (an operator's other screen) joins the replay from its source box.
+    other = p.context.new_page()
+    errors: list[str] = []
+    other.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+    other.goto(server.base_url + "/")
+    other.wait_for_selector("body[data-ready='1']")
+    other.wait_for_selector(
+        f"[data-testid=source-select] option[value='live:{sid}']", state="attached"
+    )
+    other.select_option("[data-testid=source-select]", f"live:{sid}")
+    other.click("[data-testid=start]")
+    other.wait_for_selector("[data-testid=connection]:text('connected')")
+    joined_at = float(
+        other.wait_for_function(
+            "() => Number(document.querySelector('[data-testid=clock]').dataset.position) || null"
+        ).json_value()
+    )
+    # Its trend reaches back before it joined: the server's 1 s bins of the selected mode.
+    first = other.wait_for_function(
+        """(t) => {
+            const g = document.querySelector("[data-testid=trend-plot]");
+            const x = g && g.data && g.data[0] ? g.data[0].x : [];
+            return x.length && x[0] < t - 30 ? x[0] : null;
+        }""",
+        arg=joined_at,
+    ).json_value()
+    assert first < joined_at - 30
+    other.screenshot(path=str(tab.out_dir / "joined.png"), full_page=True)
+    other.close()
+    assert [e for e in errors if "Failed to load resource" not in e] == []
