@@ -534,6 +534,14 @@ class _ModalEngine:
             self._local_buffers.tile = buf
         return buf
 
+    def _vtile(self) -> FloatArray:
+        """Return this thread's (S L1 L2, mt) buffer for a tile's interleaved inputs."""
+        buf: FloatArray | None = getattr(self._local_buffers, "vtile", None)
+        if buf is None:
+            buf = np.empty((self.S * self.L1 * self.L2, self.mt))
+            self._local_buffers.vtile = buf
+        return buf
+
     def _emit(
         self,
         chans: Sequence[FloatArray],
@@ -560,9 +568,13 @@ class _ModalEngine:
         K = Y.shape[2]
         Yc = Y[:, :k, : 2 * r].view(np.complex128)  # (L2, k, r): interleaved (Re, Im)
         Yv = Y[:, :k, 2 * r :]  # the blocks' inputs, sample-major within a block
-        Yv4 = Y[:, :, 2 * r :].reshape(L2, S, L1, mt)[:, :k]
-        for c, ch in enumerate(chans):  # straight from the channels: no (N, mt) copy
-            Yv4[..., c] = ch[t0 : t0 + k * M].reshape(k, L2, L1).transpose(1, 0, 2)
+        # the tile's inputs interleaved sample-major (long strided copies), then one
+        # gather of whole blocks (L1 mt contiguous values each) into the GEMM rows: a
+        # direct gather from the channels moves runs of only L1 values
+        Vt = self._vtile()[: k * M]
+        for c, ch in enumerate(chans):
+            Vt[:, c] = ch[t0 : t0 + k * M]
+        Yv[...] = Vt.reshape(k, L2, L1 * mt).transpose(1, 0, 2)
         if k == S:  # one (L2 S, L1 mt) matrix
             np.matmul(
                 Y.reshape(L2 * S, K)[:, 2 * r :],
