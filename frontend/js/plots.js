@@ -52,6 +52,27 @@ function gapFor(el) {
   return Math.min(0.2, Math.max(0.08, (6.5 * fontPx()) / width));
 }
 
+/** Vertical gap between subplot rows: room for a row's x tick labels above the next row. */
+function rowGapFor(el) {
+  const height = el.clientHeight || 500;
+  return Math.min(0.25, Math.max(0.12, (4.5 * fontPx()) / height));
+}
+
+/** A wrapped phase (degrees) with a break at each ±180° wrap instead of a vertical line. */
+function breakWraps(x, y) {
+  const bx = [];
+  const by = [];
+  for (let i = 0; i < y.length; i++) {
+    if (i && y[i] !== null && y[i - 1] !== null && Math.abs(y[i] - y[i - 1]) > 180) {
+      bx.push(x[i]);
+      by.push(null);
+    }
+    bx.push(x[i]);
+    by.push(y[i]);
+  }
+  return [bx, by];
+}
+
 function emptyAnnotation(text) {
   return [{ text, showarrow: false, xref: "paper", yref: "paper", x: 0.5, y: 0.5, font: { color: COLORS.dim, size: fontPx(0.95) } }];
 }
@@ -206,7 +227,7 @@ export function drawBode(el, inputs, outputs, cells, quantity) {
   const nc = outputs.length;
   const traces = [];
   const layout = baseLayout({
-    grid: { rows: nr, columns: nc, pattern: "independent", roworder: "top to bottom", xgap: gapFor(el), ygap: 0.12 },
+    grid: { rows: nr, columns: nc, pattern: "independent", roworder: "top to bottom", xgap: gapFor(el), ygap: rowGapFor(el) },
     margin: { l: Math.round(fontPx() * 6), r: 12, t: Math.round(fontPx() * 2.4), b: Math.round(fontPx() * 3.6) },
     annotations: [],
   });
@@ -234,7 +255,8 @@ export function drawBode(el, inputs, outputs, cells, quantity) {
       }
       // The model's line is drawn over the dots.
       if (cell.model && quantity !== "coherence") {
-        traces.push({ type: "scatter", mode: "lines", x: cell.freq_hz, y: cell.model, xaxis: xa, yaxis: ya, line: { color: COLORS.accent, width: 1.8 }, name: `model ${inp}→${out}`, hovertemplate: "%{x:.3g} Hz: %{y:.4g}<extra>model</extra>" });
+        const [lx, ly] = quantity === "phase_deg" ? breakWraps(cell.freq_hz, cell.model) : [cell.freq_hz, cell.model];
+        traces.push({ type: "scatter", mode: "lines", x: lx, y: ly, xaxis: xa, yaxis: ya, line: { color: COLORS.accent, width: 1.8 }, name: `model ${inp}→${out}`, hovertemplate: "%{x:.3g} Hz: %{y:.4g}<extra>model</extra>" });
       }
       layout[k === 1 ? "xaxis" : `xaxis${k}`] = axis({ type: "log", dtick: 1, automargin: false, title: i === nr - 1 ? { text: `${out} · f / Hz`, standoff: 2 } : undefined, exponentformat: "power" });
       const span = ylog ? spanDecades([...(cell.model || []), ...(cell.measured || [])]) : 0;
@@ -242,10 +264,10 @@ export function drawBode(el, inputs, outputs, cells, quantity) {
       layout[k === 1 ? "yaxis" : `yaxis${k}`] = axis({
         showticklabels: !empty,
         type: ylog ? "log" : "linear",
-        dtick: ylog ? (span > 1.5 ? 1 : "D2") : undefined,
+        dtick: ylog ? (span > 1.5 ? 1 : "D2") : quantity === "phase_deg" ? 90 : undefined,
         automargin: false,
         exponentformat: "power",
-        range: quantity === "coherence" ? [0, 1.02] : undefined,
+        range: quantity === "coherence" ? [0, 1.02] : quantity === "phase_deg" ? [-190, 190] : undefined,
         title: j === 0 ? { text: `${inp}`, standoff: 2 } : undefined,
       });
     });
