@@ -354,9 +354,9 @@ def test_a_tab_joining_a_running_replay_starts_its_trend_from_the_server_history
     tab: Page, setup: Setup, server: Server
 ) -> None:
     p = tab.page
-    sid = _start(tab, setup, setup.steady, "10")
+    sid = _start(tab, setup, setup.steady, "100")  # 1200 s in 12 s: still running at the join
     p.wait_for_function(
-        "() => Number(document.querySelector('[data-testid=clock]').dataset.position) > 60"
+        "() => Number(document.querySelector('[data-testid=clock]').dataset.position) > 120"
     )
     # A second tab (an operator's other screen) joins the replay from its source box.
     other = p.context.new_page()
