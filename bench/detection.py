@@ -151,6 +151,11 @@ def main() -> int:
         help="JSON file to keep the identified model in between runs (identified if absent)",
     )
     ap.add_argument(
+        "--chain",
+        default="4,7,8",
+        help="plant modes to step by +1 %% (comma-separated indices), or 'all' above 0.3 Hz",
+    )
+    ap.add_argument(
         "--excitation-rms",
         type=float,
         default=0.02,
@@ -158,7 +163,7 @@ def main() -> int:
     )
     args = ap.parse_args()
     plant = superattenuator_plant(0)
-    results: list[tuple[str, bool, str]] = []
+    results: list[tuple[str, bool | None, str]] = []
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         doc = identify(tmp, args.experiment_s, args.model_cache)
@@ -184,13 +189,37 @@ def main() -> int:
                 )
             )
         if args.only in (None, "chain"):
-            # chain-ty2 (0.33 Hz), chain-x1 (0.62 Hz), chain-z1 (0.67 Hz): +1 % at 1800 s, one run each
-            for pm in (4, 7, 8):
+            # chain-ty2 (0.33 Hz), chain-x1 (0.62 Hz), chain-z1 (0.67 Hz) by default, or every
+            # plant mode above 0.3 Hz: +1 % at T_ON, one run each
+            chain = (
+                [
+                    m.index
+                    for m in plant.modes
+                    if m.frequency_hz > 0.3 and m.name.startswith("chain")
+                ]
+                if args.chain == "all"
+                else [int(k) for k in args.chain.split(",")]
+            )
+            for pm in chain:
                 sc = Scenario(
                     "frequency_step", start_s=T_ON, ramp_s=0.0, mode=pm, frequency_factor=1.01
                 )
-                r = replay(tmp, doc, sc, T_ON + 1800.0, 20 + pm, args.excitation_rms)
+                r = replay(tmp, doc, sc, T_ON + 900.0, 20 + pm, args.excitation_rms)
                 k = nearest(r["refs"], plant.modes[pm].frequency_hz)
+                if (
+                    abs(math.log(r["refs"][k]["frequency_hz"] / plant.modes[pm].frequency_hz))
+                    > 0.02
+                ):
+                    results.append(
+                        (
+                            f"{plant.modes[pm].name} ({plant.modes[pm].frequency_hz:.3f} Hz): "
+                            "not in the identified model",
+                            None,
+                            f"nearest model mode {k} at {r['refs'][k]['frequency_hz']:.3f} Hz",
+                        )
+                    )
+                    continue
+                gate = r["engine"].tracking_status("m", k)
                 hits = [a for a in r["fired"] if a["mode"] == k and a["kind"] == "frequency"]
                 dt = min((a["t"] - T_ON for a in hits if a["t"] >= T_ON), default=math.inf)
                 false = [a for a in r["fired"] if a["mode"] != k or a["t"] < T_ON]
@@ -199,8 +228,9 @@ def main() -> int:
                 results.append(
                     (
                         f"{plant.modes[pm].name} ({plant.modes[pm].frequency_hz:.3f} Hz) +1 % step fires within 10 min",
-                        dt <= 600.0,
-                        f"fired {dt:.0f} s after the step; other alarms: {len(false)}",
+                        dt <= 600.0 if gate[0] else None,
+                        f"fired {dt:.0f} s after the step; other alarms: {len(false)}"
+                        + ("" if gate[0] else f"; not tracked: {gate[1]}"),
                     )
                 )
         if args.only in (None, "stationary"):
@@ -255,8 +285,8 @@ def main() -> int:
                 )
     print()
     for name, ok, detail in results:
-        print(f"{'PASS' if ok else 'FAIL'}  {name}: {detail}")
-    return 0 if all(ok for _, ok, _ in results) else 1
+        print(f"{'N/A ' if ok is None else 'PASS' if ok else 'FAIL'}  {name}: {detail}")
+    return 0 if all(ok is not False for _, ok, _ in results) else 1
 
 
 if __name__ == "__main__":

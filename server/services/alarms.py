@@ -6,8 +6,17 @@ threshold for ``hold_s``; a pending alarm that falls back below clear is resolve
 having fired (``fired_s`` null). Severity (EPICS): MINOR above ``set_sigma``, MAJOR above
 ``major_sigma``, INVALID for no data or a broken observer (NIS non-finite or far off).
 
-The statistic is a running median of the last ``smooth_estimates`` (5) tracked relative
-drifts ``f / f_model - 1`` of a mode. A median, not a mean: the tracker sometimes matches a
+Frequency alarms (``frequency_statistic="cusum"``, the default) are a two-sided CUSUM of
+the tracked relative drift in units calibrated over the reference period, each overlapping
+window weighted by the new data it brings, its threshold from the stated false-alarm rate
+(:meth:`AlarmEngine._observe_cusum`, :func:`cusum_threshold`): a step or drift is found
+about as soon as the windows holding it have accumulated the evidence, not after a median
+of five windows has turned. ``bench/detection.py``: IP-x -3 % over 30 min fires 31 min
+after onset, 1 % chain steps 90-510 s after, none in 4 h stationary.
+
+Damping alarms (and frequency alarms with ``frequency_statistic="median"``) use a running
+median of the last ``smooth_estimates`` (5) tracked relative drifts ``f / f_model - 1`` of
+a mode. A median, not a mean: the tracker sometimes matches a
 neighbouring mode's pole for one or two windows (the two IP translation modes are 11 %
 apart), and those isolated windows must not reset a pending alarm. Successive windows
 overlap, so five of them rest on ``W + 4 dt`` seconds of data, not ``5 W``: the physics
@@ -185,6 +194,8 @@ class _Track:
     last_t: float = math.nan
     n_seen: int = 0
     n_valid: int = 0
+    ref_seen: int = 0
+    fit_based: int = 0
 
 
 def _set_for_rate(per_day: float, independent_s: float) -> float:
@@ -325,6 +336,7 @@ class AlarmEngine:
                 floor = self.th.floor_factor * mid
                 tr.calibration = calibrate(tr.values, floor=floor)
                 tr.excess = _excess(tr.raw)
+                tr.ref_seen = tr.n_seen
                 wins = sorted(w for w in tr.windows if math.isfinite(w))
                 tr.ref_window_s = wins[len(wins) // 2] if wins else math.nan
             return []
@@ -378,9 +390,10 @@ class AlarmEngine:
     ) -> list[AlarmInfo]:
         """Two-sided CUSUM of the tracked relative frequency drift (Page 1954).
 
-        Each estimate ``r = f / f_model - 1`` is standardised by its unit ``u`` (the
-        fit's sigma, or the physics limit, times the reference period's excess scatter,
-        never below ``min_unit``) around the reference median ``b``: ``z = (r - b) / u``.
+        Each estimate ``r = f / f_model - 1`` is standardised by the mode's unit ``u``
+        (the reference period's median sigma, the fit's or else the physics limit, times
+        the reference's excess scatter in those sigmas, never below ``min_unit``) around
+        the reference median ``b``: ``z = (r - b) / u``.
         Successive windows overlap: an estimate ``dt`` after the previous one from a
         window ``W`` brings ``dt / W`` of new data, so it enters with weight
         ``w = min(1, dt / W)``; ``W / dt`` overlapping estimates (correlation ``1 - j dt /
@@ -405,12 +418,14 @@ class AlarmEngine:
             if math.isfinite(raw) and unit_sigma > 0:
                 tr.fit.append((raw, unit_sigma, window_s))
                 tr.values.append(raw)
+                tr.fit_based += int(unit_sigma == fit_rel)
             if (
                 t_s - (self._start_s or 0.0) >= self.th.reference_period_s
                 and len(tr.values) >= self.th.min_reference_points
             ):
                 tr.calibration = calibrate(tr.values)
                 tr.excess = _excess(tr.raw)
+                tr.ref_seen = tr.n_seen
                 b = tr.calibration.baseline
                 e = _excess([(v, s) for v, s, _ in tr.fit])
                 sig = sorted(s for _, s, _ in tr.fit)[len(tr.fit) // 2]
@@ -420,7 +435,13 @@ class AlarmEngine:
                 # independent windows: its error adds to every later comparison
                 span = t_s - (self._start_s or 0.0)
                 n_eff = max(1.0, span / tr.ref_window_s) if math.isfinite(tr.ref_window_s) else 1
-                tr.unit = max(1.0, e if math.isfinite(e) else 1.0) * math.sqrt(1 + 1 / n_eff)
+                # an outputs-only tracker is never taken to beat the physics limit by more
+                # than the gate lets through (its scatter has heavier tails than a short
+                # reference shows: bench/detection.py --excitation-rms 0)
+                lo = 1.0
+                if 2 * tr.fit_based < len(tr.fit) and math.isfinite(self.th.max_excess):
+                    lo = max(1.0, self.th.max_excess)
+                tr.unit = max(lo, e if math.isfinite(e) else lo) * math.sqrt(1 + 1 / n_eff)
                 tr.calibration = Calibration(
                     b, max(tr.unit * sig, self.th.min_unit), len(tr.values)
                 )
@@ -434,8 +455,14 @@ class AlarmEngine:
         tr.last_t = t_s
         W = window_s if math.isfinite(window_s) and window_s > 0 else tr.ref_window_s
         w = min(1.0, dt / W) if math.isfinite(dt) and math.isfinite(W) and W > 0 else 1.0
-        unit = max(tr.unit * unit_sigma, self.th.min_unit)
         cal = tr.calibration
+        # one unit for the whole session (a per-window sigma would move k and h with every
+        # window); the reference's windows may be shorter than today's (the IP's grow
+        # during the reference period): the unit shrinks with sqrt(T_ref / T), never grows
+        scale = 1.0
+        if math.isfinite(tr.ref_window_s) and math.isfinite(W) and W > 0:
+            scale = math.sqrt(min(1.0, tr.ref_window_s / W))
+        unit = max(cal.spread * scale, self.th.min_unit)
         z = (raw - cal.baseline) / unit
         k = max(0.5, 0.5 * self.th.design_shift / unit)
         fa = self.th.false_alarms_per_day
@@ -487,6 +514,11 @@ class AlarmEngine:
             return False, "the tracker matched no pole to this mode in any window so far"
         if f.calibration is None or self.trackable(model, mode):
             return True, None
+        if len(f.raw) < self.th.min_gate_points:
+            return False, (
+                f"the tracker matched a pole to this mode in only {len(f.raw)} of "
+                f"{f.ref_seen} windows of the reference period"
+            )
         d = self._tracks.get((model, mode, "damping"))
         r = self.th.max_damping_ratio_error
         if d is None or d.calibration is None:
@@ -519,7 +551,9 @@ class AlarmEngine:
         if f is None or f.calibration is None:
             return False
         if len(f.raw) < self.th.min_gate_points:
-            return True  # too short a reference to judge the tracker: the benefit of the doubt
+            # too short a reference to judge the tracker: the benefit of the doubt, unless
+            # it had many windows and matched a pole in few (then it is not locked on)
+            return f.ref_seen < 2 * self.th.min_gate_points
         if d is None or d.calibration is None:
             return False
         r = self.th.max_damping_ratio_error

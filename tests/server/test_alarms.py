@@ -418,3 +418,40 @@ def test_cusum_untracked_mode_says_why(db: AlarmDB) -> None:
         False,
         "the tracker matched no pole to this mode in any window so far",
     )
+
+
+def test_cusum_limits_hold_still_when_the_window_sigma_jitters(db: AlarmDB) -> None:
+    """One unit per mode: a fit sigma that varies window to window must not move k and h."""
+    eng = AlarmEngine(db, "s", CU)
+    rng = np.random.default_rng(25)
+    _feed_w(eng, 0, 1800, 0.0, rng)
+    seen = []
+    for t in np.arange(1800, 3600, 30.0):
+        jitter = float(rng.uniform(0.3, 3.0))
+        f = F0 * (1 + 3e-4 * rng.standard_normal())
+        eng.observe_mode(
+            float(t), "m", 0, "frequency", f, F0, 0.01 * F0, 300.0, fit_sigma=jitter * 1e-3 * F0
+        )
+        lim = eng.limits("m", 0, "frequency", F0)
+        assert lim is not None
+        seen.append(tuple(lim["MINOR"]))
+    assert len(set(seen)) == 1
+    assert eng.list() == []
+
+
+def test_mode_matched_in_few_windows_is_not_tracked(db: AlarmDB) -> None:
+    """Many windows, a pole matched in few of them: no benefit of the doubt, no alarms."""
+    eng = AlarmEngine(db, "s", CU)
+    rng = np.random.default_rng(26)
+    out = []
+    for i, t in enumerate(np.arange(0, 3600, 30.0)):
+        rel = 0.05 if t > 1800 else 0.0
+        f = F0 * (1 + rel + 1e-3 * rng.standard_normal()) if i % 6 == 0 else math.nan
+        out += eng.observe_mode(float(t), "m", 0, "frequency", f, F0, 1e-3 * F0, 300.0)
+        out += eng.observe_mode(float(t), "m", 0, "damping", 0.01, 0.01, 1e-3, 300.0)
+    assert not eng.trackable("m", 0)
+    tracked, why = eng.tracking_status("m", 0)
+    assert not tracked
+    assert why is not None
+    assert "in only 9 of 51 windows" in why
+    assert out == []
