@@ -961,6 +961,7 @@ function renderTrend(full) {
   const view = $("#trend-view").value;
   if (!key || !state.modeRows.has(key)) {
     if (full) drawMessage(plot, state.session ? "Waiting for the observer's first block…" : "Start a session, then pick a mode in the table.");
+    plot.dataset.points = "0";
     $("#trend-title").textContent = "select a mode";
     return;
   }
@@ -971,9 +972,11 @@ function renderTrend(full) {
   if (view.startsWith("history")) {
     if (!full) return;
     $("#trend-title").textContent = `${title} · server ${view === "history-1m" ? "1 min" : "1 s"} bins`;
-    const h = state.history?.series.get(key);
+    const want = view === "history-1m" ? "1m" : "1s";
+    const h = state.history && state.history.resolution === want ? state.history.series.get(key) : null;
     if (!h) {
-      drawMessage(plot, "No server trend for this mode yet.");
+      drawMessage(plot, state.history ? "No server trend for this mode yet." : "Loading the server's trend…");
+      plot.dataset.points = "0";
       return;
     }
     drawTrend(plot, h, { ref, limits: limitsFor(r), title: `${title} history` });
@@ -1379,8 +1382,15 @@ function timed(name, fn) {
   st.max = Math.max(st.max, dt);
 }
 
+// A frame that has spent this much on drawing leaves the remaining figures to the next
+// frames: one long task per figure instead of one per frame with all of them (a first draw of
+// the Bode grid, HSV and Fig. 6 together blocked the page for over a second).
+const FRAME_BUDGET_MS = 40;
+
 function frame() {
   const d = state.dirty;
+  const t0 = performance.now();
+  const room = () => performance.now() - t0 < FRAME_BUDGET_MS;
   try {
     if (d.history && due("history")) {
       d.history = false;
@@ -1400,21 +1410,21 @@ function frame() {
       });
       if (trend) timed("trend", () => renderTrend(full));
     }
-    if (d.bode && due("bode")) {
-      d.bode = false;
-      timed("bode", renderBode);
-    }
-    if (d.hsv && due("hsv")) {
-      d.hsv = false;
-      timed("hsv", renderHsv);
-    }
-    if (d.modal && due("modal")) {
-      d.modal = false;
-      timed("modal", renderModal);
-    }
     if (d.alarms) {
       d.alarms = false;
       timed("alarms", renderAlarms);
+    }
+    if (d.bode && room() && due("bode")) {
+      d.bode = false;
+      timed("bode", renderBode);
+    }
+    if (d.hsv && room() && due("hsv")) {
+      d.hsv = false;
+      timed("hsv", renderHsv);
+    }
+    if (d.modal && room() && due("modal")) {
+      d.modal = false;
+      timed("modal", renderModal);
     }
     if (d.models) {
       d.models = false;
