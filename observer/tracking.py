@@ -410,11 +410,15 @@ def _track_one(
     s = np.log(poles) * fs_d
     fc = np.abs(s) / (2 * np.pi)
     zc = -s.real / np.abs(s)
-    keep = (fc > lo) & (fc < hi) & (zc > 0) & (zc < 0.5)
+    # poles and reference modes compete over a band twice as wide as the search band: a
+    # neighbour drifting just out of the search band (the IP-z pole below IP-x's band
+    # after a temperature rise) must still claim its own pole, not leave it to this mode
+    lo_w, hi_w = f0 / band**2, min(f0 * band**2, 0.45 * fs_d)
+    keep = (fc > lo_w) & (fc < hi_w) & (zc > 0) & (zc < 0.5)
     fc, zc, poles = fc[keep], zc[keep], poles[keep]
     if fc.size == 0:
         return nan
-    in_band = np.flatnonzero((f_ref > lo) & (f_ref < hi))
+    in_band = np.flatnonzero((f_ref > lo_w) & (f_ref < hi_w))
     if i not in in_band:
         in_band = np.append(in_band, i)
     # cost: log-frequency distance in units of the band's width, plus a damping term
@@ -423,6 +427,8 @@ def _track_one(
     rows, cols = scipy.optimize.linear_sum_assignment(cost)
     for r, c in zip(rows, cols, strict=True):
         if in_band[r] == i:
+            if not lo < fc[c] < hi:
+                return nan
             sf = sz = math.nan
             if a is not None and cov_a is not None:
                 sf, sz = _pole_sigma(complex(poles[c]), a, cov_a, fs_d)
