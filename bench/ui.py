@@ -204,7 +204,7 @@ def _measure(browser: Any, base: str, size: dict[str, int], args: argparse.Names
     print(f"  frames per second         {statistics.mean(fps):8.1f} mean, {min(fps):.1f} min")
     print(
         f"  long tasks                {n_lt:8d} ({n_lt / wall:.2f}/s), {lt_ms:.0f} ms "
-        f"= {100 * lt_ms / 1000 / wall:.1f} % of the wall time, longest {last['longtask_max']:.0f} ms"
+        f"= {100 * lt_ms / 1000 / wall:.1f} % of the wall time"
     )
     print(
         f"  JS heap                   {heaps[0]:8.1f} MB at start, {heaps[-1]:.1f} at end, "
@@ -213,6 +213,16 @@ def _measure(browser: Any, base: str, size: dict[str, int], args: argparse.Names
     print(
         f"  websocket                 {_frames_rate(first, last):8.0f} frames/s, "
         f"{_bytes_rate(first, last):.2f} MB/s, {last['dropped']}"
+    )
+    # The longest tasks of the measured interval, and what the page did before it (loading
+    # Plotly, the first draws) for comparison.
+    tasks = page.evaluate("() => window.__bench.longtasks")
+    during = sorted((d for t0, d in tasks if t0 >= first["now"]), reverse=True)
+    before = [d for t0, d in tasks if t0 < first["now"]]
+    print(f"  longest during the replay {', '.join(f'{d:.0f}' for d in during[:5])} ms")
+    print(
+        f"  before it (page load)     {len(before)} long tasks, {sum(before):.0f} ms, "
+        f"longest {max(before, default=0):.0f} ms"
     )
     stats = page.evaluate("() => window.modescope.stats()")
     print("  panel costs (ms: mean / max over n draws)")
