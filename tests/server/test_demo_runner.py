@@ -1,0 +1,56 @@
+"""The demo's first-start replay: as fast as it goes until the first alarm, then demo speed."""
+
+from __future__ import annotations
+
+import asyncio
+from types import SimpleNamespace
+from typing import Any
+
+from server.services.demo import DEMO_STEP_START_S, DemoRunner
+
+
+class _FakeSession:
+    def __init__(self, fire_after: int | None, advance_s: float = 10.0) -> None:
+        self.state = "playing"
+        self.position_s = 0.0
+        self.ticks = 0
+        self.fire_after = fire_after
+        self.advance_s = advance_s
+        self.speeds: list[float] = []
+
+    @property
+    def alarms(self) -> Any:
+        self.ticks += 1
+        self.position_s += self.advance_s
+        fired = self.fire_after is not None and self.ticks >= self.fire_after
+        return SimpleNamespace(list=lambda: [SimpleNamespace(state="firing")] if fired else [])
+
+    async def control(self, action: str, *, speed: float) -> None:
+        assert action == "speed"
+        self.speeds.append(speed)
+
+
+def _runner(tmp: Any) -> DemoRunner:
+    hub = SimpleNamespace(settings=SimpleNamespace(demo_speed=120.0, data_dir=tmp))
+    return DemoRunner(hub)
+
+
+def test_speed_drops_to_demo_speed_once_an_alarm_fired(tmp_path: Any) -> None:
+    sess = _FakeSession(fire_after=3)
+    asyncio.run(asyncio.wait_for(_runner(tmp_path)._slow_down(sess), 5.0))
+    assert sess.speeds == [120.0]
+    assert sess.ticks == 3
+
+
+def test_speed_drops_without_an_alarm_an_hour_after_the_step(tmp_path: Any) -> None:
+    sess = _FakeSession(fire_after=None, advance_s=1000.0)
+    asyncio.run(asyncio.wait_for(_runner(tmp_path)._slow_down(sess), 5.0))
+    assert sess.speeds == [120.0]
+    assert sess.position_s >= DEMO_STEP_START_S + 3600.0
+
+
+def test_a_failed_session_is_left_alone(tmp_path: Any) -> None:
+    sess = _FakeSession(fire_after=1)
+    sess.state = "failed"
+    asyncio.run(asyncio.wait_for(_runner(tmp_path)._slow_down(sess), 5.0))
+    assert sess.speeds == []
