@@ -709,7 +709,7 @@ def _run_tasks(
         for t in tasks:  # list order respects deps (each task only depends on earlier ones)
             t()
         return
-    done, taken = [False] * n, [False] * n
+    done, taken, first = [False] * n, [False] * n, [0]
     errors: list[BaseException] = []
     cond = threading.Condition()
 
@@ -719,15 +719,21 @@ def _run_tasks(
                 while True:
                     if errors:
                         return
+                    while first[0] < n and taken[first[0]]:
+                        first[0] += 1  # everything before it is taken
+                    if first[0] == n:
+                        return
                     k = next(
-                        (i for i in range(n) if not taken[i] and all(done[d] for d in deps[i])),
+                        (
+                            i
+                            for i in range(first[0], n)
+                            if not taken[i] and all(done[d] for d in deps[i])
+                        ),
                         -1,
                     )
                     if k >= 0:
                         taken[k] = True
                         break
-                    if all(taken):
-                        return
                     cond.wait()
             try:
                 tasks[k]()
