@@ -1,12 +1,19 @@
 """Per-mode frequency and damping tracking over sliding windows, and drift statistics.
 
 Each mode of a reference model is tracked on its own narrow view of the data: the outputs
-are projected on the mode's shape (a spatial matched filter), low-passed and
-decimated to about ``oversample`` samples per period, and an
-autoregressive model is fitted by least squares (Ljung 1999, *System Identification*,
-2nd ed., sec. 7.3, p. 203). The AR poles inside the band are matched one-to-one to the
-reference modes that fall inside it (``scipy.optimize.linear_sum_assignment``), so two
-nearby modes never claim the same pole.
+are weighted by the mode's shape (a spatial matched filter), band-limited and decimated to
+about ``oversample`` samples per period, and, with outputs only, covariance-driven
+stochastic subspace identification gives the poles (Peeters & De Roeck 1999). The poles
+near the mode are matched one-to-one to the reference modes near it
+(``scipy.optimize.linear_sum_assignment``), so two nearby modes never claim the same pole.
+
+When the window's drives are known (``track_modes(..., u=...)``, the session's actuator
+signals), the output projected on the mode's shape is instead fitted by an ARX model
+driven by them (Ljung 1999, *System Identification*, 2nd ed., sec. 4.2 and 7.3): the
+motion the drive explains is then known rather than noise, so the estimate is limited by
+the ambient remainder only, and its sigma comes from the fit's covariance (first-order
+propagation to the pole). ``bench/detection.py`` with
+the simulator's 0.02 N calibration drive: 1-40 % of the output-only limit below.
 
 From ``T`` seconds of a mode of frequency ``f`` and damping ratio ``zeta`` driven by broad-band
 noise, the frequency is known to about ``sigma_f / f = sqrt(zeta / (2 pi f T))`` and the
