@@ -1514,6 +1514,7 @@ function wire() {
     rootFont = now;
     for (const id of ["#hsv-plot", "#modal-plot"]) delete $(id).dataset.drawn;
     for (const k of ["trendFull", "bode", "hsv", "modal"]) state.dirty[k] = true;
+    for (const k of ["table", "bode", "hsv", "modal"]) state.urgent.add(k); // not after the throttling
   });
   $("#source-select").addEventListener("change", () => {
     sourceTitle();

@@ -31,6 +31,17 @@ def test_page_loads_without_console_errors(dashboard: Page) -> None:
     # A wall display gets three columns and larger text, still without errors.
     page.set_viewport_size({"width": 2560, "height": 1440})
     page.wait_for_function(f"() => ({columns})() === 3")
+    # The figures' sentences (no model, no session yet) grow with the page's text, all of them.
+    page.wait_for_function(
+        """() => {
+            const root = parseFloat(getComputedStyle(document.documentElement).fontSize);
+            return ["trend-plot", "bode-plot", "hsv-plot", "modal-plot"].every((id) => {
+                const g = document.querySelector(`[data-testid=${id}]`);
+                const a = (g.layout && g.layout.annotations) || [];
+                return a.length && a.every((x) => x.font.size >= 0.9 * root);
+            });
+        }"""
+    )
     dashboard.screenshot("wall")
     assert dashboard.errors == []
 
