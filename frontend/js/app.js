@@ -1104,7 +1104,8 @@ function renderBode() {
       });
     });
   }
-  const lineName = lineItems.length ? modelName(lineItems[0].model) : "";
+  // Every model that drew a line (a session of one model per excitation fills one row each).
+  const lineName = [...new Set([...cells.values()].map((c) => c.lineModel).filter(Boolean))].map(modelName).join(", ");
   $("#bode-title").textContent = !cells.size
     ? "rows excitations, columns sensors"
     : `lines: ${lineName}${measuredFrom ? " · dots: measured (Welch H1)" : state.session ? " · no measured dots yet (they need an excited input and a minute of data)" : " · start a session for the measured dots"}`;
