@@ -30,6 +30,8 @@ const state = {
   buffers: new Map(), // "model:index" -> {t_s, amplitude, frequency_hz, damping_ratio}
   pending: new Map(), // "model:index" -> points not yet drawn
   seeded: new Set(), // "model:index" whose live window was filled from the server's 1 s bins
+  gapsBefore: 0,
+  resynced: 0,
   history: null, // server trends for the "whole session" view
   selected: null, // "model:index"
   alarms: new Map(),
@@ -145,11 +147,12 @@ function isActive(a) {
 }
 
 /** The worst active alarm of a model's mode (or of the whole model when mode is null). */
-function worstAlarm(model, index) {
+function worstAlarm(model, index, { ownOnly = false } = {}) {
   let worst = null;
   for (const a of state.alarms.values()) {
     if (a.model !== model || !isActive(a)) continue;
-    if (a.mode !== null && a.mode !== undefined && a.mode !== index) continue;
+    const modelWide = a.mode === null || a.mode === undefined;
+    if ((modelWide && ownOnly) || (!modelWide && a.mode !== index)) continue;
     if (!worst || SEV_RANK[a.severity] > SEV_RANK[worst.severity] || (a.state === "firing" && worst.state !== "firing")) worst = a;
   }
   return worst;
@@ -276,6 +279,8 @@ function resetSessionData() {
   state.seeded.clear();
   state.dropped = 0;
   state.gaps = 0;
+  state.gapsBefore = 0; // seq gaps of earlier connections of this session
+  state.resynced = 0;
   state.droppedSeen = 0;
   state.droppedAt = undefined;
   state.selected = null;
@@ -494,13 +499,14 @@ function pushPoint(key, t, row) {
 }
 
 function onFrame(f) {
-  state.gaps = f.gaps || 0;
+  state.gaps = state.gapsBefore + (f.gaps || 0);
   switch (f.type) {
     case "status":
       if (state.session && (!f.session.id || f.session.id === state.session.id)) {
         const before = state.session.state;
         mergeSession(f.session);
         if (before !== state.session.state) refreshAlarms();
+        if (before !== state.session.state && ["paused", "finished"].includes(state.session.state)) resyncIfLost();
         if (before !== "failed" && state.session.state === "failed") toast(`The session failed: ${state.session.detail || "no reason given"}`);
       }
       break;
@@ -511,8 +517,14 @@ function onFrame(f) {
         state.modeRows.set(key, { ...prev, ...r, t: f.t });
         if (key === state.selected && JSON.stringify(prev?.limits) !== JSON.stringify(r.limits)) state.dirty.trendFull = true;
         if (f.t !== null) pushPoint(key, f.t, r);
-        if (!state.selected && r.tracked !== false) {
+        // Show a mode's trend from the first frame on; while the operator has not chosen one,
+        // the first tracked mode takes over from an untracked first pick (at the start of a
+        // session every mode is untracked until its tracking window has filled).
+        const untrackedPick = state.autoSelected && state.modeRows.get(state.selected)?.tracked === false;
+        if (!state.selected || (untrackedPick && r.tracked !== false && key !== state.selected)) {
           state.selected = key;
+          state.autoSelected = true;
+          state.pending.delete(key);
           seedFromHistory(key);
           state.dirty.trendFull = true;
           state.dirty.modal = true; // Fig. 6 draws the selected mode bold
@@ -576,6 +588,20 @@ function onFrame(f) {
     default:
       break;
   }
+}
+
+/**
+ * Frames were lost since the last look and the stream has come to rest (paused, finished):
+ * the newest mode rows may be among them and nothing would replace them. A new connection
+ * gets the server's current status, static frames and latest modes.
+ */
+function resyncIfLost() {
+  const lost = Math.max(state.dropped, state.gaps);
+  if (!state.session || !state.conn || lost <= state.resynced) return;
+  state.resynced = lost;
+  state.gapsBefore = state.gaps;
+  state.conn.close();
+  state.conn = connectSession(state.session.id, { onFrame, onState: setConn });
 }
 
 // ------------------------------------------------------------------ alarms
@@ -809,7 +835,8 @@ function renderTable() {
     c.amp.title = `amplitude ${fmt(r.amplitude)}`;
     const b = state.buffers.get(key);
     c.poly.setAttribute("points", b ? sparkPath(b.amplitude) : "");
-    const a = worstAlarm(r.model, r.index);
+    // An untracked row says so; the model's own alarms (observer health) show on its other rows.
+    const a = worstAlarm(r.model, r.index, { ownOnly: r.tracked === false });
     const sevKey = a ? `${a.severity}|${a.state}|${a.acknowledged}` : r.tracked === false ? "UNTRACKED" : "NO_ALARM";
     if (row.sev !== sevKey) {
       row.sev = sevKey;
@@ -868,6 +895,7 @@ function renderTable() {
 
 function selectMode(key) {
   state.selected = key;
+  state.autoSelected = false;
   state.modalPick = null;
   seedFromHistory(key);
   const r = state.modeRows.get(key);

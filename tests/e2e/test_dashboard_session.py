@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 import pytest
 from e2e_support import Page, Server, model_document, write_ambient_recording
+from websockets.sync.client import connect
 
 # A replay takes a few seconds of wall time per test.
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
@@ -388,3 +389,53 @@ def test_a_tab_joining_a_running_replay_starts_its_trend_from_the_server_history
     other.screenshot(path=str(tab.out_dir / "joined.png"), full_page=True)
     other.close()
     assert [e for e in errors if "Failed to load resource" not in e] == []
+
+
+def test_modes_the_server_does_not_track_are_greyed_with_its_reason(
+    tab: Page, setup: Setup, server: Server
+) -> None:
+    # The plant's two resonances and a third mode the recording does not hold: the tracker
+    # finds no pole for it, the server says so (tracked false, with its reason).
+    doc = model_document((*FREQS_HZ, 3.0), (*DAMPING, 0.02), name="e2e model with a ghost mode")
+    r = server.http.post("/api/models", json=doc)
+    assert r.status_code == 201, r.text
+    mid = r.json()["id"]
+    p = tab.page
+    p.reload()
+    p.wait_for_selector("body[data-ready='1']")
+    sid = _start(tab, Setup(mid, setup.steady, setup.drift, setup.excited), setup.steady, "0")
+    p.wait_for_selector("[data-testid=session-state]:text('finished')", timeout=60_000)
+    # What the server says (the latest modes frame, sent first to a new client) is what the
+    # rows show, once the table has drawn its last frame.
+    with connect(server.base_url.replace("http", "ws", 1) + f"/ws/sessions/{sid}") as ws:
+        for _ in range(100):
+            frame = json.loads(ws.recv(timeout=10))
+            if frame["type"] == "modes" and frame["model"] == mid:
+                break
+    want = {m["index"]: m for m in frame["modes"]}
+    p.wait_for_function(
+        """(want) => want.every(([k, tracked]) => {
+            const tr = document.querySelector(`[data-testid=mode-table] tr[data-mode='${k}']`);
+            return tr && tr.dataset.tracked === String(tracked);
+        })""",
+        arg=[[k, m["tracked"]] for k, m in want.items()],
+    )
+    seen = p.evaluate(
+        """() => [...document.querySelectorAll("[data-testid=mode-table] tbody tr")].map((tr) => ({
+            mode: Number(tr.dataset.mode), tracked: tr.dataset.tracked,
+            grey: tr.classList.contains("untracked"), title: tr.title,
+            badge: tr.querySelector(".sev").textContent }))"""
+    )
+    by_mode = {row["mode"]: row for row in seen}
+    for k in (0, 1, 2):
+        assert by_mode[k]["tracked"] == str(want[k]["tracked"]).lower(), (k, by_mode, want)
+        assert by_mode[k]["grey"] is (not want[k]["tracked"])
+    assert want[2]["tracked"] is False
+    assert by_mode[2]["title"] == f"not tracked: {want[2]['untracked_reason']}"
+    assert by_mode[2]["badge"] == "untracked"
+    assert {by_mode[0]["badge"], by_mode[1]["badge"]} <= {"OK", "MINOR", "MAJOR"}
+    hint = p.inner_text("#models-in-session")
+    assert "2 of 3 modes tracked" in hint
+    # The trend shows a tracked mode, not the greyed one.
+    assert p.locator("[data-testid=mode-table] tr.selected").get_attribute("data-tracked") == "true"
+    tab.screenshot("untracked")
