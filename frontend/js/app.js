@@ -461,6 +461,7 @@ function pushPoint(key, t, row) {
     state.buffers.set(key, b);
   }
   const n = b.t_s.length;
+  if (n && t === b.t_s[n - 1]) return; // the same sample again (a reconnect's latest modes)
   if (n && t < b.t_s[n - 1]) {
     // Time went back (a seek): start the live window again.
     b.t_s.length = 0;
