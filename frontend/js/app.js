@@ -1385,7 +1385,8 @@ async function startIdentification() {
 
 // ------------------------------------------------------------------ render loop
 
-// A panel that takes long to draw is drawn less often: at most ~20 % of the main thread each.
+// A panel that takes long to draw is drawn less often: at most ~12 % of the main thread each
+// (bench/ui.py at 100x: the table and trend at 5x their cost kept the page 23 % in long tasks).
 function due(name) {
   const now = performance.now();
   if (state.urgent.delete(name)) {
@@ -1394,7 +1395,7 @@ function due(name) {
   }
   // The table's step draws the trend as well.
   const cost = (stats[name]?.last ?? 0) + (name === "table" ? stats.trend?.last ?? 0 : 0);
-  if ((state.last[name] ?? 0) + Math.max(PERIOD_MS[name], 5 * cost) > now) return false;
+  if ((state.last[name] ?? 0) + Math.max(PERIOD_MS[name], 8 * cost) > now) return false;
   state.last[name] = now;
   return true;
 }
