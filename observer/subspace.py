@@ -743,17 +743,7 @@ def _refine(
     z0 = np.clip(-spp.real / np.maximum(np.abs(spp), 1e-300), 1e-5, 0.95)
     lo = np.array([-np.inf, 1e-5])
     hi = np.array([math.log(s_max), 0.95])
-    # a resonance narrower than the record's frequency resolution (half-power bandwidth
-    # 2 zeta f below 1 / T) is a sinusoid to these data: its damping is not identifiable,
-    # so it is held at that resolution rather than left to fit a noise line
-    T = max(x.duration_s for x in sp)
-
-    def bounded(th: FloatArray) -> FloatArray:
-        th = np.clip(th, lo, hi)
-        th[:, 1] = np.maximum(th[:, 1], np.minimum(math.pi / (np.exp(th[:, 0]) * T), 0.95))
-        return th
-
-    theta = bounded(np.column_stack([np.log(wn0), z0]))
+    theta = np.column_stack([np.log(wn0), z0])
     s[pairs] = _s_of(theta)
     _, fit = _fproject(sp, _lam(s, dt), poles, lay, W)
     cost = float(sum(np.sum(r**2) for r in fit.res))
@@ -804,7 +794,7 @@ def _refine(
             if not np.all(np.isfinite(step)):
                 mu *= 10
                 continue
-            thn = bounded(theta + step.reshape(-1, 2))
+            thn = np.clip(theta + step.reshape(-1, 2), lo, hi)
             sn = s.copy()
             sn[pairs] = _s_of(thn)
             _, fn = _fproject(sp, _lam(sn, dt), poles, lay, W)
@@ -819,6 +809,26 @@ def _refine(
         if not improved or rel < 1e-5:
             break
     return _Poles(s=s, real=poles.real), it, cost
+
+
+def _resolution_floor(poles: _Poles, T: float) -> _Poles:
+    """Pairs damped below the record's resolution, held at it.
+
+    A resonance whose half-power bandwidth ``2 zeta f`` is below ``1 / T`` is a
+    sinusoid to a record of ``T`` seconds: its damping is not identifiable (a mode
+    the excitation does not drive otherwise fits a noise line at a damping of 1e-5,
+    a time constant of hours for the observer), so it is set to ``zeta = 1 / (2 f T)``
+    at the same natural frequency; the residues are re-estimated afterwards.
+    """
+    s = poles.s.copy()
+    wn = np.abs(s)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        zeta = -s.real / wn
+        z_min = np.minimum(math.pi / (wn * T), 0.95)
+    low = ~poles.real & (wn > 0) & (zeta < z_min)
+    z = z_min[low]
+    s[low] = wn[low] * (-z + 1j * np.sqrt(1.0 - z**2))
+    return _Poles(s, poles.real)
 
 
 def _dz(th: FloatArray) -> complex:
@@ -1372,6 +1382,7 @@ def n4sid(
             poles.real, np.minimum(back.real, -2e-3 * math.pi), np.minimum(back.real, -1e-3 * w)
         )
         poles = _Poles(np.where(idle, back, poles.s), poles.real)
+        poles = _resolution_floor(poles, max(x.duration_s for x in sp))
     tick("refine", 0.75)
 
     A, B, C, D, res_segs = _realise(us, ys, poles, shapes, dt)
