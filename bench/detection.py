@@ -174,7 +174,13 @@ def main() -> int:
             dk = 0.03 / abs(1 - warm / coef)
             sc = Scenario("temperature_drift", start_s=T_ON, ramp_s=1800.0, temperature_k=dk)
             r = replay(tmp, doc, sc, 7200.0, 11, args.excitation_rms)
-            ip = {nearest(r["refs"], m.frequency_hz): m.name for m in plant.modes[:3]}
+            # each IP plant mode names the model mode within 2 % of it, if any (one-to-one:
+            # a missing IP-ty must not relabel a neighbour, nor a spurious pole pair)
+            ip: dict[int, str] = {}
+            for m in plant.modes[:3]:
+                k = nearest(r["refs"], m.frequency_hz)
+                if abs(math.log(r["refs"][k]["frequency_hz"] / m.frequency_hz)) <= 0.02:
+                    ip[k] = m.name
             hits = [a for a in r["fired"] if a["mode"] in ip and a["kind"] == "frequency"]
             first = {ip[a["mode"]]: a["t"] - T_ON for a in reversed(hits)}
             ok = "IP-x" in first and first["IP-x"] <= 3600.0
