@@ -32,12 +32,13 @@ passes in parallel, one first-order step per chunk and mode, then the tiles in p
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import itertools
 import os
 import sys
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any, cast
@@ -511,36 +512,86 @@ class _ModalEngine:
             c_end[k] = yk[-1]
         return c_sup, c_end
 
-    def _scratch(self) -> tuple[FloatArray, np.ndarray, np.ndarray, np.ndarray]:
-        """Return this thread's tile buffers, allocated once per thread (not per call).
-
-        Fresh buffers above malloc's mmap threshold were mapped and unmapped on every
-        call, and the page faults and unmaps of two worker threads serialise on the
-        process's memory map. All are *position-major*: ``Y[j, s]`` is the GEMM row of
-        block ``j`` of the tile's super-block ``s``, so every step of the per-block
-        recursion works on one contiguous ``(S, r)`` slab.
-        """
-        buf: tuple[FloatArray, np.ndarray, np.ndarray, np.ndarray] | None = getattr(
-            self._local_buffers, "tile", None
+    def _new_buffers(self) -> tuple[FloatArray, np.ndarray, np.ndarray, np.ndarray, FloatArray]:
+        """One set of tile buffers: GEMM rows, drives, states, a step's product, inputs."""
+        S, L2, r = self.S, self.L2, self.r
+        return (
+            np.empty((L2, S, 2 * r + self.mt * self.L1)),
+            np.empty((L2, S, r), dtype=np.complex128),
+            np.empty((L2, S, r), dtype=np.complex128),
+            np.empty((S, r), dtype=np.complex128),
+            np.empty((S * self.L1 * L2, self.mt)),
         )
-        if buf is None:
-            S, L2, r = self.S, self.L2, self.r
-            buf = (
-                np.empty((L2, S, 2 * r + self.mt * self.L1)),
-                np.empty((L2, S, r), dtype=np.complex128),
-                np.empty((L2, S, r), dtype=np.complex128),
-                np.empty((S, r), dtype=np.complex128),
-            )
-            self._local_buffers.tile = buf
-        return buf
 
-    def _vtile(self) -> FloatArray:
-        """Return this thread's (S L1 L2, mt) buffer for a tile's interleaved inputs."""
-        buf: FloatArray | None = getattr(self._local_buffers, "vtile", None)
-        if buf is None:
-            buf = np.empty((self.S * self.L1 * self.L2, self.mt))
-            self._local_buffers.vtile = buf
-        return buf
+    def _buffer_sets(
+        self, count: int
+    ) -> list[tuple[FloatArray, np.ndarray, np.ndarray, np.ndarray, FloatArray]]:
+        """Return ``count`` tile buffer sets of the calling thread (kept across calls)."""
+        sets: list[tuple[FloatArray, np.ndarray, np.ndarray, np.ndarray, FloatArray]] = getattr(
+            self._local_buffers, "sets", []
+        )
+        while len(sets) < count:
+            sets.append(self._new_buffers())
+        self._local_buffers.sets = sets
+        return sets[:count]
+
+    def _prep(
+        self,
+        buf: tuple[FloatArray, np.ndarray, np.ndarray, np.ndarray, FloatArray],
+        chans: Sequence[FloatArray],
+        c_sup: np.ndarray,
+        c_start: np.ndarray,
+        t0: int,
+    ) -> None:
+        """Fill a tile's GEMM rows: its inputs and block-boundary states (see :meth:`_emit`)."""
+        mt, r, L1, L2, S = self.mt, self.r, self.L1, self.L2, self.S
+        k = c_sup.shape[0]
+        M = L1 * L2
+        Y, hc, Z, tmp, Vt_all = buf
+        K = Y.shape[2]
+        Yc = Y[:, :k, : 2 * r].view(np.complex128)  # (L2, k, r): interleaved (Re, Im)
+        Yv = Y[:, :k, 2 * r :]  # the blocks' inputs, sample-major within a block
+        # the tile's inputs interleaved sample-major (long strided copies), then one
+        # gather of whole blocks (L1 mt contiguous values each) into the GEMM rows: a
+        # direct gather from the channels moves runs of only L1 values
+        Vt = Vt_all[: k * M]
+        for c, ch in enumerate(chans):
+            Vt[:, c] = ch[t0 : t0 + k * M]
+        Yv[...] = Vt.reshape(k, L2, L1 * mt).transpose(1, 0, 2)
+        if k == S:  # one (L2 S, L1 mt) matrix
+            np.matmul(
+                Y.reshape(L2 * S, K)[:, 2 * r :],
+                self.Ph,
+                out=hc.view(np.float64).reshape(L2 * S, 2 * r),
+            )
+        else:
+            np.matmul(Yv, self.Ph, out=hc[:, :k].view(np.float64))
+        # c[j + 1] = mu c[j] + h[j] in every super-block of the tile at once
+        Zk, tk, muk = Z[:, :k], tmp[:k], self.mu_tile[:k]
+        np.multiply(self.nu_pow[:k], c_start, out=Zk[0])
+        Zk[0] += c_sup
+        for j in range(L2 - 1):
+            np.multiply(Zk[j], muk, out=tk)
+            np.add(tk, hc[j, :k], out=Zk[j + 1])
+        Yc[...] = Zk
+
+    def _gemm(
+        self,
+        buf: tuple[FloatArray, np.ndarray, np.ndarray, np.ndarray, FloatArray],
+        out: FloatArray,
+        post: Callable[[FloatArray, int], None] | None,
+        t0: int,
+    ) -> None:
+        """Compute a prepared tile's outputs: one GEMM per block position, then ``post``."""
+        k = out.shape[0] // (self.L1 * self.L2)
+        Y = buf[0]
+        np.matmul(
+            Y[:, :k, : self.K1],
+            self.W1,
+            out=out.reshape(k, self.L2, self.L1 * self.q).transpose(1, 0, 2),
+        )
+        if post is not None:  # while the tile's outputs are in cache
+            post(out, t0)
 
     def _emit(
         self,
@@ -561,39 +612,9 @@ class _ModalEngine:
         first-order steps over the whole tile, and the outputs from one GEMM per block
         position ``j`` (a batched matmul writing rows ``j, j + L2, ...`` in place).
         """
-        mt, q, r, L1, L2, S = self.mt, self.q, self.r, self.L1, self.L2, self.S
-        k = c_sup.shape[0]
-        M = L1 * L2
-        Y, hc, Z, tmp = self._scratch()
-        K = Y.shape[2]
-        Yc = Y[:, :k, : 2 * r].view(np.complex128)  # (L2, k, r): interleaved (Re, Im)
-        Yv = Y[:, :k, 2 * r :]  # the blocks' inputs, sample-major within a block
-        # the tile's inputs interleaved sample-major (long strided copies), then one
-        # gather of whole blocks (L1 mt contiguous values each) into the GEMM rows: a
-        # direct gather from the channels moves runs of only L1 values
-        Vt = self._vtile()[: k * M]
-        for c, ch in enumerate(chans):
-            Vt[:, c] = ch[t0 : t0 + k * M]
-        Yv[...] = Vt.reshape(k, L2, L1 * mt).transpose(1, 0, 2)
-        if k == S:  # one (L2 S, L1 mt) matrix
-            np.matmul(
-                Y.reshape(L2 * S, K)[:, 2 * r :],
-                self.Ph,
-                out=hc.view(np.float64).reshape(L2 * S, 2 * r),
-            )
-        else:
-            np.matmul(Yv, self.Ph, out=hc[:, :k].view(np.float64))
-        # c[j + 1] = mu c[j] + h[j] in every super-block of the tile at once
-        Zk, tk, muk = Z[:, :k], tmp[:k], self.mu_tile[:k]
-        np.multiply(self.nu_pow[:k], c_start, out=Zk[0])
-        Zk[0] += c_sup
-        for j in range(L2 - 1):
-            np.multiply(Zk[j], muk, out=tk)
-            np.add(tk, hc[j, :k], out=Zk[j + 1])
-        Yc[...] = Zk
-        np.matmul(Y[:, :k, : self.K1], self.W1, out=out.reshape(k, L2, L1 * q).transpose(1, 0, 2))
-        if post is not None:  # while the tile's outputs are in cache
-            post(out, t0)
+        buf = self._buffer_sets(1)[0]
+        self._prep(buf, chans, c_sup, c_start, t0)
+        self._gemm(buf, out, post, t0)
 
     def run(
         self,
@@ -660,11 +681,61 @@ class _ModalEngine:
         # (a chunk's tiles need its zero-start states and the ends of the chunks before it)
         tasks: list[Callable[[], None]] = [functools.partial(phase1, k) for k in range(n_chunks)]
         deps: list[tuple[int, ...]] = [()] * n_chunks
-        for k, (a, b) in enumerate(spans):
-            n_tiles = -(-(b - a) // (M * S))
-            tasks += [functools.partial(tile, k, i) for i in range(n_tiles)]
-            deps += [tuple(range(k + 1))] * n_tiles
-        _run_tasks(pool, workers, tasks, deps)
+        caller_only: list[bool] = [False] * n_chunks
+        tiles = [(k, i) for k, (a, b) in enumerate(spans) for i in range(-(-(b - a) // (M * S)))]
+        if pool is None:
+            tasks += [functools.partial(tile, k, i) for k, i in tiles]
+            deps += [tuple(range(k + 1)) for k, _ in tiles]
+            caller_only += [False] * len(tiles)
+        else:
+            # a pipeline: the caller fills the GEMM rows of tile after tile (numpy calls
+            # on small slabs, which hold the GIL most of the time: two threads doing them
+            # at once ran slower than one), a helper runs each tile's GEMMs (BLAS, GIL
+            # released) and post; a caller NBUF tiles ahead takes a GEMM itself
+            bufs = self._buffer_sets(PIPELINE_BUFFERS)
+            first = len(tasks)
+
+            def prep(j: int) -> None:
+                k, i = tiles[j]
+                a, b = spans[k]
+                b0 = i * S
+                kk = min(S, (b - a) // M - b0)
+                c0 = start(k) * self.nu_S**i
+                buf = bufs[j % PIPELINE_BUFFERS]
+                self._prep(buf, chans, local[k][0][b0 : b0 + kk], c0, a + b0 * M)
+
+            def gemm(j: int) -> None:
+                k, i = tiles[j]
+                a, b = spans[k]
+                b0 = i * S
+                kk = min(S, (b - a) // M - b0)
+                t0 = a + b0 * M
+                self._gemm(bufs[j % PIPELINE_BUFFERS], out[t0 : t0 + kk * M], post, t0)
+
+            # list order: prep(j) before gemm(j - NBUF + 1), so the caller runs ahead
+            index: dict[tuple[str, int], int] = {}
+            order: list[tuple[str, int]] = []
+            for j in range(len(tiles)):
+                order.append(("prep", j))
+                if j >= PIPELINE_BUFFERS - 1:
+                    order.append(("gemm", j - PIPELINE_BUFFERS + 1))
+            order += [
+                ("gemm", j) for j in range(max(0, len(tiles) - PIPELINE_BUFFERS + 1), len(tiles))
+            ]
+            for pos, key in enumerate(order):
+                index[key] = first + pos
+            for kind, j in order:
+                k = tiles[j][0]
+                if kind == "prep":
+                    tasks.append(functools.partial(prep, j))
+                    free = (index[("gemm", j - PIPELINE_BUFFERS)],) if j >= PIPELINE_BUFFERS else ()
+                    deps.append(tuple(range(k + 1)) + free)
+                    caller_only.append(True)
+                else:
+                    tasks.append(functools.partial(gemm, j))
+                    deps.append((index[("prep", j)],))
+                    caller_only.append(False)
+        _run_tasks(pool, workers, tasks, deps, caller_only)
         c = start(n_chunks)
         x = np.real(self.Wh @ c)
         if nB * M < N:
@@ -682,6 +753,9 @@ CHUNKS_PER_WORKER, MIN_CHUNK_SUPERBLOCKS = 1, 64
 #: Super-blocks per GEMM tile in :meth:`_ModalEngine._emit`.
 TILE_SUPERBLOCKS = 64
 
+#: Tile buffer sets of the two-worker pipeline (how far the caller may run ahead + 1).
+PIPELINE_BUFFERS = 3
+
 _POOL: ThreadPoolExecutor | None = None
 
 
@@ -690,6 +764,7 @@ def _run_tasks(
     workers: int,
     tasks: Sequence[Callable[[], None]],
     deps: Sequence[tuple[int, ...]],
+    caller_only: Sequence[bool] | None = None,
 ) -> None:
     """Run every task once, each after the tasks it depends on, on the caller and helpers.
 
@@ -700,9 +775,9 @@ def _run_tasks(
     caller never idles behind a helper that the OS has not scheduled yet (on a shared
     machine a woken thread can wait a time slice behind another process): helpers that
     have not started when the work is gone are cancelled, and at worst the caller does
-    everything itself. The first exception raised by any task stops the others from
-    taking new tasks and is re-raised here, after every running helper has finished its
-    task.
+    everything itself. Tasks flagged in ``caller_only`` are left to the calling thread.
+    The first exception raised by any task stops the others from taking new tasks and is
+    re-raised here, after every running helper has finished its task.
     """
     n = len(tasks)
     if pool is None or n < 2 or workers < 2:
@@ -713,7 +788,9 @@ def _run_tasks(
     errors: list[BaseException] = []
     cond = threading.Condition()
 
-    def work() -> None:
+    mine = [False] * n if caller_only is None else list(caller_only)
+
+    def work(caller: bool) -> None:
         while True:
             with cond:
                 while True:
@@ -721,13 +798,15 @@ def _run_tasks(
                         return
                     while first[0] < n and taken[first[0]]:
                         first[0] += 1  # everything before it is taken
-                    if first[0] == n:
+                    if first[0] == n or not (caller or not all(mine[first[0] :])):
                         return
                     k = next(
                         (
                             i
                             for i in range(first[0], n)
-                            if not taken[i] and all(done[d] for d in deps[i])
+                            if not taken[i]
+                            and (caller or not mine[i])
+                            and all(done[d] for d in deps[i])
                         ),
                         -1,
                     )
@@ -746,9 +825,9 @@ def _run_tasks(
                 done[k] = True
                 cond.notify_all()
 
-    helpers = [pool.submit(work) for _ in range(min(workers, n) - 1)]
+    helpers = [pool.submit(work, False) for _ in range(min(workers, n) - 1)]
     try:
-        work()
+        work(True)
     finally:  # no helper left running on our buffers, also when the caller's task raised
         for h in helpers:
             if not h.cancel():
@@ -792,6 +871,45 @@ def _blas_needs_limit() -> bool:
             ctl = ThreadpoolController().select(user_api="blas")
             _BLAS_PROBE["controller"], _BLAS_PROBE["modules"] = ctl, n_mod
     return any(lib.num_threads > 1 for lib in ctl.lib_controllers)
+
+
+#: GIL switch interval (s) while a multi-worker batch runs: the caller's numpy calls on
+#: small slabs release and retake the GIL every microsecond or so, and a worker coming
+#: back from a BLAS call (GIL released) lost every race for it until the default 5 ms
+#: interval forced a switch: two workers ran one after the other (wall = CPU time,
+#: 12.5 ms for 90k samples); at 0.1 ms they overlap (7.5 ms wall, 13.5 ms CPU). 0.5 ms
+#: gave nothing, 0.02 ms nothing either (switching for its own sake).
+GIL_SWITCH_INTERVAL_S = 1e-4
+
+_SWITCH_LOCK = threading.Lock()
+_SWITCH: dict[str, Any] = {"depth": 0, "saved": None}
+
+
+@contextlib.contextmanager
+def _short_gil_switch(active: bool) -> Iterator[None]:
+    """Shorten ``sys.getswitchinterval()`` for the block (process-wide, depth-counted).
+
+    Overlapping callers share it like the BLAS limit: the first to enter saves the
+    interval, the last to leave restores it; an interval already at or below
+    :data:`GIL_SWITCH_INTERVAL_S` is left alone.
+    """
+    if not active:
+        yield
+        return
+    with _SWITCH_LOCK:
+        if _SWITCH["depth"] == 0:
+            old = sys.getswitchinterval()
+            _SWITCH["saved"] = old
+            if old > GIL_SWITCH_INTERVAL_S:
+                sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
+        _SWITCH["depth"] += 1
+    try:
+        yield
+    finally:
+        with _SWITCH_LOCK:
+            _SWITCH["depth"] -= 1
+            if _SWITCH["depth"] == 0:
+                sys.setswitchinterval(_SWITCH["saved"])
 
 
 def _modal_engine(
@@ -1072,7 +1190,7 @@ class KalmanObserver:
             # spinning around its thousands of small GEMMs cost 3x the CPU here, far more
             # than taking the limit (short updates are left alone: the limit's library
             # scan would outweigh them)
-            with one_blas_thread(long and _blas_needs_limit()):
+            with one_blas_thread(long and _blas_needs_limit()), _short_gil_switch(workers > 1):
                 res, x_next = self._engine.run(chans, x0, post, workers, buf)
         else:
             V = np.empty((N, m + p))
