@@ -998,9 +998,11 @@ class KalmanObserver:
         ``PARALLEL_MIN_SAMPLES`` samples): the chunks' zero-start boundary states and then
         their GEMM tiles run on a shared pool. Such a long batch holds BLAS at one thread
         meanwhile, whatever the worker count (by threadpoolctl, when it runs more: set
-        ``OPENBLAS_NUM_THREADS=1`` to spare that limit's library scan). Default
-        ``min(2, os.cpu_count())``; 1 runs everything in the calling thread. The numbers
-        do not depend on it beyond rounding.
+        ``OPENBLAS_NUM_THREADS=1`` to spare that limit's library scan); with more than
+        one worker the process's GIL switch interval is also shortened to
+        ``GIL_SWITCH_INTERVAL_S`` meanwhile (and restored), or the workers run one after
+        the other. Default ``min(2, os.cpu_count())``; 1 runs everything in the calling
+        thread. The numbers do not depend on it beyond rounding.
 
     Notes
     -----

@@ -326,6 +326,36 @@ def test_long_one_worker_run_holds_blas_at_one_thread_and_restores_it(
     assert np.abs(got - ref).max() <= 1e-12 * np.abs(ref).max()
 
 
+def test_two_worker_run_shortens_the_gil_switch_interval_and_restores_it(
+    plant_factory, rng, monkeypatch
+):
+    import sys
+    from concurrent.futures import ThreadPoolExecutor
+
+    m = plant_factory(rng, n_modes=4, n_inputs=1, n_outputs=3)
+    N = kalman.PARALLEL_MIN_SAMPLES + 77
+    u, y = rng.standard_normal((1, N)), rng.standard_normal((3, N))
+    seen: list[float] = []
+    real_gemm = kalman._ModalEngine._gemm
+
+    def spy(self, *args):
+        seen.append(sys.getswitchinterval())
+        return real_gemm(self, *args)
+
+    monkeypatch.setattr(kalman._ModalEngine, "_gemm", spy)
+    before = sys.getswitchinterval()
+    obs = KalmanObserver(m, workers=2)
+    with ThreadPoolExecutor(3) as ex:  # overlapping callers share one depth-counted setting
+        list(ex.map(lambda _: obs.run(u, y), range(3)))
+    assert seen
+    assert max(seen) <= kalman.GIL_SWITCH_INTERVAL_S * (1 + 1e-9)
+    assert sys.getswitchinterval() == before
+    seen.clear()
+    KalmanObserver(m, workers=1).run(u, y)  # one worker: left alone
+    assert seen
+    assert set(seen) == {before}
+
+
 def test_blas_probe_reads_the_live_thread_count():
     from threadpoolctl import ThreadpoolController
 
