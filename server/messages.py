@@ -98,6 +98,16 @@ class ModeSample(BaseModel):
     untracked_reason: str | None = Field(
         None, description="Why the mode is not tracked, a sentence; null when tracked."
     )
+    tracking_state: Literal["warming_up", "tracked", "untracked"] = Field(
+        "tracked",
+        description="warming_up: the mode's tracking window is still filling (no estimate yet, "
+        "tracked is false); tracked; untracked (untracked_reason says why).",
+    )
+    warmup_left_s: Num = Field(
+        None,
+        description="While warming_up: session seconds until the first tracked estimate "
+        "(about); null otherwise or when unknown.",
+    )
 
 
 class ModesMessage(_Frame):
@@ -162,6 +172,14 @@ class AlarmInfo(BaseModel):
     shelved_by: str | None = None
     shelve_reason: str | None = None
     message: str = ""
+    pass_number: int = Field(
+        1,
+        description="Which pass over the data raised it: a looping replay (the demo) or a "
+        "restarted session starts a new pass, and session time starts again.",
+    )
+    since_utc: str | None = Field(
+        None, description="UTC wall-clock time (ISO 8601) the current state began."
+    )
 
 
 class AlarmMessage(_Frame):

@@ -53,6 +53,12 @@ class Settings(BaseSettings):
     )
     worker: Literal["process", "thread"] = "process"
     tick_s: float = Field(0.1, gt=0, description="Wall-clock period of the replay loop.")
+    frame_interval_s: float = Field(
+        0.05,
+        ge=0,
+        description="Least wall time between two modes (or health) frames of one model: "
+        "faster ones are coalesced, the newest kept (0: every block's frame is sent).",
+    )
     block_s: float = Field(1.0, gt=0, description="Session time per observer block.")
     tracking_window_s: float = Field(
         900.0,

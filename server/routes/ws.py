@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
+import logging
 import math
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
@@ -14,6 +15,7 @@ from ..services.errors import ServiceError
 from ..services.hub import Hub
 
 router = APIRouter(tags=["websockets"])
+log = logging.getLogger("modescope.ws")
 
 MAX_INGEST_SAMPLES = 100_000
 
@@ -34,13 +36,17 @@ async def session_stream(ws: WebSocket, session_id: str) -> None:
             await ws.send_text(text)
         sender = asyncio.create_task(sess.fanout.pump(client, ws.send_text))
         receiver = asyncio.create_task(_drain(ws))
-        _done, pending = await asyncio.wait({sender, receiver}, return_when=asyncio.FIRST_COMPLETED)
+        done, pending = await asyncio.wait({sender, receiver}, return_when=asyncio.FIRST_COMPLETED)
         for task in pending:
             task.cancel()
             with contextlib.suppress(asyncio.CancelledError, Exception):
                 await task
-    except (WebSocketDisconnect, RuntimeError):
-        pass
+        for task in done:  # retrieved, so no "Task exception was never retrieved"
+            err = None if task.cancelled() else task.exception()
+            if err is not None:
+                log.debug("session %s: a client's stream ended (%r)", session_id, err)
+    except (WebSocketDisconnect, RuntimeError, OSError) as exc:
+        log.debug("session %s: a client went away (%r)", session_id, exc)
     finally:
         sess.fanout.remove(client)
         with contextlib.suppress(Exception):
@@ -51,7 +57,9 @@ async def _drain(ws: WebSocket) -> None:
     """Read (and ignore) what the client sends, to notice it leaving."""
     with contextlib.suppress(WebSocketDisconnect):
         while True:
-            await ws.receive_text()
+            msg = await ws.receive()
+            if msg.get("type") == "websocket.disconnect":
+                return
 
 
 def _frame_error(data: object) -> str | None:

@@ -55,6 +55,7 @@ import sqlite3
 import threading
 import uuid
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, Literal
 
@@ -87,7 +88,17 @@ _COLUMNS = (
     "shelved_by",
     "shelve_reason",
     "message",
+    "pass_number",
+    "since_utc",
 )
+
+# columns added after the first release: (name, SQL type and default), added to older files
+_ADDED_COLUMNS = (("pass_number", "INTEGER DEFAULT 1"), ("since_utc", "TEXT"))
+
+
+def _utc_now() -> str:
+    """Return the current UTC time, ISO 8601 to the second (``2026-12-13T19:46:40Z``)."""
+    return datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
 @dataclass(frozen=True)
@@ -136,6 +147,10 @@ class AlarmDB:
             " ack_reason TEXT, updated REAL DEFAULT (julianday('now')))"
         )
         self._db.execute("CREATE INDEX IF NOT EXISTS by_session ON alarms (session)")
+        have = {r[1] for r in self._db.execute("PRAGMA table_info(alarms)")}
+        for name, decl in _ADDED_COLUMNS:  # an older file keeps its history
+            if name not in have:
+                self._db.execute(f"ALTER TABLE alarms ADD COLUMN {name} {decl}")
 
     def save(self, session: str, a: AlarmInfo) -> None:
         """Insert or update one alarm."""
@@ -160,6 +175,7 @@ class AlarmDB:
             d = dict(zip(_COLUMNS, r, strict=True))
             d.pop("session")
             d["acknowledged"] = bool(d["acknowledged"])
+            d["pass_number"] = int(d["pass_number"] or 1)
             out.append(AlarmInfo(**d))
         return out
 
@@ -258,26 +274,39 @@ class AlarmEngine:
         for a in self.alarms.values():
             if a.state != "resolved":
                 self._tracks.setdefault((a.model, a.mode, a.kind), _Track()).alarm = a
+        # a session with history (the demo after a restart) goes on with a new pass
+        self.pass_number = 1 + max((a.pass_number for a in self.alarms.values()), default=0)
+        self._pass_has_data = False
 
     def new_pass(self, t_s: float, reason: str) -> list[AlarmInfo]:
         """Start the session's data again (a replay looped or restarted from its start).
 
         Session time goes back, so the open alarms of the previous pass are resolved (their
         message says why; history is kept) and every mode is calibrated again from the new
-        pass's reference period. Returns the alarms that changed.
+        pass's reference period. Returns the alarms that changed. The alarms of the new pass
+        carry the next :attr:`pass_number` (a pass that saw no data keeps its number).
         """
         changed = []
+        now = _utc_now()
         for a in list(self.alarms.values()):
             if a.state == "resolved":
                 continue
             a = a.model_copy(
-                update={"state": "resolved", "since_s": t_s, "message": f"{a.message} ({reason})"}
+                update={
+                    "state": "resolved",
+                    "since_s": t_s,
+                    "since_utc": now,
+                    "message": f"{a.message} ({reason})",
+                }
             )
             self.alarms[a.id] = a
             self.db.save(self.session, a)
             changed.append(a)
         self._tracks = {}
         self._start_s = None
+        if self._pass_has_data:
+            self.pass_number += 1
+            self._pass_has_data = False
         return changed
 
     # ------------------------------------------------------------------ inputs
@@ -505,6 +534,11 @@ class AlarmEngine:
             tr.s_pos = tr.s_neg = 0.0
         return out
 
+    def warming_up(self, model: str, mode: int) -> bool:
+        """Whether a mode has no tracked estimate yet in this pass (its window is filling)."""
+        f = self._tracks.get((model, mode, "frequency"))
+        return f is None or f.n_seen == 0
+
     def tracking_status(self, model: str, mode: int) -> tuple[bool, str | None]:
         """Return whether a mode is tracked and, when not, why (for the dashboard)."""
         f = self._tracks.get((model, mode, "frequency"))
@@ -631,6 +665,7 @@ class AlarmEngine:
 
     def observe_data(self, t_s: float, present: bool) -> list[AlarmInfo]:
         """Record whether a block had data; a gap raises an INVALID ``no_data`` alarm."""
+        self._pass_has_data = True
         tr = self._tracks.setdefault(("*", None, "no_data"), _Track())
         score = 0.0 if present else math.inf
         return self._step(
@@ -686,6 +721,7 @@ class AlarmEngine:
                     value=val,
                     reference=reference,
                     message=message,
+                    pass_number=self.pass_number,
                 )
                 changed = a
         elif a.state == "pending":
@@ -717,6 +753,9 @@ class AlarmEngine:
                     )
         if changed is None:
             return []
+        prev = tr.alarm
+        if prev is None or changed.id != prev.id or changed.since_s != prev.since_s:
+            changed = changed.model_copy(update={"since_utc": _utc_now()})
         if changed.shelved_until_s is not None and t >= changed.shelved_until_s:
             changed = changed.model_copy(
                 update={"shelved_until_s": None, "shelved_by": None, "shelve_reason": None}

@@ -2,21 +2,29 @@
 
 A frame is serialised once and offered to every client. A client whose queue is full
 loses its oldest frames (never the newest, never anyone else's); the next frame it gets is
-a ``dropped`` frame saying which sequence numbers it lost. Publishing never awaits, so a
-stalled client can slow neither the worker nor the other clients.
+a ``dropped`` frame saying which sequence numbers it lost, followed by the newest ``modes``
+and ``health`` frames it lost (:attr:`Fanout.latest`, stamped with the last lost ``seq``, so
+the stream's numbers never go back and its table is current without reconnecting).
+Publishing never awaits, so a stalled client can slow neither the worker nor the other
+clients. A client that goes away (a closed tab) ends its sender quietly.
 """
 
 from __future__ import annotations
 
 import asyncio
 import builtins
+import logging
 from collections import deque
-from collections.abc import Awaitable, Callable
+from collections.abc import Awaitable, Callable, Mapping
+
+from pydantic import BaseModel
 
 from ..messages import DroppedMessage, dump
 from .errors import LimitError
 
 __all__ = ["Client", "Fanout"]
+
+log = logging.getLogger("modescope.fanout")
 
 
 class Client:
@@ -47,10 +55,18 @@ class Client:
         self.queue.append((seq, text))
         self.ready.set()
 
-    def take(self, session: str, t: float) -> list[str]:
-        """Everything queued, preceded by a ``dropped`` frame when frames were lost."""
+    def take(
+        self, session: str, t: float, latest: Mapping[str, BaseModel] | None = None
+    ) -> list[str]:
+        """Everything queued, preceded by a ``dropped`` frame when frames were lost.
+
+        ``latest`` maps a key to the newest published frame of its kind (each model's
+        ``modes`` and ``health``); those among the lost frames follow the ``dropped`` frame,
+        stamped with its ``seq`` (the last lost one), so the client's rows are current.
+        """
         out: list[str] = []
         if self.dropped and self.drop_first is not None and self.drop_last is not None:
+            first, last = self.drop_first, self.drop_last
             out.append(
                 dump(
                     DroppedMessage(
@@ -65,6 +81,10 @@ class Client:
             )
             self.dropped = 0
             self.drop_first = self.drop_last = None
+            for msg in (latest or {}).values():
+                seq = int(getattr(msg, "seq", 0))
+                if first <= seq <= last:
+                    out.append(dump(msg.model_copy(update={"seq": last})))
         out.extend(text for _, text in self.queue)
         self.queue.clear()
         self.ready.clear()
@@ -81,6 +101,7 @@ class Fanout:
         self.clients: builtins.set[Client] = set()
         self.seq = 0
         self.t = 0.0
+        self.latest: dict[str, BaseModel] = {}
 
     def add(self) -> Client:
         """Register a new client; LimitError when the session is full."""
@@ -109,9 +130,18 @@ class Fanout:
         return self.seq
 
     async def pump(self, client: Client, send: Callable[[str], Awaitable[None]]) -> None:
-        """Send ``client``'s frames as they come, until it is removed or ``send`` fails."""
+        """Send ``client``'s frames as they come, until it is removed or ``send`` fails.
+
+        A failed send means the client went away (a closed tab, a dropped connection):
+        normal, so it ends the pump with a debug record, never an exception.
+        """
         while not client.closed:
             await client.ready.wait()
-            for text in client.take(self.session, self.t):
-                await send(text)
+            for text in client.take(self.session, self.t, self.latest):
+                try:
+                    await send(text)
+                except Exception as exc:  # the websocket is gone, whatever the server says
+                    log.debug("session %s: a client went away (%r)", self.session, exc)
+                    client.closed = True
+                    return
                 client.sent += 1

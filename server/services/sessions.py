@@ -7,6 +7,13 @@ clock says (``speed`` 1 = real time, 0 = as fast as the worker goes), turns the 
 events into websocket frames, trends and alarm inputs, and publishes them through the
 session's :class:`~server.services.fanout.Fanout`. A worker that dies is restarted at the
 same position; alarms live here, not in the worker, so they are untouched.
+
+``modes`` and ``health`` frames are coalesced per model to at most one per
+``frame_interval_s`` of wall time (the newest kept, sent when the interval is over): at
+100x a replay makes ~200 of them a second, more than a screen can draw. Sequence numbers
+are given when a frame is sent, so coalescing leaves no gaps; alarm, status, bode, hsv
+and trend frames are never held, and a status frame (a pause, the end) first sends what
+is held. Trends and alarms see every block.
 """
 
 from __future__ import annotations
@@ -16,6 +23,7 @@ import contextlib
 import dataclasses
 import logging
 import math
+import time
 import uuid
 from collections.abc import Callable
 from typing import Any, Literal
@@ -46,6 +54,8 @@ from .worker import WorkerDiedError, WorkerHandle
 __all__ = ["TRANSITIONS", "Session", "SessionManager", "trend_points"]
 
 log = logging.getLogger("modescope.sessions")
+
+_COALESCED = ("modes", "health")
 
 State = Literal["starting", "playing", "paused", "finished", "failed", "live"]
 
@@ -126,6 +136,12 @@ class Session:
         self.info: dict[str, Any] = {}
         self.static_frames: list[BaseModel] = []
         self.latest_modes: dict[str, ModesMessage] = {}
+        self.latest_health: dict[str, HealthMessage] = {}
+        self._fill_start_s = start_s  # where the tracking windows started filling
+        self._frame_interval_s = float(getattr(settings, "frame_interval_s", 0.0))
+        self._held: dict[str, BaseModel] = {}
+        self._sent_at: dict[str, float] = {}
+        self._flush_handle: asyncio.TimerHandle | None = None
         self._mode_state: dict[str, dict[int, dict[str, Any]]] = {}
         self._refs: dict[str, list[dict[str, Any]]] = {}
         self._target_s = start_s
@@ -179,13 +195,57 @@ class Session:
 
     # ------------------------------------------------------------------ publishing
     def publish(self, msg: BaseModel) -> None:
+        """Send a frame to every client (``modes`` and ``health`` coalesced, see the module).
+
+        A ``status`` frame first sends the held frames, so a pause or the end of a replay
+        leaves every client with the newest rows.
+        """
+        kind = str(getattr(msg, "type", ""))
+        if kind == "status":
+            self.flush_held()
+        elif kind in _COALESCED and self._frame_interval_s > 0:
+            key = f"{kind}/{getattr(msg, 'model', '')}"
+            now = time.monotonic()
+            if now - self._sent_at.get(key, -math.inf) < self._frame_interval_s:
+                self._held[key] = msg  # a newer one replaces it
+                self._arm_flush()
+                return
+            self._held.pop(key, None)
+            self._sent_at[key] = now
+        self._emit(msg)
+
+    def _emit(self, msg: BaseModel) -> None:
         """Give a frame its sequence number, serialise it once, offer it to every client."""
         seq = self.fanout.next_seq()
         msg = msg.model_copy(update={"seq": seq, "session": self.id})
+        kind = str(getattr(msg, "type", ""))
+        if kind in _COALESCED:  # what a client that lost frames gets again (Fanout.take)
+            self.fanout.latest[f"{kind}/{getattr(msg, 'model', '')}"] = msg
         self.fanout.t = self.position_s
         self.fanout.publish_text(dump(msg))
         if self.on_publish is not None:
             self.on_publish(msg)
+
+    def flush_held(self) -> None:
+        """Send every held (coalesced) frame now."""
+        if self._flush_handle is not None:
+            self._flush_handle.cancel()
+            self._flush_handle = None
+        held, self._held = self._held, {}
+        now = time.monotonic()
+        for key, msg in held.items():
+            self._sent_at[key] = now
+            self._emit(msg)
+
+    def _arm_flush(self) -> None:
+        if self._flush_handle is not None:
+            return
+        try:
+            loop = asyncio.get_running_loop()
+        except RuntimeError:  # no loop (a synchronous caller): send at once
+            self.flush_held()
+            return
+        self._flush_handle = loop.call_later(self._frame_interval_s, self.flush_held)
 
     def publish_alarm(self, alarm: Any) -> None:
         """Publish an alarm's new state (after an operator action)."""
@@ -195,6 +255,7 @@ class Session:
         """Frames a newly connected client gets first (status, static frames, latest modes)."""
         frames: list[BaseModel] = [self.status_message(), *self.static_frames]
         frames.extend(self.latest_modes.values())
+        frames.extend(self.latest_health.values())
         frames.extend(
             AlarmMessage(t=self.position_s, session=self.id, alarm=a)
             for a in self.alarms.list()
@@ -299,6 +360,7 @@ class Session:
                         await self.worker.seek(0.0)
                         closed = self.alarms.new_pass(0.0, "closed: the replay looped")
                     self._target_s = 0.0
+                    self._fill_start_s = 0.0
                     for a in closed:
                         self.publish(AlarmMessage(t=0.0, alarm=a))
                     self.publish(self.status_message())
@@ -342,6 +404,7 @@ class Session:
             async with self._lock:
                 await self.worker.seek(position_s)
             self._target_s = self.position_s
+            self._fill_start_s = self.position_s
             if self.state == "finished":
                 self.state = "paused"
         elif action == "speed":
@@ -371,6 +434,9 @@ class Session:
             self._task.cancel()
             with contextlib.suppress(asyncio.CancelledError, Exception):
                 await self._task
+        if self._flush_handle is not None:
+            self._flush_handle.cancel()
+            self._flush_handle = None
         await self.worker.close()
         for c in tuple(self.fanout.clients):
             self.fanout.remove(c)
@@ -417,12 +483,17 @@ class Session:
         refs = self._refs.get(mid, [])
         st = self._mode_state.setdefault(mid, {})
         samples = []
+        c = self.worker.cfg
+        # the first estimate comes once the shorter of a window and the least window is full
+        warm_s = min(c.tracking_window_s, c.tracking_min_window_s)
         for k, r in enumerate(refs):
             amp = ev["amplitude"][k]
             vel = ev["velocity"][k]
             self.trends.add(f"{mid}/{r['index']}/amplitude", t, amp)
             e = st.get(r["index"], {})
             tracked, why = self.alarms.tracking_status(mid, r["index"])
+            warming = self.alarms.warming_up(mid, r["index"])
+            left = max(0.0, self._fill_start_s + warm_s - t) if warming else None
             samples.append(
                 ModeSample(
                     index=r["index"],
@@ -443,6 +514,12 @@ class Session:
                     ),
                     tracked=tracked,
                     untracked_reason=why,
+                    tracking_state="warming_up"
+                    if warming
+                    else "tracked"
+                    if tracked
+                    else "untracked",
+                    warmup_left_s=left,
                 )
             )
         msg = ModesMessage(t=t, model=mid, modes=samples)
@@ -457,18 +534,18 @@ class Session:
         # mean of n chi-square(p) samples: 95 % band p +- 1.96 sqrt(2p / n) (normal approx.)
         half = 1.96 * math.sqrt(2.0 * p / max(1, n))
         white = ev.get("whiteness")
-        self.publish(
-            HealthMessage(
-                t=t,
-                model=mid,
-                nis=nis,
-                nis_expected=float(p),
-                nis_bounds=[max(0.0, p - half), p + half],
-                whiteness=white,
-                whiteness_bound=wb,
-                ok=bool(math.isfinite(nis) and nis < 4 * p),
-            )
+        health = HealthMessage(
+            t=t,
+            model=mid,
+            nis=nis,
+            nis_expected=float(p),
+            nis_bounds=[max(0.0, p - half), p + half],
+            whiteness=white,
+            whiteness_bound=wb,
+            ok=bool(math.isfinite(nis) and nis < 4 * p),
         )
+        self.latest_health[mid] = health
+        self.publish(health)
         return self.alarms.observe_health(t, mid, nis / max(1, p))
 
     def _on_track(self, t: float, ev: dict[str, Any]) -> list[Any]:
