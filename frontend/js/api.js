@@ -61,14 +61,20 @@ async function request(method, path, body, { form = false } = {}) {
 }
 
 /**
- * Whether the server tracks a mode, and why not: {tracked: true | false | null, untracked_reason}.
- * null when the server does not say (an older server sends rows of tracked modes only).
+ * Whether the server tracks a mode, and why not:
+ * {tracked: true | false | null, untracked_reason, warming_up, warmup_left_s}.
+ * tracked is null when the server does not say (an older server sends rows of tracked modes
+ * only) and while the mode warms up (`tracking_state: "warming_up"`: its tracking window is
+ * still filling, `warmup_left_s` session seconds to go; the server's `tracked` is false then).
  */
 function trackedOf(md) {
-  const t = md.tracked;
+  if (md.tracking_state === "warming_up") {
+    return { tracked: null, untracked_reason: null, warming_up: true, warmup_left_s: num(md.warmup_left_s) };
+  }
+  const t = md.tracking_state === "tracked" ? true : md.tracking_state === "untracked" ? false : md.tracked;
   const tracked = t === undefined || t === null ? null : Boolean(t);
   const why = md.tracked_reason ?? md.untracked_reason ?? md.not_tracked_reason ?? md.reason ?? md.tracking?.reason ?? null;
-  return { tracked, untracked_reason: tracked === false ? (why ? String(why) : "not tracked") : null };
+  return { tracked, untracked_reason: tracked === false ? (why ? String(why) : "not tracked") : null, warming_up: false, warmup_left_s: null };
 }
 
 const asList = (x, key) => (Array.isArray(x) ? x : x && Array.isArray(x[key]) ? x[key] : x && Array.isArray(x.items) ? x.items : []);
@@ -134,6 +140,9 @@ export function normAlarm(a) {
     shelved_until_s: num(x.shelved_until_s),
     reason: x.reason || x.shelve_reason || x.ack_reason || "",
     message: x.message || "",
+    // Which pass over the data (a looping replay starts session time again each pass).
+    pass_number: num(x.pass_number),
+    since_utc: typeof x.since_utc === "string" ? x.since_utc : null,
   };
 }
 
@@ -502,7 +511,8 @@ export function connectSession(id, { onFrame, onState }) {
       stats.bytes += ev.data.length;
       if (typeof msg.seq === "number") {
         if (lastSeq !== null && msg.seq > lastSeq + 1) gaps += msg.seq - lastSeq - 1;
-        lastSeq = msg.seq;
+        // after a `dropped` frame the newest rows come again at its seq: never go back
+        lastSeq = lastSeq === null ? msg.seq : Math.max(lastSeq, msg.seq);
       }
       const frame = normFrame(msg);
       frame.gaps = gaps;

@@ -31,7 +31,6 @@ const state = {
   pending: new Map(), // "model:index" -> points not yet drawn
   seeded: new Set(), // "model:index" whose live window was filled from the server's 1 s bins
   gapsBefore: 0,
-  resynced: 0,
   history: null, // server trends for the "whole session" view
   selected: null, // "model:index"
   alarms: new Map(),
@@ -280,7 +279,6 @@ function resetSessionData() {
   state.dropped = 0;
   state.gaps = 0;
   state.gapsBefore = 0; // seq gaps of earlier connections of this session
-  state.resynced = 0;
   state.droppedSeen = 0;
   state.droppedAt = undefined;
   state.selected = null;
@@ -507,7 +505,6 @@ function onFrame(f) {
         const before = state.session.state;
         mergeSession(f.session);
         if (before !== state.session.state) refreshAlarms();
-        if (before !== state.session.state && ["paused", "finished"].includes(state.session.state)) resyncIfLost();
         if (before !== "failed" && state.session.state === "failed") toast(`The session failed: ${state.session.detail || "no reason given"}`);
       }
       break;
@@ -591,20 +588,6 @@ function onFrame(f) {
   }
 }
 
-/**
- * Frames were lost since the last look and the stream has come to rest (paused, finished):
- * the newest mode rows may be among them and nothing would replace them. A new connection
- * gets the server's current status, static frames and latest modes.
- */
-function resyncIfLost() {
-  const lost = Math.max(state.dropped, state.gaps);
-  if (!state.session || !state.conn || lost <= state.resynced) return;
-  state.resynced = lost;
-  state.gapsBefore = state.gaps;
-  state.conn.close();
-  state.conn = connectSession(state.session.id, { onFrame, onState: setConn });
-}
-
 // ------------------------------------------------------------------ alarms
 
 let audioCtx = null;
@@ -664,20 +647,26 @@ const KIND_TEXT = { frequency: "frequency", damping: "damping ratio", observer_h
  * What an alarm is about, most telling first (mode, quantity, value against reference), so a
  * narrow list still shows it; the model's name only when several models alarm.
  */
+/** "pass 3 · " when the session's alarms come from several passes over the data (a looping replay). */
+const passText = (a) => (a.pass_number !== null && alarmPasses().size > 1 ? `pass ${a.pass_number} · ` : "");
+const alarmPasses = () => new Set([...state.alarms.values()].map((a) => a.pass_number).filter((n) => n !== null));
+// Newest first: a later pass, then a later session time.
+const byRecency = (a, b) => (b.pass_number ?? 0) - (a.pass_number ?? 0) || (b.since_s ?? 0) - (a.since_s ?? 0);
+
 function alarmText(a, { model = alarmModels().size > 1, message = false } = {}) {
   const mode = a.mode === null || a.mode === undefined ? "" : `mode ${a.mode} · `;
   const unit = ALARM_UNIT[a.kind] ?? "";
   const val = a.value !== null ? ` ${fmt(a.value)}${unit}` : "";
   const ref = a.reference !== null ? ` (ref ${fmt(a.reference)}${unit})` : "";
   const who = model ? ` · ${modelName(a.model)}` : "";
-  return `${mode}${KIND_TEXT[a.kind] || a.kind}${val}${ref} · since ${fmtClock(a.since_s)}${who}${message && a.message ? `\n${a.message}` : ""}`;
+  return `${mode}${KIND_TEXT[a.kind] || a.kind}${val}${ref} · since ${passText(a)}${fmtClock(a.since_s)}${who}${message && a.message ? `\n${a.message}` : ""}`;
 }
 
 const alarmModels = () => new Set([...state.alarms.values()].map((a) => a.model));
 
 function renderAlarms() {
   const all = [...state.alarms.values()];
-  const active = all.filter(isActive).sort((a, b) => SEV_RANK[b.severity] - SEV_RANK[a.severity] || (b.since_s ?? 0) - (a.since_s ?? 0));
+  const active = all.filter(isActive).sort((a, b) => SEV_RANK[b.severity] - SEV_RANK[a.severity] || byRecency(a, b));
   const ul = $("#alarm-active");
   ul.replaceChildren();
   if (!active.length) ul.append(el("li", { class: "none", text: state.session ? "no active alarms" : "no session" }));
@@ -703,12 +692,14 @@ function renderAlarms() {
   tb.replaceChildren();
   // One model alarming: its name is in the modes panel, not repeated on every row.
   $("#alarm-history").classList.toggle("one-model", alarmModels().size <= 1);
-  for (const a of all.sort((x, y) => (y.since_s ?? 0) - (x.since_s ?? 0)).slice(0, 200)) {
+  for (const a of all.sort(byRecency).slice(0, 200)) {
+    const utc = a.since_utc ? `, ${a.since_utc.replace("T", " ").replace("Z", " UTC")}` : "";
+    const pass = a.pass_number !== null ? ` of pass ${a.pass_number}` : "";
     tb.append(
       el(
         "tr",
-        {},
-        el("td", { class: "clock", title: `${fmt(a.since_s, 6)} s of session time`, text: fmtClock(a.since_s) }),
+        { "data-pass": a.pass_number ?? "" },
+        el("td", { class: "clock", title: `${fmt(a.since_s, 6)} s of session time${pass}${utc}`, text: `${passText(a)}${fmtClock(a.since_s)}` }),
         el("td", { class: "l name col-model", title: modelName(a.model), text: modelName(a.model) }),
         el("td", { text: a.mode ?? "–" }),
         el("td", { class: "l", title: KIND_TEXT[a.kind] || a.kind, text: a.kind === "observer_health" ? "health" : a.kind }),
@@ -837,14 +828,17 @@ function renderTable() {
     const b = state.buffers.get(key);
     c.poly.setAttribute("points", b ? sparkPath(b.amplitude) : "");
     // An untracked row says so; the model's own alarms (observer health) show on its other rows.
-    const a = worstAlarm(r.model, r.index, { ownOnly: r.tracked === false });
-    const sevKey = a ? `${a.severity}|${a.state}|${a.acknowledged}` : r.tracked === false ? "UNTRACKED" : "NO_ALARM";
+    const a = worstAlarm(r.model, r.index, { ownOnly: r.tracked === false || r.warming_up });
+    const left = r.warmup_left_s === null || r.warmup_left_s === undefined ? "" : ` (${Math.ceil(r.warmup_left_s)} s left)`;
+    const sevKey = a ? `${a.severity}|${a.state}|${a.acknowledged}` : r.tracked === false ? "UNTRACKED" : r.warming_up ? `WARMING${left}` : "NO_ALARM";
     if (row.sev !== sevKey) {
       row.sev = sevKey;
       const sev = a ? a.severity : "NO_ALARM";
       c.sev.replaceChildren(
         sevKey === "UNTRACKED"
           ? el("span", { class: "sev sev-untracked", text: "untracked" })
+          : sevKey.startsWith("WARMING")
+          ? el("span", { class: "sev sev-warming", "data-testid": "warming", text: `warming up${left}` })
           : sevBadge(sev, { pending: a?.state === "pending", unacked: a?.state === "firing" && !a.acknowledged }),
       );
       row.tr.className = a && a.state !== "pending" ? `row-${sev}` : "";
@@ -856,7 +850,9 @@ function renderTable() {
     const untracked = r.tracked === false;
     row.tr.classList.toggle("untracked", untracked);
     row.tr.dataset.tracked = r.tracked === null || r.tracked === undefined ? "" : String(r.tracked);
+    row.tr.dataset.trackingState = r.warming_up ? "warming_up" : r.tracked === false ? "untracked" : r.tracked ? "tracked" : "";
     if (untracked) row.tr.title = `not tracked: ${r.untracked_reason}`;
+    else if (r.warming_up) row.tr.title = `warming up: the mode's tracking window is still filling${left ? `, ${Math.ceil(r.warmup_left_s)} s of session time left` : ""}`;
     else row.tr.removeAttribute("title");
   }
   const shown = new Set(keys.map((k) => state.modeRows.get(k).model));
@@ -879,8 +875,15 @@ function renderTable() {
       const row = state.modeRows.get(keyOf(id, md.index));
       return !row || row.tracked === false;
     });
+    // A mode whose window is still filling is not yet either (every mode, at a pass's start).
+    const warming = m.modes.map((md) => state.modeRows.get(keyOf(id, md.index))).filter((row) => row?.warming_up);
+    if (warming.length) {
+      const lefts = warming.map((row) => row.warmup_left_s).filter((x) => x !== null && x !== undefined);
+      const left = lefts.length ? ` (${Math.ceil(Math.max(...lefts))} s left)` : "";
+      notes.push(`${warming.length} of ${m.modes.length} modes warming up${left}`);
+    }
     if (!missing.length) continue;
-    notes.push(`${m.modes.length - missing.length} of ${m.modes.length} modes tracked`);
+    notes.push(`${m.modes.length - missing.length - warming.length} of ${m.modes.length} modes tracked`);
     for (const md of missing) {
       const row = state.modeRows.get(keyOf(id, md.index));
       const why = row?.untracked_reason || (md.is_real ? "real pole" : `ζ = ${fmt(md.damping_ratio, 2)}`);

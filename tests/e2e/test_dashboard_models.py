@@ -308,3 +308,37 @@ def test_mode_frames_with_and_without_the_tracked_flag(dashboard: Page) -> None:
         [2, False, "real pole", None],
         [3, False, "not tracked", None],
     ]
+
+
+def test_warming_up_modes_and_alarm_passes_as_api_js_reads_them(dashboard: Page) -> None:
+    # A mode whose tracking window still fills is neither tracked nor untracked (the server's
+    # `tracked` is false then, for older dashboards); an alarm says which pass raised it.
+    got = dashboard.page.evaluate(
+        """async () => {
+        const { normFrame, normAlarm } = await import("/js/api.js");
+        const base = { reference_frequency_hz: 0.5, reference_damping_ratio: 0.02 };
+        const f = normFrame({ v: 1, type: "modes", t: 30, seq: 1, model: "m", modes: [
+            { index: 0, ...base, tracked: false, tracking_state: "warming_up", warmup_left_s: 90,
+              untracked_reason: "no tracked estimate yet: the mode's window is still filling" },
+            { index: 1, ...base, tracked: true, tracking_state: "tracked" },
+            { index: 2, ...base, tracked: false, tracking_state: "untracked",
+              untracked_reason: "weak" },
+        ] });
+        const a = normAlarm({ id: "a", model: "m", mode: 0, kind: "frequency", state: "firing",
+            severity: "MINOR", since_s: 5, fired_s: 5, value: 0.51, reference: 0.5,
+            pass_number: 3, since_utc: "2026-12-13T20:00:00Z" });
+        const old = normAlarm({ id: "b", model: "m", mode: 0, kind: "frequency", state: "firing",
+            severity: "MINOR", since_s: 5, fired_s: 5, value: 0.51, reference: 0.5 });
+        return {
+            rows: f.rows.map((r) => [
+                r.index, r.tracked, r.warming_up, r.warmup_left_s, r.untracked_reason]),
+            alarm: [a.pass_number, a.since_utc, old.pass_number, old.since_utc],
+        };
+    }"""
+    )
+    assert got["rows"] == [
+        [0, None, True, 90, None],
+        [1, True, False, None, None],
+        [2, False, False, None, "weak"],
+    ]
+    assert got["alarm"] == [3, "2026-12-13T20:00:00Z", None, None]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -147,6 +148,17 @@ def test_trends_grow_pause_holds_and_seek_moves_the_clock(
     rows = p.locator(f"[data-testid=mode-table] tr[data-model='{setup.model}']")
     rows.nth(len(FREQS_HZ) - 1).wait_for()
     assert rows.count() == len(FREQS_HZ)
+    # At 10x the first 120 s tracking window takes 12 s to fill: meanwhile every row says it
+    # is warming up (with the session seconds left), none is greyed as untracked.
+    warming = p.locator(
+        f"[data-testid=mode-table] tr[data-model='{setup.model}'] [data-testid=warming]"
+    )
+    warming.first.wait_for()
+    assert re.fullmatch(r"warming up \(\d+ s left\)", warming.first.inner_text())
+    assert rows.first.get_attribute("data-tracking-state") == "warming_up"
+    assert p.locator("[data-testid=mode-table] tr.untracked").count() == 0
+    assert "modes warming up" in p.inner_text("#models-in-session")
+    tab.screenshot("warming-up")
     p.wait_for_function(
         "() => Number(document.querySelector('[data-testid=trend-plot]').dataset.points) >= 3"
     )
