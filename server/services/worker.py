@@ -178,13 +178,21 @@ class WorkerHandle:
             raise WorkerDiedError("the session's worker was restarted")
 
     async def close(self) -> None:
-        """Stop the worker."""
+        """Stop the worker; a worker process is terminated, even in the middle of a block.
+
+        ``shutdown(wait=False)`` alone lets a busy worker run its call to the end, which at
+        100x or speed 0 can be minutes of CPU after its server has exited.
+        """
         ex, self._ex = self._ex, None
         if ex is None:
             return
         if self.mode == "thread":
             _PIPELINES.pop(self.cfg.session_id, None)
+        procs = list((getattr(ex, "_processes", None) or {}).values())
         ex.shutdown(wait=False, cancel_futures=True)
+        for proc in procs:
+            with contextlib.suppress(Exception):
+                proc.terminate()
 
 
 def _child(fn: Any, args: tuple[Any, ...], q: Any) -> None:  # pragma: no cover - child

@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import json
 import math
+import time
 from pathlib import Path
 
 import pytest
@@ -13,6 +14,8 @@ from srv_helpers import model_document, run_async, simulate_plant
 from server.services.alarms import Thresholds
 from server.services.hub import Hub
 from server.services.models import parse_document
+from server.services.pipeline import PipelineConfig
+from server.services.worker import WorkerHandle
 from server.settings import Settings
 
 
@@ -58,3 +61,26 @@ def test_dead_worker_is_restarted_and_the_session_resumes(tmp_path: Path) -> Non
         await hub.stop()
 
     run_async(main)
+
+
+def test_a_closed_worker_is_terminated_even_in_the_middle_of_a_call() -> None:
+    # A session stopped while its worker is busy (a long block at 100x or speed 0): the
+    # worker process must not run the call to its end (it did, for minutes of CPU after its
+    # server had exited, under the next benchmark).
+    async def main() -> tuple[bool, bool]:
+        handle = WorkerHandle(
+            PipelineConfig(session_id="w", source_path=None, models=()), mode="process"
+        )
+        ex = handle._executor()
+        busy = ex.submit(time.sleep, 120.0)  # stands for a long block
+        procs = list(getattr(ex, "_processes", {}).values())
+        assert procs
+        await asyncio.sleep(0.2)
+        started = all(p.is_alive() for p in procs)
+        await handle.close()
+        for p in procs:
+            p.join(timeout=10)
+        busy.cancel()
+        return started, any(p.is_alive() for p in procs)
+
+    assert run_async(main) == (True, False)
