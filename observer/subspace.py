@@ -182,9 +182,19 @@ def _validate(u: Any, y: Any) -> tuple[list[FloatArray], list[FloatArray]]:
 # --------------------------------------------------------------------------- band and rate
 
 
-def _band_hz(us: list[FloatArray], ys: list[FloatArray], fs_hz: float) -> float:
-    """Highest frequency at which some input explains some output (coherence > 0.5)."""
+def _band_hz(us: list[FloatArray], ys: list[FloatArray], fs_hz: float) -> tuple[float, float]:
+    """Upper edges of the band of interest: coherence, and resonances.
+
+    The first is the highest frequency at which some input explains some output (Welch
+    coherence > 0.5), the edge of the refinement's bins. The second, which sets the
+    decimation, is 1.5 times the highest coherent resonance peak of the measured
+    transfer function (a local maximum of ``|H|`` with a prominence of at least 3),
+    when below the first: a low-noise record stays coherent far above its last mode
+    (the mass line), and decimating only to that edge left the block horizon a
+    fraction of the slow modes' periods (at 50 Hz, 6 of 15 modes instead of 12).
+    """
     best = 0.0
+    peak = 0.0
     for u, y in zip(us, ys, strict=True):
         n = u.shape[1]
         # resolution near 0.01 Hz: lightly damped modes are narrow peaks
@@ -199,11 +209,30 @@ def _band_hz(us: list[FloatArray], ys: list[FloatArray], fs_hz: float) -> float:
             _, Puy = sig.csd(u[j][None, :], y, fs=fs_hz, nperseg=nper)
             with np.errstate(divide="ignore", invalid="ignore"):
                 coh = np.abs(Puy) ** 2 / (Puu[j][None, :] * Pyy)
+                logH = np.log(np.abs(Puy) / Puu[j][None, :])
             coh = np.nan_to_num(coh)
             hit = np.nonzero(np.max(coh, axis=0) > 0.5)[0]
             if hit.size:
                 best = max(best, float(f[hit[-1]]))
-    return best if best > 0 else fs_hz / 2.0
+            for k in range(logH.shape[0]):
+                row = np.where(np.isfinite(logH[k]), logH[k], np.nan)
+                if not np.any(np.isfinite(row)):
+                    continue
+                row = np.nan_to_num(row, nan=float(np.nanmin(row)))
+                pk, _ = sig.find_peaks(row, prominence=math.log(3.0))
+                # coherence near the peak: a resonance narrower than a bin biases the
+                # estimate down at the peak itself (leakage)
+                near = (
+                    np.array([coh[k, max(0, i - 3) : i + 4].max() for i in pk], dtype=np.float64)
+                    if pk.size
+                    else np.zeros(0)
+                )
+                pk = pk[(near > 0.6) & (f[pk] > 0)]
+                if pk.size:
+                    peak = max(peak, float(f[pk[-1]]))
+    if best <= 0:
+        return fs_hz / 2.0, fs_hz / 2.0
+    return best, min(best, 1.5 * peak) if peak > 0 else best
 
 
 def _decimate(x: FloatArray, q: int) -> FloatArray:
@@ -1282,8 +1311,8 @@ def n4sid(
     us = [a / su[:, None] for a in us]
     ys = [b / sy[:, None] for b in ys]
 
-    band = _band_hz(uc, yc, fs)
-    q = int(decimation) if decimation is not None else max(1, int(fs / (4.0 * band)))
+    band, band_dec = _band_hz(uc, yc, fs)
+    q = int(decimation) if decimation is not None else max(1, int(fs / (4.0 * band_dec)))
     ud = [_decimate(a, q) for a in uc]
     yd = [_decimate(b, q) for b in yc]
     dtq = dt * q

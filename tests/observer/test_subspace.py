@@ -291,6 +291,26 @@ def test_order_none_follows_the_number_of_modes_under_process_noise(f_hz: list[f
     assert np.all(ze < 0.3)
 
 
+def test_decimation_follows_the_resonances_not_a_coherent_mass_line() -> None:
+    """Low noise keeps the coherence high up to Nyquist; the modes end at 0.5 Hz."""
+    rng = np.random.default_rng(8)
+    f, z = [0.05, 0.2, 0.5], [0.03, 0.01, 0.005]
+    plant = modal_plant(rng, f, z, n_outputs=2, dt_s=0.02)
+    # a direct term: the response above the modes stays coherent (the mass line)
+    plant = StateSpaceModel(
+        A=plant.A, B=plant.B, C=plant.C, D=np.array([[0.02], [-0.01]]), dt_s=0.02
+    )
+    u = rng.standard_normal((1, 30000))
+    y = simulate(plant, u, rng, noise_rel=1e-3)
+    res = n4sid(u, y, dt_s=0.02, order=6)
+    assert res.band_hz > 10.0  # coherent far above the last mode ...
+    assert res.decimation >= 8  # ... but decimated for the resonances, below 1 Hz
+    assert res.model.dt_s == 0.02
+    fe, ze = match(f, z, res.model)
+    assert np.all(fe < 0.01), fe
+    assert np.all(ze < 0.3), ze
+
+
 def test_oversampled_slow_modes_are_identified_decimated_and_returned_at_the_data_rate() -> None:
     rng = np.random.default_rng(4)
     f, z = [0.05, 0.3, 0.9], [0.04, 0.01, 0.005]
