@@ -13,7 +13,8 @@ same position; alarms live here, not in the worker, so they are untouched.
 100x a replay makes ~200 of them a second, more than a screen can draw. Sequence numbers
 are given when a frame is sent, so coalescing leaves no gaps; alarm, status, bode, hsv
 and trend frames are never held, and a status frame (a pause, the end) first sends what
-is held. Trends and alarms see every block.
+is held. The blocks of one worker call arrive together: only each model's newest frame of
+them is sent. Trends and alarms see every block.
 """
 
 from __future__ import annotations
@@ -142,6 +143,7 @@ class Session:
         self._held: dict[str, BaseModel] = {}
         self._sent_at: dict[str, float] = {}
         self._flush_handle: asyncio.TimerHandle | None = None
+        self._batching = False  # inside _handle: only each model's newest frame is sent
         self._mode_state: dict[str, dict[int, dict[str, Any]]] = {}
         self._refs: dict[str, list[dict[str, Any]]] = {}
         self._target_s = start_s
@@ -206,9 +208,10 @@ class Session:
         elif kind in _COALESCED and self._frame_interval_s > 0:
             key = f"{kind}/{getattr(msg, 'model', '')}"
             now = time.monotonic()
-            if now - self._sent_at.get(key, -math.inf) < self._frame_interval_s:
+            if self._batching or now - self._sent_at.get(key, -math.inf) < self._frame_interval_s:
                 self._held[key] = msg  # a newer one replaces it
-                self._arm_flush()
+                if not self._batching:
+                    self._arm_flush()
                 return
             self._held.pop(key, None)
             self._sent_at[key] = now
@@ -236,6 +239,17 @@ class Session:
         for key, msg in held.items():
             self._sent_at[key] = now
             self._emit(msg)
+
+    def _flush_due(self) -> None:
+        """Send the held frames whose interval is over; the others when it is."""
+        now = time.monotonic()
+        for key in [
+            k for k in self._held if now - self._sent_at.get(k, -math.inf) >= self._frame_interval_s
+        ]:
+            self._sent_at[key] = now
+            self._emit(self._held.pop(key))
+        if self._held:
+            self._arm_flush()
 
     def _arm_flush(self) -> None:
         if self._flush_handle is not None:
@@ -452,6 +466,16 @@ class Session:
 
     # ------------------------------------------------------------------ events
     def _handle(self, events: list[dict[str, Any]]) -> None:
+        # one worker call's blocks arrive at once: their frames are coalesced to the newest
+        self._batching = self._frame_interval_s > 0
+        try:
+            self._handle_events(events)
+        finally:
+            self._batching = False
+            if self._held:
+                self._flush_due()
+
+    def _handle_events(self, events: list[dict[str, Any]]) -> None:
         changed = []
         for ev in events:
             kind = ev["kind"]
