@@ -12,6 +12,7 @@ at one thread for the whole process).
 from __future__ import annotations
 
 import contextlib
+import sys
 import threading
 from collections.abc import Iterator
 from typing import Any
@@ -22,7 +23,22 @@ except ImportError:  # pragma: no cover - threadpoolctl absent
     ThreadpoolController = None
 
 _LOCK = threading.Lock()
-_STATE: dict[str, Any] = {"depth": 0, "limiter": None}
+_STATE: dict[str, Any] = {"depth": 0, "limiter": None, "controller": None, "modules": -1}
+
+
+def _controller() -> Any:
+    """Return the loaded BLAS libraries, rescanned only when ``sys.modules`` has grown.
+
+    A ``ThreadpoolController`` scans every loaded shared library (5-8 ms here, a third
+    of a batch observer run); a new BLAS arrives only with the extension module that
+    loads it (scipy's, slycot's), so a grown ``sys.modules`` is the cue to rescan.
+    Called under ``_LOCK``.
+    """
+    n_mod = len(sys.modules)
+    if _STATE["controller"] is None or _STATE["modules"] != n_mod:
+        _STATE["controller"] = ThreadpoolController()
+        _STATE["modules"] = n_mod
+    return _STATE["controller"]
 
 
 @contextlib.contextmanager
@@ -33,8 +49,9 @@ def one_blas_thread(active: bool = True) -> Iterator[None]:
         return
     with _LOCK:
         if _STATE["depth"] == 0:
-            # scanned anew: a BLAS loaded after import (scipy's, slycot's) is limited too
-            _STATE["limiter"] = ThreadpoolController().limit(limits=1, user_api="blas")
+            # rescanned when modules were imported since: a BLAS loaded after import
+            # (scipy's, slycot's) is limited too
+            _STATE["limiter"] = _controller().limit(limits=1, user_api="blas")
         _STATE["depth"] += 1
     try:
         yield
