@@ -471,6 +471,10 @@ class Session:
         try:
             self._handle_events(events)
         finally:
+            self._end_batch()
+
+    def _end_batch(self) -> None:
+        if self._batching:
             self._batching = False
             if self._held:
                 self._flush_due()
@@ -489,6 +493,9 @@ class Session:
                 self._on_bode(t, ev)
             elif kind == "no_data":
                 changed += self.alarms.observe_data(t, False)
+        # the newest rows go first, as they did uncoalesced: behind 50 clients' trend frames
+        # they reached them ~70 ms later (bench/server.py p95 latency 83 -> 154 ms)
+        self._end_batch()
         for a in changed:
             self.publish(AlarmMessage(t=self.position_s, alarm=a))
         for res in ("1s", "1m"):
