@@ -123,6 +123,7 @@ class Thresholds:
     min_gate_points: int = 10
     false_alarms_per_day: float | None = 0.1
     max_damping_ratio_error: float = 3.0
+    max_reference_damping: float = 0.3
     frequency_statistic: Literal["cusum", "median"] = "cusum"
     design_shift: float = 0.01
     cusum_h: float = 4.0
@@ -212,6 +213,7 @@ class _Track:
     n_valid: int = 0
     ref_seen: int = 0
     fit_based: int = 0
+    reference: float = math.nan
 
 
 def _set_for_rate(per_day: float, independent_s: float) -> float:
@@ -336,6 +338,7 @@ class AlarmEngine:
         if self._start_s is None:
             self._start_s = t_s
         tr = self._tracks.setdefault((model, mode, kind), _Track())
+        tr.reference = reference
         tr.n_seen += 1
         tr.n_valid += int(math.isfinite(value))
         if kind == "frequency" and self.th.frequency_statistic == "cusum":
@@ -546,6 +549,12 @@ class AlarmEngine:
             return False, "no tracked estimate yet: the mode's window is still filling"
         if f.n_valid == 0:
             return False, "the tracker matched no pole to this mode in any window so far"
+        if self._overdamped(model, mode):
+            zeta = self._tracks[(model, mode, "damping")].reference
+            return False, (
+                f"the model's damping ratio is {zeta:.2g}: an overdamped pole pair, "
+                "not a resonance, so it has no frequency to drift"
+            )
         if f.calibration is None or self.trackable(model, mode):
             return True, None
         if len(f.raw) < self.th.min_gate_points:
@@ -568,6 +577,16 @@ class AlarmEngine:
             "reference period (weakly excited or spurious mode)"
         )
 
+    def _overdamped(self, model: str, mode: int) -> bool:
+        """Whether the model's own damping ratio for this mode is past a resonance's.
+
+        Identified models carry a few pole pairs at damping ratios of 0.4 to 1 (noise
+        dynamics, not modes of the suspension); the tracker can still match a pole to
+        them, and their frequency alarms were spurious.
+        """
+        d = self._tracks.get((model, mode, "damping"))
+        return d is not None and d.reference >= self.th.max_reference_damping
+
     def trackable(self, model: str, mode: int) -> bool:
         """Whether the tracker locks on this mode (judged from the reference period).
 
@@ -582,7 +601,7 @@ class AlarmEngine:
         """
         f = self._tracks.get((model, mode, "frequency"))
         d = self._tracks.get((model, mode, "damping"))
-        if f is None or f.calibration is None:
+        if f is None or f.calibration is None or self._overdamped(model, mode):
             return False
         if len(f.raw) < self.th.min_gate_points:
             # too short a reference to judge the tracker: the benefit of the doubt, unless

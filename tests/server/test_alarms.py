@@ -455,3 +455,22 @@ def test_mode_matched_in_few_windows_is_not_tracked(db: AlarmDB) -> None:
     assert why is not None
     assert "in only 9 of 51 windows" in why
     assert out == []
+
+
+def test_an_overdamped_pole_pair_is_never_tracked_nor_alarmed(db: AlarmDB) -> None:
+    """A model pair at zeta 1 (noise dynamics) raises no alarm, however its pole moves."""
+    eng = AlarmEngine(db, "s", CU)
+    rng = np.random.default_rng(25)
+    for t in np.arange(0, 5400, 30.0):
+        rel = 0.05 if t > 2400 else 0.0  # a 5 % step: fires on a resonance (above)
+        f = F0 * (1 + rel + 1e-3 * rng.standard_normal())
+        eng.observe_mode(
+            float(t), "m", 0, "frequency", f, F0, 1e-3 * F0, 300.0, fit_sigma=1e-3 * F0
+        )
+        eng.observe_mode(float(t), "m", 0, "damping", 1.0, 1.0, 1e-2, 300.0)
+    assert eng.list() == []
+    tracked, why = eng.tracking_status("m", 0)
+    assert not tracked
+    assert why is not None
+    assert "overdamped" in why
+    assert "1" in why
