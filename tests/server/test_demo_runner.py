@@ -6,6 +6,8 @@ import asyncio
 from types import SimpleNamespace
 from typing import Any
 
+from srv_helpers import run_async
+
 from server.services.demo import DEMO_STEP_START_S, DemoRunner
 
 
@@ -37,14 +39,16 @@ def _runner(tmp: Any) -> DemoRunner:
 
 def test_speed_drops_to_demo_speed_once_an_alarm_fired(tmp_path: Any) -> None:
     sess = _FakeSession(fire_after=3)
-    asyncio.run(asyncio.wait_for(_runner(tmp_path)._slow_down(sess), 5.0))
+    # in a thread of its own: a browser test's Playwright may hold this thread's loop
+    run_async(lambda: asyncio.wait_for(_runner(tmp_path)._slow_down(sess), 5.0))
     assert sess.speeds == [120.0]
     assert sess.ticks == 3
 
 
 def test_speed_drops_without_an_alarm_an_hour_after_the_step(tmp_path: Any) -> None:
     sess = _FakeSession(fire_after=None, advance_s=1000.0)
-    asyncio.run(asyncio.wait_for(_runner(tmp_path)._slow_down(sess), 5.0))
+    # in a thread of its own: a browser test's Playwright may hold this thread's loop
+    run_async(lambda: asyncio.wait_for(_runner(tmp_path)._slow_down(sess), 5.0))
     assert sess.speeds == [120.0]
     assert sess.position_s >= DEMO_STEP_START_S + 3600.0
 
@@ -52,5 +56,6 @@ def test_speed_drops_without_an_alarm_an_hour_after_the_step(tmp_path: Any) -> N
 def test_a_failed_session_is_left_alone(tmp_path: Any) -> None:
     sess = _FakeSession(fire_after=1)
     sess.state = "failed"
-    asyncio.run(asyncio.wait_for(_runner(tmp_path)._slow_down(sess), 5.0))
+    # in a thread of its own: a browser test's Playwright may hold this thread's loop
+    run_async(lambda: asyncio.wait_for(_runner(tmp_path)._slow_down(sess), 5.0))
     assert sess.speeds == []
