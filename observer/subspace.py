@@ -215,10 +215,10 @@ def _band_hz(us: list[FloatArray], ys: list[FloatArray], fs_hz: float) -> tuple[
             if hit.size:
                 best = max(best, float(f[hit[-1]]))
             for k in range(logH.shape[0]):
-                row = np.where(np.isfinite(logH[k]), logH[k], np.nan)
-                if not np.any(np.isfinite(row)):
+                fin = np.isfinite(logH[k])
+                if not np.any(fin):
                     continue
-                row = np.nan_to_num(row, nan=float(np.nanmin(row)))
+                row = np.where(fin, logH[k], np.min(logH[k][fin]))
                 pk, _ = sig.find_peaks(row, prominence=math.log(3.0))
                 # coherence near the peak: a resonance narrower than a bin biases the
                 # estimate down at the peak itself (leakage)

@@ -32,7 +32,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Final, Literal
+from typing import Any, Final, Literal, get_args
 
 import numpy as np
 import scipy.linalg as la
@@ -75,14 +75,7 @@ ScenarioName = Literal[
     "dead_sensor",
     "frequency_step",
 ]
-SCENARIOS: Final[tuple[str, ...]] = (
-    "stationary",
-    "temperature_drift",
-    "damping_change",
-    "sensor_gain_step",
-    "dead_sensor",
-    "frequency_step",
-)
+SCENARIOS: Final[tuple[str, ...]] = get_args(ScenarioName)
 
 
 # --------------------------------------------------------------------------- parameters
