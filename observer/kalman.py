@@ -21,13 +21,14 @@ recursion to rounding (tested to 1e-12 relative). When ``A - KC`` has a well-con
 eigenbasis the boundary states are carried in modal coordinates instead (one complex
 first-order recursion per mode), which removes the ``n x n`` products of the second level:
 the super-block drives are one GEMM from the inputs, their recursion one ``lfilter`` per
-mode, and the per-block states ``L2 - 1`` elementwise first-order steps over each
-cache-sized GEMM tile at once (position-major, so every step is one contiguous slab),
-whose outputs then come from a short level-1 lifting (``L1 = 4`` samples per GEMM row:
-fewer zero products in the block-Toeplitz input part than longer blocks). Chunks of
-the batch are independent given their start states (linearity: a zero-start pass, then
-the start state's free response), so long batches run on two worker threads: zero-start
-passes in parallel, one first-order step per chunk and mode, then the tiles in parallel.
+mode, and the per-block states ``L2 - 1`` elementwise first-order steps over a whole
+segment of the batch at once (position-major, so every step is one numpy call over
+thousands of values), whose outputs then come from a short level-1 lifting (``L1 = 4``
+samples per GEMM row: fewer zero products in the block-Toeplitz input part than longer
+blocks), in cache-sized GEMM tiles. Chunks of the batch are independent given their
+start states (linearity: a zero-start pass, then the start state's free response), so
+long batches run on two worker threads: zero-start passes in parallel, one first-order
+step per chunk and mode, then the segments in parallel, each thread taking the next.
 """
 
 from __future__ import annotations
@@ -463,9 +464,16 @@ class _ModalEngine:
         # the GEMM rows' last inputs reach the outputs only through J = [[0, 0], [D, 0]]:
         # the measurements' always drop out, the excitation's too when D = 0 (8 % of the
         # GEMM for the paper's size); the block drives below still use every input
-        nz = np.flatnonzero(np.any(W1 != 0.0, axis=1))
-        self.K1 = int(nz[-1]) + 1 if nz.size else 1
-        self.W1 = np.ascontiguousarray(W1[: self.K1])
+        # and a block's first positions do not see its later inputs at all (the input part
+        # is block-Toeplitz, lower triangular): the first half of the positions is one GEMM
+        # over the rows it uses, the second half another (9 % fewer products, 5 % faster
+        # than one GEMM; four narrow GEMMs gained less)
+        self.halves: list[tuple[int, int, FloatArray]] = []  # (first column, rows, weights)
+        h = (L1 // 2) * q
+        for c0, c1 in ((0, h), (h, L1 * q)):
+            nz = np.flatnonzero(np.any(W1[:, c0:c1] != 0.0, axis=1))
+            rows = int(nz[-1]) + 1 if nz.size else 1
+            self.halves.append((c0, rows, np.ascontiguousarray(W1[:rows, c0:c1])))
         # drive of a level-1 block: h_b = sum_i lambda^(L1-1-i) WG v_(b,i), as interleaved re/im
         Ph = np.zeros((mt * L1, r), dtype=np.complex128)
         for i in range(L1):
@@ -481,14 +489,15 @@ class _ModalEngine:
         self.Pe = [np.ascontiguousarray(Per[c::mt]) for c in range(mt)]  # (M, 2r) each
         mu = lam**L1
         self.S = TILE_SUPERBLOCKS
-        # mu tiled over a whole tile row: a broadcast operand halves numpy's complex
+        self.SEG = SEGMENT_TILES * TILE_SUPERBLOCKS
+        # mu tiled over a whole segment row: a broadcast operand halves numpy's complex
         # multiply speed (its SIMD loop wants every operand contiguous)
-        self.mu_tile = np.ascontiguousarray(np.broadcast_to(mu, (self.S, r)))
+        self.mu_seg = np.ascontiguousarray(np.broadcast_to(mu, (self.SEG, r)))
         self.nu = mu**L2  # per mode: the step from one super-block start to the next
-        nu_pow = np.ones((self.S, r), dtype=np.complex128)  # nu^s, s < S
+        nu_pow = np.ones((self.SEG, r), dtype=np.complex128)  # nu^s, s < SEG
         nu_pow[1:] = self.nu
         self.nu_pow = np.cumprod(nu_pow, axis=0)
-        self.nu_S = self.nu_pow[-1] * self.nu  # nu^S: from one tile start to the next
+        self.nu_SEG = self.nu_pow[-1] * self.nu  # nu^SEG: one segment start to the next
         self._local_buffers = threading.local()
 
     def _local(self, chans: Sequence[FloatArray], a: int, b: int) -> tuple[np.ndarray, np.ndarray]:
@@ -512,86 +521,87 @@ class _ModalEngine:
             c_end[k] = yk[-1]
         return c_sup, c_end
 
-    def _new_buffers(self) -> tuple[FloatArray, np.ndarray, np.ndarray, np.ndarray, FloatArray]:
-        """One set of tile buffers: GEMM rows, drives, states, a step's product, inputs."""
-        S, L2, r = self.S, self.L2, self.r
-        return (
-            np.empty((L2, S, 2 * r + self.mt * self.L1)),
-            np.empty((L2, S, r), dtype=np.complex128),
-            np.empty((L2, S, r), dtype=np.complex128),
-            np.empty((S, r), dtype=np.complex128),
-            np.empty((S * self.L1 * L2, self.mt)),
-        )
+    def _buffers(self) -> tuple[FloatArray, FloatArray, np.ndarray, FloatArray]:
+        """Return the calling thread's segment buffers (kept across calls).
 
-    def _buffer_sets(
-        self, count: int
-    ) -> list[tuple[FloatArray, np.ndarray, np.ndarray, np.ndarray, FloatArray]]:
-        """Return ``count`` tile buffer sets of the calling thread (kept across calls)."""
-        sets: list[tuple[FloatArray, np.ndarray, np.ndarray, np.ndarray, FloatArray]] = getattr(
-            self._local_buffers, "sets", []
+        GEMM rows, block drives, one step's product, and the inputs interleaved.
+        """
+        buf: tuple[FloatArray, FloatArray, np.ndarray, FloatArray] | None = getattr(
+            self._local_buffers, "seg", None
         )
-        while len(sets) < count:
-            sets.append(self._new_buffers())
-        self._local_buffers.sets = sets
-        return sets[:count]
+        if buf is None:
+            SEG, L2, r = self.SEG, self.L2, self.r
+            buf = (
+                np.empty((L2, SEG, 2 * r + self.mt * self.L1)),
+                np.empty((L2, SEG, 2 * r)),
+                np.empty((SEG, r), dtype=np.complex128),
+                np.empty((SEG * self.L1 * L2, self.mt)),
+            )
+            self._local_buffers.seg = buf
+        return buf
 
     def _prep(
         self,
-        buf: tuple[FloatArray, np.ndarray, np.ndarray, np.ndarray, FloatArray],
+        buf: tuple[FloatArray, FloatArray, np.ndarray, FloatArray],
         chans: Sequence[FloatArray],
         c_sup: np.ndarray,
         c_start: np.ndarray,
         t0: int,
     ) -> None:
-        """Fill a tile's GEMM rows: its inputs and block-boundary states (see :meth:`_emit`)."""
-        mt, r, L1, L2, S = self.mt, self.r, self.L1, self.L2, self.S
+        """Fill a segment's GEMM rows: its inputs and block-boundary states (see :meth:`_emit`)."""
+        mt, r, L1, L2, SEG = self.mt, self.r, self.L1, self.L2, self.SEG
         k = c_sup.shape[0]
         M = L1 * L2
-        Y, hc, Z, tmp, Vt_all = buf
+        Y, hcb, tmp, Vt_all = buf
         K = Y.shape[2]
-        Yc = Y[:, :k, : 2 * r].view(np.complex128)  # (L2, k, r): interleaved (Re, Im)
-        Yv = Y[:, :k, 2 * r :]  # the blocks' inputs, sample-major within a block
-        # the tile's inputs interleaved sample-major (long strided copies), then one
+        # the segment's inputs interleaved sample-major (long strided copies), then one
         # gather of whole blocks (L1 mt contiguous values each) into the GEMM rows: a
         # direct gather from the channels moves runs of only L1 values
         Vt = Vt_all[: k * M]
         for c, ch in enumerate(chans):
             Vt[:, c] = ch[t0 : t0 + k * M]
-        Yv[...] = Vt.reshape(k, L2, L1 * mt).transpose(1, 0, 2)
-        if k == S:  # one (L2 S, L1 mt) matrix
-            np.matmul(
-                Y.reshape(L2 * S, K)[:, 2 * r :],
-                self.Ph,
-                out=hc.view(np.float64).reshape(L2 * S, 2 * r),
-            )
+        Y[:, :k, 2 * r :] = Vt.reshape(k, L2, L1 * mt).transpose(1, 0, 2)
+        if k == SEG:  # one (L2 SEG, L1 mt) matrix
+            np.matmul(Y.reshape(L2 * SEG, K)[:, 2 * r :], self.Ph, out=hcb.reshape(L2 * SEG, -1))
         else:
-            np.matmul(Yv, self.Ph, out=hc[:, :k].view(np.float64))
-        # c[j + 1] = mu c[j] + h[j] in every super-block of the tile at once
-        Zk, tk, muk = Z[:, :k], tmp[:k], self.mu_tile[:k]
-        np.multiply(self.nu_pow[:k], c_start, out=Zk[0])
-        Zk[0] += c_sup
+            np.matmul(Y[:, :k, 2 * r :], self.Ph, out=hcb[:, :k])
+        hc = hcb[:, :k].view(np.complex128)  # (L2, k, r)
+        # c[j + 1] = mu c[j] + h[j] in every super-block of the segment at once, written
+        # straight into the GEMM rows (interleaved Re, Im): each step is two numpy calls
+        # over the whole segment (thousands of values, the GIL released in the loop)
+        Yc = Y[:, :k, : 2 * r].view(np.complex128)  # (L2, k, r)
+        tk, muk = tmp[:k], self.mu_seg[:k]
+        np.multiply(self.nu_pow[:k], c_start, out=tk)
+        np.add(tk, c_sup, out=Yc[0])
         for j in range(L2 - 1):
-            np.multiply(Zk[j], muk, out=tk)
-            np.add(tk, hc[j, :k], out=Zk[j + 1])
-        Yc[...] = Zk
+            np.multiply(Yc[j], muk, out=tk)
+            np.add(tk, hc[j], out=Yc[j + 1])
 
     def _gemm(
         self,
-        buf: tuple[FloatArray, np.ndarray, np.ndarray, np.ndarray, FloatArray],
+        buf: tuple[FloatArray, FloatArray, np.ndarray, FloatArray],
         out: FloatArray,
         post: Callable[[FloatArray, int], None] | None,
         t0: int,
     ) -> None:
-        """Compute a prepared tile's outputs: one GEMM per block position, then ``post``."""
-        k = out.shape[0] // (self.L1 * self.L2)
+        """Compute a prepared segment's outputs tile by tile, each followed by ``post``.
+
+        Per tile of ``S`` super-blocks, two batched matmuls (the first and the second half
+        of each block's positions, over the rows each uses; one GEMM per block position
+        ``j``, writing rows ``j, j + L2, ...`` in place), then ``post`` while its rows are in
+        cache.
+        """
+        M, S = self.L1 * self.L2, self.S
+        k = out.shape[0] // M
         Y = buf[0]
-        np.matmul(
-            Y[:, :k, : self.K1],
-            self.W1,
-            out=out.reshape(k, self.L2, self.L1 * self.q).transpose(1, 0, 2),
-        )
-        if post is not None:  # while the tile's outputs are in cache
-            post(out, t0)
+        for s0 in range(0, k, S):
+            s1 = min(k, s0 + S)
+            rows = out[s0 * M : s1 * M]
+            dst = rows.reshape(s1 - s0, self.L2, self.L1 * self.q).transpose(1, 0, 2)
+            for c0, K, W in self.halves:
+                np.matmul(Y[:, s0:s1, :K], W, out=dst[:, :, c0 : c0 + W.shape[1]])
+            if post is not None:
+                post(rows, t0 + s0 * M)
 
     def _emit(
         self,
@@ -602,17 +612,17 @@ class _ModalEngine:
         post: Callable[[FloatArray, int], None] | None,
         t0: int,
     ) -> None:
-        """One GEMM tile: boundary states from the true super-block starts, then the outputs.
+        """One segment: boundary states from the true super-block starts, then the outputs.
 
-        ``c_sup`` (k, r) are the zero-start states at the tile's ``k <= S`` super-block
-        starts and ``c_start`` (r,) the true state at the first of them (the free response
-        ``nu^s c_start`` is added here); ``out`` is the tile's ``k L1 L2`` output rows,
-        from sample ``t0`` of the channels. The blocks' inputs go into the GEMM rows,
-        their drives ``h`` come from one GEMM, the block-boundary states from ``L2 - 1``
-        first-order steps over the whole tile, and the outputs from one GEMM per block
-        position ``j`` (a batched matmul writing rows ``j, j + L2, ...`` in place).
+        ``c_sup`` (k, r) are the zero-start states at the segment's ``k <= SEG``
+        super-block starts and ``c_start`` (r,) the true state at the first of them (the
+        free response ``nu^s c_start`` is added here); ``out`` is the segment's ``k L1 L2``
+        output rows, from sample ``t0`` of the channels. The blocks' inputs go into the
+        GEMM rows, their drives ``h`` come from one GEMM, the block-boundary states from
+        ``L2 - 1`` first-order steps over the whole segment, and the outputs from the
+        GEMM tiles of :meth:`_gemm`.
         """
-        buf = self._buffer_sets(1)[0]
+        buf = self._buffers()
         self._prep(buf, chans, c_sup, c_start, t0)
         self._gemm(buf, out, post, t0)
 
@@ -629,11 +639,12 @@ class _ModalEngine:
         The modal part is cut into chunks of whole super-blocks; each chunk's boundary
         states are first computed from a zero start (independent, so in parallel), the
         chunk start states then follow by one first-order step per chunk and mode, and
-        finally every GEMM tile adds its chunk start's free response and runs its GEMMs
-        (the tiles in parallel again, each as soon as the chunks up to its own are through
-        phase 1, taken one by one by :func:`_run_tasks`, so the work stays balanced when a
-        helper thread starts late). ``post(out_rows, first_row)`` is called on each
-        finished stretch of output rows (from the worker threads when ``workers > 1``).
+        finally every segment of ``SEG`` super-blocks adds its chunk start's free
+        response and runs its GEMMs (the segments in parallel again, each as soon as the
+        chunks up to its own are through phase 1, taken one by one by :func:`_run_tasks`,
+        so the work stays balanced when a helper thread starts late or is held by another
+        process). ``post(out_rows, first_row)`` is called on each finished stretch of
+        output rows (from the worker threads when ``workers > 1``).
         """
         q, L1, L2 = self.q, self.L1, self.L2
         N = chans[0].shape[0]
@@ -650,7 +661,7 @@ class _ModalEngine:
         if out is None:
             out = np.empty((N, q))
         pool = _pool(workers) if len(spans) > 1 else None
-        S, n_chunks = self.S, len(spans)
+        SEG, n_chunks = self.SEG, len(spans)
         local: list[tuple[np.ndarray, np.ndarray]] = []  # per chunk: (c_sup, c_end)
         local.extend([(np.empty(0), np.empty(0))] * n_chunks)
 
@@ -669,73 +680,25 @@ class _ModalEngine:
         def phase1(k: int) -> None:
             local[k] = self._local(chans, *spans[k])
 
-        def tile(k: int, i: int) -> None:
+        def segment(k: int, i: int) -> None:
             a, b = spans[k]
-            b0 = i * S
-            kk = min(S, (b - a) // M - b0)
+            b0 = i * SEG
+            kk = min(SEG, (b - a) // M - b0)
             t0 = a + b0 * M
-            c0 = start(k) * self.nu_S**i  # the chunk start's free response at this tile
+            c0 = start(k) * self.nu_SEG**i  # the chunk start's free response here
             self._emit(chans, local[k][0][b0 : b0 + kk], c0, out[t0 : t0 + kk * M], post, t0)
 
-        # phase 1 of every chunk, then its tiles as soon as the chunks up to it are done
-        # (a chunk's tiles need its zero-start states and the ends of the chunks before it)
+        # phase 1 of every chunk, then its segments as soon as the chunks up to it are done
+        # (a chunk's segments need its zero-start states and the ends of the chunks before
+        # it); either thread takes the first ready task, so one that the OS holds back
+        # only costs its share
         tasks: list[Callable[[], None]] = [functools.partial(phase1, k) for k in range(n_chunks)]
         deps: list[tuple[int, ...]] = [()] * n_chunks
-        caller_only: list[bool] = [False] * n_chunks
-        tiles = [(k, i) for k, (a, b) in enumerate(spans) for i in range(-(-(b - a) // (M * S)))]
-        if pool is None:
-            tasks += [functools.partial(tile, k, i) for k, i in tiles]
-            deps += [tuple(range(k + 1)) for k, _ in tiles]
-            caller_only += [False] * len(tiles)
-        else:
-            # a pipeline: the caller fills the GEMM rows of tile after tile (numpy calls
-            # on small slabs, which hold the GIL most of the time: two threads doing them
-            # at once ran slower than one), a helper runs each tile's GEMMs (BLAS, GIL
-            # released) and post; a caller NBUF tiles ahead takes a GEMM itself
-            bufs = self._buffer_sets(PIPELINE_BUFFERS)
-            first = len(tasks)
-
-            def prep(j: int) -> None:
-                k, i = tiles[j]
-                a, b = spans[k]
-                b0 = i * S
-                kk = min(S, (b - a) // M - b0)
-                c0 = start(k) * self.nu_S**i
-                buf = bufs[j % PIPELINE_BUFFERS]
-                self._prep(buf, chans, local[k][0][b0 : b0 + kk], c0, a + b0 * M)
-
-            def gemm(j: int) -> None:
-                k, i = tiles[j]
-                a, b = spans[k]
-                b0 = i * S
-                kk = min(S, (b - a) // M - b0)
-                t0 = a + b0 * M
-                self._gemm(bufs[j % PIPELINE_BUFFERS], out[t0 : t0 + kk * M], post, t0)
-
-            # list order: prep(j) before gemm(j - NBUF + 1), so the caller runs ahead
-            index: dict[tuple[str, int], int] = {}
-            order: list[tuple[str, int]] = []
-            for j in range(len(tiles)):
-                order.append(("prep", j))
-                if j >= PIPELINE_BUFFERS - 1:
-                    order.append(("gemm", j - PIPELINE_BUFFERS + 1))
-            order += [
-                ("gemm", j) for j in range(max(0, len(tiles) - PIPELINE_BUFFERS + 1), len(tiles))
-            ]
-            for pos, key in enumerate(order):
-                index[key] = first + pos
-            for kind, j in order:
-                k = tiles[j][0]
-                if kind == "prep":
-                    tasks.append(functools.partial(prep, j))
-                    free = (index[("gemm", j - PIPELINE_BUFFERS)],) if j >= PIPELINE_BUFFERS else ()
-                    deps.append(tuple(range(k + 1)) + free)
-                    caller_only.append(True)
-                else:
-                    tasks.append(functools.partial(gemm, j))
-                    deps.append((index[("prep", j)],))
-                    caller_only.append(False)
-        _run_tasks(pool, workers, tasks, deps, caller_only)
+        for k, (a, b) in enumerate(spans):
+            for i in range(-(-(b - a) // (M * SEG))):
+                tasks.append(functools.partial(segment, k, i))
+                deps.append(tuple(range(k + 1)))
+        _run_tasks(pool, workers, tasks, deps)
         c = start(n_chunks)
         x = np.real(self.Wh @ c)
         if nB * M < N:
@@ -750,11 +713,15 @@ class _ModalEngine:
 #: the fewest super-blocks in a chunk (so small runs stay in one chunk).
 CHUNKS_PER_WORKER, MIN_CHUNK_SUPERBLOCKS = 1, 64
 
-#: Super-blocks per GEMM tile in :meth:`_ModalEngine._emit`.
+#: Super-blocks per GEMM tile in :meth:`_ModalEngine._gemm` (its outputs, 1 MB for the
+#: paper's size, stay in cache for ``post``).
 TILE_SUPERBLOCKS = 64
 
-#: Tile buffer sets of the two-worker pipeline (how far the caller may run ahead + 1).
-PIPELINE_BUFFERS = 3
+#: GEMM tiles per segment of :meth:`_ModalEngine._emit`, the unit of work of a thread:
+#: the block-boundary steps run over a whole segment at once (numpy calls over thousands
+#: of values, which release the GIL, where per-tile calls held it: two threads on
+#: per-tile steps ran slower than one), small enough for the rows to stay in cache.
+SEGMENT_TILES = 4
 
 _POOL: ThreadPoolExecutor | None = None
 
@@ -764,7 +731,6 @@ def _run_tasks(
     workers: int,
     tasks: Sequence[Callable[[], None]],
     deps: Sequence[tuple[int, ...]],
-    caller_only: Sequence[bool] | None = None,
 ) -> None:
     """Run every task once, each after the tasks it depends on, on the caller and helpers.
 
@@ -775,7 +741,7 @@ def _run_tasks(
     caller never idles behind a helper that the OS has not scheduled yet (on a shared
     machine a woken thread can wait a time slice behind another process): helpers that
     have not started when the work is gone are cancelled, and at worst the caller does
-    everything itself. Tasks flagged in ``caller_only`` are left to the calling thread.
+    everything itself.
     The first exception raised by any task stops the others from taking new tasks and is
     re-raised here, after every running helper has finished its task.
     """
@@ -788,9 +754,7 @@ def _run_tasks(
     errors: list[BaseException] = []
     cond = threading.Condition()
 
-    mine = [False] * n if caller_only is None else list(caller_only)
-
-    def work(caller: bool) -> None:
+    def work() -> None:
         while True:
             with cond:
                 while True:
@@ -798,15 +762,13 @@ def _run_tasks(
                         return
                     while first[0] < n and taken[first[0]]:
                         first[0] += 1  # everything before it is taken
-                    if first[0] == n or not (caller or not all(mine[first[0] :])):
+                    if first[0] == n:
                         return
                     k = next(
                         (
                             i
                             for i in range(first[0], n)
-                            if not taken[i]
-                            and (caller or not mine[i])
-                            and all(done[d] for d in deps[i])
+                            if not taken[i] and all(done[d] for d in deps[i])
                         ),
                         -1,
                     )
@@ -825,9 +787,9 @@ def _run_tasks(
                 done[k] = True
                 cond.notify_all()
 
-    helpers = [pool.submit(work, False) for _ in range(min(workers, n) - 1)]
+    helpers = [pool.submit(work) for _ in range(min(workers, n) - 1)]
     try:
-        work(True)
+        work()
     finally:  # no helper left running on our buffers, also when the caller's task raised
         for h in helpers:
             if not h.cancel():
@@ -996,7 +958,7 @@ class KalmanObserver:
     workers : int, optional
         Threads for a long :meth:`run` or :meth:`update` with the modal engine (at least
         ``PARALLEL_MIN_SAMPLES`` samples): the chunks' zero-start boundary states and then
-        their GEMM tiles run on a shared pool. Such a long batch holds BLAS at one thread
+        their segments run on a shared pool. Such a long batch holds BLAS at one thread
         meanwhile, whatever the worker count (by threadpoolctl, when it runs more: set
         ``OPENBLAS_NUM_THREADS=1`` to spare that limit's library scan); with more than
         one worker the process's GIL switch interval is also shortened to

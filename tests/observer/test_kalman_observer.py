@@ -131,12 +131,15 @@ def test_divergent_identified_gain_is_refused():
 
 _L1, _M = kalman.MODAL_L1, kalman.MODAL_L1 * kalman.MODAL_L2  # block, super-block
 _TILE = kalman.TILE_SUPERBLOCKS * _M  # samples per GEMM tile of the modal engine
+_SEGMENT = kalman.SEGMENT_TILES * _TILE  # samples per unit of work of a thread
 _PARALLEL = kalman.PARALLEL_MIN_SAMPLES
 #: every kind of remainder of both engines (the dense one lifts 16 x 8 = 128 samples):
-#: under one block, whole blocks, one and two super-blocks, whole and partial tiles
+#: under one block, whole blocks, one and two super-blocks, whole and partial tiles and
+#: segments
 _LENGTHS = sorted(
     {1, _L1 - 1, _L1, _M - 1, _M, _M + 1, 2 * _M - 1, 2 * _M + _L1 + 1, 127, 128, 255, 256}
     | {_TILE - 1, _TILE, _TILE + _M, 2 * _TILE + 3 * _M + _L1 - 1, 9000}
+    | {_SEGMENT, _SEGMENT + _TILE + _M + 1}
 )
 
 
