@@ -31,8 +31,10 @@ threads for this process only; default 1, 0 = as set).
 from __future__ import annotations
 
 import argparse
+import atexit
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -257,6 +259,7 @@ print(json.dumps(res))
 """
 
 tmpdir = tempfile.mkdtemp(prefix="bench_observer_")
+atexit.register(shutil.rmtree, tmpdir, ignore_errors=True)
 data_path = os.path.join(tmpdir, "problem.npz")
 np.savez(data_path, A=m.A, B=m.B, C=m.C, D=m.D, Q=Qn, R=Rn, u=u, y=y)
 script_path = os.path.join(tmpdir, "anchor.py")
@@ -393,5 +396,18 @@ print(
     f"{rows['ours_batch']['max_rel_err']:.2e} vs 1e-9; load average {os.getloadavg()[0]:.2f} "
     f"on {os.cpu_count()} cores"
 )
+# The same floor in units of the anchors, which run in this process beside ours: the
+# issue set 10 M where scipy.signal.dlsim ran 0.24 M and control.forced_response 0.20 M
+# on its machine, so 10 M is 42x dlsim and 50x control there. This ratio does not move
+# with the host's speed (a busy host slowed every method here by up to 1.6x at once).
+for anchor, issue_sps in (("scipy_dlsim", 0.24e6), ("control_forced", 0.20e6)):
+    a_sps = rows.get(anchor, {}).get("samples_per_s")
+    if isinstance(a_sps, float):
+        need = floor / issue_sps
+        print(
+            f"floor in {anchor} units: ours_batch {ours / a_sps:.1f}x {anchor} in this run vs "
+            f"{need:.0f}x where the issue measured it "
+            f"({'met' if ours / a_sps >= need else 'NOT met'})"
+        )
 if args.json:
     Path(args.json).write_text(json.dumps(rows, indent=1))

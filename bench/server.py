@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import atexit
 import json
 import shutil
 import socket
@@ -35,11 +36,20 @@ sys.path.insert(0, str(ROOT))
 from server.services.hub import Hub  # noqa: E402
 from server.settings import Settings  # noqa: E402
 
+_SCRATCH: list[Path] = []  # removed at exit: a bench run leaves no data folders behind
+atexit.register(lambda: [shutil.rmtree(d, ignore_errors=True) for d in _SCRATCH])
+
+
+def _scratch(prefix: str) -> Path:
+    d = Path(tempfile.mkdtemp(prefix=prefix))
+    _SCRATCH.append(d)
+    return d
+
 
 def _demo_assets(data_dir: Path | None) -> tuple[Path, dict[str, Any], dict[str, Any]]:
     """The ambient recording path, the model document and its summary."""
     if data_dir is None:
-        data_dir = Path(tempfile.mkdtemp(prefix="msbench-"))
+        data_dir = _scratch("msbench-")
         print(f"building the demo in {data_dir} (first time: minutes)", flush=True)
 
         async def build() -> None:
@@ -57,7 +67,7 @@ def _demo_assets(data_dir: Path | None) -> tuple[Path, dict[str, Any], dict[str,
 
 def bench_replay(data_dir: Path | None) -> dict[str, Any]:
     rec, stored, truth = _demo_assets(data_dir)
-    work = Path(tempfile.mkdtemp(prefix="msbench-replay-"))
+    work = _scratch("msbench-replay-")
 
     async def main() -> dict[str, Any]:
         hub = Hub(Settings(data_dir=work, demo=False, worker="process"))
@@ -117,7 +127,7 @@ def bench_fanout(data_dir: Path | None, seconds: float, n_clients: int = 50) -> 
     from server.app import create_app
 
     rec, stored, _ = _demo_assets(data_dir)
-    work = Path(tempfile.mkdtemp(prefix="msbench-fan-"))
+    work = _scratch("msbench-fan-")
     port = _free_port()
     settings = Settings(
         data_dir=work,
