@@ -75,6 +75,19 @@ function fmtDuration(s) {
   return `${t} s`;
 }
 
+/**
+ * The time a warming-up window still needs, as the operator waits for it: `warmup_left_s`
+ * is session (data) time, so a replay at 10x fills 120 s of window in 12 s of wall time;
+ * at the maximum speed only the data time is known.
+ */
+function warmupLeft(leftS) {
+  if (leftS === null || leftS === undefined || !Number.isFinite(leftS)) return "";
+  const speed = state.session ? state.session.speed : null;
+  if (speed === 0) return `${Math.ceil(leftS)} s of data left`;
+  if (speed && speed > 1) return `${Math.ceil(leftS / speed)} s left at ${speed}×`;
+  return `${Math.ceil(leftS)} s left`;
+}
+
 function el(tag, attrs = {}, ...children) {
   const e = document.createElement(tag);
   for (const [k, v] of Object.entries(attrs)) {
@@ -829,7 +842,7 @@ function renderTable() {
     c.poly.setAttribute("points", b ? sparkPath(b.amplitude) : "");
     // An untracked row says so; the model's own alarms (observer health) show on its other rows.
     const a = worstAlarm(r.model, r.index, { ownOnly: r.tracked === false || r.warming_up });
-    const left = r.warmup_left_s === null || r.warmup_left_s === undefined ? "" : ` (${Math.ceil(r.warmup_left_s)} s left)`;
+    const left = warmupLeft(r.warmup_left_s) ? ` (${warmupLeft(r.warmup_left_s)})` : "";
     const sevKey = a ? `${a.severity}|${a.state}|${a.acknowledged}` : r.tracked === false ? "UNTRACKED" : r.warming_up ? `WARMING${left}` : "NO_ALARM";
     if (row.sev !== sevKey) {
       row.sev = sevKey;
@@ -879,7 +892,7 @@ function renderTable() {
     const warming = m.modes.map((md) => state.modeRows.get(keyOf(id, md.index))).filter((row) => row?.warming_up);
     if (warming.length) {
       const lefts = warming.map((row) => row.warmup_left_s).filter((x) => x !== null && x !== undefined);
-      const left = lefts.length ? ` (${Math.ceil(Math.max(...lefts))} s left)` : "";
+      const left = lefts.length ? ` (${warmupLeft(Math.max(...lefts))})` : "";
       notes.push(`${warming.length} of ${m.modes.length} modes warming up${left}`);
     }
     if (!missing.length) continue;

@@ -149,12 +149,15 @@ def test_trends_grow_pause_holds_and_seek_moves_the_clock(
     rows.nth(len(FREQS_HZ) - 1).wait_for()
     assert rows.count() == len(FREQS_HZ)
     # At 10x the first 120 s tracking window takes 12 s to fill: meanwhile every row says it
-    # is warming up (with the session seconds left), none is greyed as untracked.
+    # is warming up (with the wall seconds left at this speed: the server's figure is
+    # session time), none is greyed as untracked.
     warming = p.locator(
         f"[data-testid=mode-table] tr[data-model='{setup.model}'] [data-testid=warming]"
     )
     warming.first.wait_for()
-    assert re.fullmatch(r"warming up \(\d+ s left\)", warming.first.inner_text())
+    left = re.fullmatch(r"warming up \((\d+) s left at 10×\)", warming.first.inner_text())
+    assert left, warming.first.inner_text()
+    assert 1 <= int(left.group(1)) <= 12
     assert rows.first.get_attribute("data-tracking-state") == "warming_up"
     assert p.locator("[data-testid=mode-table] tr.untracked").count() == 0
     assert "modes warming up" in p.inner_text("#models-in-session")
