@@ -374,7 +374,7 @@ class Session:
                         await self.worker.seek(0.0)
                         closed = self.alarms.new_pass(0.0, "closed: the replay looped")
                     self._target_s = 0.0
-                    self._fill_start_s = 0.0
+                    self._windows_restart(0.0)
                     for a in closed:
                         self.publish(AlarmMessage(t=0.0, alarm=a))
                     self.publish(self.status_message())
@@ -389,6 +389,17 @@ class Session:
                 await asyncio.sleep(0)
             else:
                 await self.clock.sleep(self.settings.tick_s)
+
+    def _windows_restart(self, t_s: float) -> None:
+        """Note that the worker's tracking windows fill again from ``t_s`` (a seek, a loop).
+
+        The modes' last estimates belong to another stretch of the recording: they are
+        dropped, and each mode warms up again until the tracker has an estimate from the
+        new stretch (or its window is full).
+        """
+        self._fill_start_s = t_s
+        for st in self._mode_state.values():
+            st.clear()
 
     def _transition(self, action: str) -> None:
         new = TRANSITIONS.get((self.state, action))
@@ -418,7 +429,7 @@ class Session:
             async with self._lock:
                 await self.worker.seek(position_s)
             self._target_s = self.position_s
-            self._fill_start_s = self.position_s
+            self._windows_restart(self.position_s)
             if self.state == "finished":
                 self.state = "paused"
         elif action == "speed":
@@ -524,6 +535,10 @@ class Session:
             e = st.get(r["index"], {})
             tracked, why = self.alarms.tracking_status(mid, r["index"])
             warming = self.alarms.warming_up(mid, r["index"])
+            if not warming and not e and t < self._fill_start_s + warm_s:
+                # after a seek: no estimate from this stretch yet, the window is refilling
+                warming, tracked = True, False
+                why = "no tracked estimate yet: the mode's window is refilling after a seek"
             left = max(0.0, self._fill_start_s + warm_s - t) if warming else None
             samples.append(
                 ModeSample(

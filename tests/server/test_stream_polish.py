@@ -210,3 +210,49 @@ def test_an_older_alarm_file_keeps_its_history(tmp_path: Path) -> None:
     assert [a.pass_number for a in new] == [2]
     assert {a.id for a in AlarmDB(path).load("s")} == {"a1", new[0].id}
     db.close()
+
+
+def test_after_a_seek_modes_warm_up_again_without_their_old_estimates(
+    settings: Settings,
+) -> None:
+    s = settings.model_copy(update={"client_queue_frames": 100_000, "frame_interval_s": 0.0})
+    data = simulate_plant(900.0, seed=2)
+    with TestClient(create_app(s)) as c:
+        hub = c.app.state.hub  # type: ignore[attr-defined]
+        rec = hub.recordings.add_arrays(suspension="WE", sample_rate_hz=10.0, data=data, name="t")[
+            "id"
+        ]
+        mid = c.post("/api/models", json=model_document()).json()["id"]
+        sid = c.post("/api/sessions", json={"recording": rec, "models": [mid], "speed": 0}).json()[
+            "id"
+        ]
+        ctl = f"/api/sessions/{sid}/control"
+        sess = hub.sessions.get(sid)
+        t0 = time.monotonic()
+        while sess.position_s < 450.0:  # every mode tracked by then (120 s windows)
+            assert time.monotonic() - t0 < 60, "the replay did not reach 450 s"
+            time.sleep(0.01)
+        c.post(ctl, json={"action": "pause"})
+        before = {m.index: m for m in sess.latest_modes[mid].modes}
+        assert before[0].tracking_state == "tracked"
+        assert before[0].frequency_hz is not None
+        client = sess.fanout.add()
+        c.post(ctl, json={"action": "seek", "position_s": 100.0})
+        c.post(ctl, json={"action": "play"})
+        while c.get(f"/api/sessions/{sid}").json()["state"] != "finished":
+            assert time.monotonic() - t0 < 90, "the replay did not finish"
+            time.sleep(0.02)
+    frames = [message_adapter.validate_json(t) for t in client.take(sess.id, 0.0)]
+    rows = [(f.t, m) for f in frames if f.type == "modes" and f.model == mid for m in f.modes]
+    warm = sess.worker.cfg.tracking_min_window_s
+    early = [(t, m) for t, m in rows if 100.0 <= t < 100.0 + warm - 1.0]
+    assert early, "no modes frame while the window refilled"
+    for t, m in early:  # the estimates from 450 s are not shown as this stretch's
+        assert m.tracking_state == "warming_up", (t, m)
+        assert m.tracked is False
+        assert m.frequency_hz is None
+        assert m.warmup_left_s == 100.0 + warm - t
+        assert "after a seek" in (m.untracked_reason or "")
+    last = {m.index: m for t, m in rows if t == rows[-1][0]}
+    assert last[0].tracking_state == "tracked"  # the 0.5 Hz mode is tracked again
+    assert last[0].frequency_hz is not None
