@@ -492,25 +492,27 @@ class _Fit:
     out_scale: FloatArray | None = None  # outputs scaled before a shared solve: beta / b
 
     def perp(self, G: list[FloatArray]) -> list[FloatArray]:
-        """Remove from each block's ``G`` its projection on the weighted regressors.
+        """Remove from each block's ``G`` its projection on the weighted regressors, in place.
 
-        Columns ``l, l + p, ...`` of ``G`` belong to output ``l`` and are already weighted.
+        ``G`` has ``p k`` columns, already weighted: columns ``l k .. (l + 1) k - 1``
+        belong to output ``l`` (contiguous blocks, so every product is a plain GEMM: a
+        stride-``p`` column slice was copied by numpy before each of them).
         """
         p = self.beta.shape[1]
-        out = [g.copy() for g in G]
         n = self.beta.shape[0]
+        k = G[0].shape[1] // p
         for j in range(p):
-            k = G[0][:, j::p].shape[1]
+            cols = slice(j * k, (j + 1) * k)
             t = np.zeros((n, k))
             wp = self.wphis[0] if len(self.wphis) == 1 else self.wphis[j]
             for b, w, g in zip(self.blocks, wp, G, strict=True):
-                t[b.idx] += w.T @ g[:, j::p]
+                t[b.idx] += w.T @ g[:, cols]
             ch = self.chos[0] if len(self.chos) == 1 else self.chos[j]
             sc = self.scales[0] if len(self.scales) == 1 else self.scales[j]
             z = la.cho_solve(ch, t / sc[:, None]) / sc[:, None]
-            for b, w, o in zip(self.blocks, wp, out, strict=True):
-                o[:, j::p] -= w @ z[b.idx]
-        return out
+            for b, w, o in zip(self.blocks, wp, G, strict=True):
+                o[:, cols] -= w @ z[b.idx]
+        return G
 
 
 def _project(blocks: list[_Block], n_cols: int, refine_steps: int = 0) -> _Fit:
@@ -800,13 +802,12 @@ def _refine(
                 Ec = x.zinv / (1.0 - np.conj(lk) * x.zinv)
                 for d in range(2):
                     gd = pl * (E * dlam[d])[:, None] + plc * (Ec * np.conj(dlam[d]))[:, None]
-                    c0 = (2 * col + d) * p
-                    Gs[g][:, c0 : c0 + p] = _ri(gd) * W[g]
+                    # column (output l, parameter c) at l npar + c: one block per output
+                    Gs[g][:, 2 * col + d :: npar] = _ri(gd) * W[g]
         # one projection for all columns: many small GEMMs stall on a loaded machine
         Gs = fit.perp(Gs)
-        J = -np.vstack(
-            [G.reshape(G.shape[0], npar, p).transpose(0, 2, 1).reshape(-1, npar) for G in Gs]
-        )
+        # rows (bin, output) as the residuals ravel: (rows, p, npar) -> (rows p, npar), a view
+        J = -np.vstack([G.reshape(-1, npar) for G in Gs])
         rv = np.concatenate([r.ravel() for r in fit.res])
         JTJ = J.T @ J
         JTr = J.T @ rv
