@@ -9,11 +9,13 @@ or, in tests, in a thread. ``advance(target_s)`` processes every whole block up 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import scipy.linalg
 import scipy.signal
 from numpy.typing import NDArray
 
@@ -136,6 +138,66 @@ class ModelRuntime:
     innovations: Ring
     last_track_s: dict[int, float] = field(default_factory=dict)
     estimates: dict[int, dict[str, Any]] = field(default_factory=dict)
+    #: refs position -> why the mode is not tracked (a pole its neighbour would take)
+    not_tracked: dict[int, str] = field(default_factory=dict)
+
+
+#: The tracker's search band (``observer.track_modes``' default ``band``).
+_TRACK_BAND = 1.15
+
+#: A resonance whose response to the model's inputs is below this share of a neighbour's
+#: within the tracker's competition band is not tracked (see :func:`shadowed_modes`).
+SHADOW_RATIO = 0.01
+
+
+def shadowed_modes(
+    model: StateSpaceModel, Tinv: FloatArray, T: FloatArray, refs: Sequence[backend.ModeRef]
+) -> dict[int, str]:
+    """Resonances a neighbour outshines in the model's own response to its inputs.
+
+    Each mode's share of the input-to-output response is the H2 norm of its modal block,
+    ``C_i (zI - A_i)^-1 B_i`` (the discrete Lyapunov equation of the block). A pole pair
+    whose share is below :data:`SHADOW_RATIO` of a neighbour's within the tracker's
+    competition band (``f / 1.15^2 .. f 1.15^2``) is noise dynamics or a mode the actuators
+    do not reach: the demo model's 0.0407 Hz pair between IP-z and IP-x (0.3 % of their
+    response, the noise model's coloured ground motion) took their poles in outputs-only
+    windows and raised 2 false alarms in 4 h. It is not tracked, nor does it compete for
+    the neighbours' poles. Returns refs position -> the reason shown on its row.
+    """
+    if model.n_inputs == 0 or not np.any(model.B):
+        return {}
+    Am, Bm, Cm = Tinv @ model.A @ T, Tinv @ model.B, model.C @ T
+    h2 = []
+    for r in refs:
+        st = list(r.states)
+        Ai, Bi, Ci = Am[np.ix_(st, st)], Bm[st], Cm[:, st]
+        try:
+            P = scipy.linalg.solve_discrete_lyapunov(Ai, Bi @ Bi.T)
+            h2.append(float(np.sqrt(max(0.0, float(np.trace(Ci @ P @ Ci.T))))))
+        except (np.linalg.LinAlgError, ValueError):
+            h2.append(math.nan)
+    out = {}
+    band2 = _TRACK_BAND**2
+    for k, r in enumerate(refs):
+        if not math.isfinite(h2[k]):
+            continue
+        near = [
+            (h2[j], refs[j])
+            for j in range(len(refs))
+            if j != k
+            and math.isfinite(h2[j])
+            and r.frequency_hz / band2 < refs[j].frequency_hz < r.frequency_hz * band2
+        ]
+        if not near:
+            continue
+        top, nb = max(near, key=lambda x: x[0])
+        if h2[k] < SHADOW_RATIO * top:
+            out[k] = (
+                f"its response to the actuators is {100 * h2[k] / top:.2g} % of mode "
+                f"{nb.index}'s at {nb.frequency_hz:.4g} Hz beside it: noise dynamics or a mode "
+                "the drives do not reach, whose pole the neighbour would take"
+            )
+    return out
 
 
 class Pipeline:
@@ -170,24 +232,25 @@ class Pipeline:
                     f"model {mid} runs at {m.sample_rate_hz:g} Hz, the data at {self.fs:g} Hz"
                 )
             T, refs = backend.modal_transform(m)
+            Tinv = np.asarray(np.linalg.inv(T), dtype=np.float64)
+            # resonances only: over-damped pairs and poles near Nyquist are not modes
+            # one can track (identification leaves a few such in a 30-state model)
+            res = tuple(
+                r
+                for r in refs
+                if len(r.states) == 2 and r.damping_ratio < 0.3 and r.frequency_hz < 0.2 * self.fs
+            )
             self.models.append(
                 ModelRuntime(
                     model_id=mid,
                     model=m,
                     stream=backend.kalman_stream(m),
-                    Tinv=np.asarray(np.linalg.inv(T), dtype=np.float64),
-                    # resonances only: over-damped pairs and poles near Nyquist are not modes
-                    # one can track (identification leaves a few such in a 30-state model)
-                    refs=tuple(
-                        r
-                        for r in refs
-                        if len(r.states) == 2
-                        and r.damping_ratio < 0.3
-                        and r.frequency_hz < 0.2 * self.fs
-                    ),
+                    Tinv=Tinv,
+                    refs=res,
                     in_idx=[names.index(s) for s in m.input_names],
                     out_idx=[names.index(s) for s in m.output_names],
                     innovations=Ring(m.n_outputs, int(cfg.health_window_s * self.fs)),
+                    not_tracked=shadowed_modes(m, Tinv, np.asarray(T, dtype=np.float64), res),
                 )
             )
         keep = cfg.tracking_window_s + 10.0
@@ -236,8 +299,9 @@ class Pipeline:
                     "index": r.index,
                     "frequency_hz": r.frequency_hz,
                     "damping_ratio": r.damping_ratio,
+                    "not_tracked": rt.not_tracked.get(k),
                 }
-                for r in rt.refs
+                for k, r in enumerate(rt.refs)
             ],
         }
 
@@ -346,15 +410,20 @@ class Pipeline:
     def _track(self, rt: ModelRuntime, t: float) -> list[dict[str, Any]]:
         due: list[int] = []
         for k, r in enumerate(rt.refs):
+            if k in rt.not_tracked:
+                continue
             win = self._mode_window(r.frequency_hz)
             step = max(self.cfg.tracking_step_s, win / 10)
             if t - rt.last_track_s.get(k, -math.inf) >= step:
                 due.append(k)
         if not due:
             return []
-        f_ref = np.array([r.frequency_hz for r in rt.refs])
-        z_ref = np.array([r.damping_ratio for r in rt.refs])
-        shapes = np.array([r.shape for r in rt.refs], dtype=np.complex128)
+        # the modes that compete for the window's poles: every tracked one
+        comp = [k for k in range(len(rt.refs)) if k not in rt.not_tracked]
+        pos = {k: i for i, k in enumerate(comp)}
+        f_ref = np.array([rt.refs[k].frequency_hz for k in comp])
+        z_ref = np.array([rt.refs[k].damping_ratio for k in comp])
+        shapes = np.array([rt.refs[k].shape for k in comp], dtype=np.complex128)
         out = []
         for k in due:
             r = rt.refs[k]
@@ -369,7 +438,7 @@ class Pipeline:
             Y = W[[self.signals.index(s) for s in rt.model.output_names]]
             # the drives are known: the tracker fits the mode's response to them (ARX)
             U = W[[self.signals.index(s) for s in rt.model.input_names]] if rt.in_idx else None
-            est = track_modes(Y, stage.fs, f_ref, z_ref, shapes=shapes, only=[k], u=U)[0]
+            est = track_modes(Y, stage.fs, f_ref, z_ref, shapes=shapes, only=[pos[k]], u=U)[0]
             d: dict[str, Any] = {
                 "frequency_hz": est.frequency_hz,
                 "frequency_sigma_hz": est.frequency_sigma_hz,

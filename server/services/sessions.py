@@ -535,7 +535,9 @@ class Session:
             e = st.get(r["index"], {})
             tracked, why = self.alarms.tracking_status(mid, r["index"])
             warming = self.alarms.warming_up(mid, r["index"])
-            if not warming and not e and t < self._fill_start_s + warm_s:
+            if r.get("not_tracked"):  # the pipeline never tracks it: say why, for good
+                warming, tracked, why = False, False, str(r["not_tracked"])
+            elif not warming and not e and t < self._fill_start_s + warm_s:
                 # after a seek: no estimate from this stretch yet, the window is refilling
                 warming, tracked = True, False
                 why = "no tracked estimate yet: the mode's window is refilling after a seek"

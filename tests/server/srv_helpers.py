@@ -92,3 +92,47 @@ def run_async(fn: Any) -> Any:
     if "error" in out:
         raise out["error"]
     return out.get("value")
+
+
+def three_mode_document(weak: float, freqs_hz: tuple[float, float, float]) -> dict[str, Any]:
+    """Three lightly damped modes, the middle one driven ``weak`` times as hard, 2 LVDTs."""
+    fs = 10.0
+    blocks, bs = [], []
+    for f, gain in zip(freqs_hz, (1.0, weak, 1.0), strict=True):
+        w = 2 * np.pi * f
+        blocks.append(np.array([[0.0, 1.0], [-(w**2), -2 * 0.01 * w]]))
+        bs.append([0.0, gain])
+    Ac = scipy.linalg.block_diag(*blocks)
+    Bc = np.array(bs, dtype=float).reshape(-1, 1)
+    n = Ac.shape[0]
+    E = scipy.linalg.expm(np.block([[Ac, Bc], [np.zeros((1, n + 1))]]) / fs)
+    A, B = E[:n, :n], E[:n, n:]
+    C = np.zeros((2, n))
+    C[0, 0::2] = [1.0, 0.7, 0.4]
+    C[1, 0::2] = [0.3, 1.0, 0.8]
+    Q, R = 1e-3 * np.eye(n), 1e-2 * np.eye(2)
+    P = scipy.linalg.solve_discrete_are(A.T, C.T, Q, R)
+    S = C @ P @ C.T + R
+    K = A @ P @ C.T @ np.linalg.inv(S)
+    return model_document(
+        A=A.tolist(),
+        B=B.tolist(),
+        C=C.tolist(),
+        D=np.zeros((2, 1)).tolist(),
+        K=K.tolist(),
+        noise_covariance=((S + S.T) / 2).tolist(),
+    )
+
+
+def simulate_document(doc: dict[str, Any], duration_s: float, seed: int) -> dict[str, np.ndarray]:
+    """A model document's response to a white drive plus process and LVDT noise."""
+    rng = np.random.default_rng(seed)
+    N = int(duration_s * doc["sample_rate_hz"])
+    A, B, C = (np.array(doc[k]) for k in ("A", "B", "C"))
+    u = rng.standard_normal(N)
+    x, Y = np.zeros(A.shape[0]), np.empty((C.shape[0], N))
+    for k in range(N):
+        Y[:, k] = C @ x
+        x = A @ x + B[:, 0] * u[k] + 0.02 * rng.standard_normal(A.shape[0])
+    Y += 0.01 * rng.standard_normal(Y.shape)
+    return {"xCorr": u, "xLvdt": Y[0], "zLvdt": Y[1]}

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import scipy.signal
-from srv_helpers import model_document, simulate_plant
+from srv_helpers import model_document, simulate_document, simulate_plant, three_mode_document
 
 from server.services.pipeline import Pipeline, PipelineConfig, Ring, _h1
 from server.services.sources import save_arrays
@@ -80,3 +80,35 @@ def test_stage_filters_read_only_blocks() -> None:
         block.setflags(write=False)
         parts.append(st.push(block))
     np.testing.assert_allclose(np.hstack(parts), whole, rtol=1e-12, atol=1e-12)
+
+
+def _shadowed(doc: dict[str, object]) -> dict[int, str]:
+    from server.services import backend
+    from server.services.pipeline import shadowed_modes
+
+    m = backend.model_from_document(doc)
+    T, refs = backend.modal_transform(m)
+    return shadowed_modes(m, np.linalg.inv(T), T, refs)
+
+
+def test_a_weak_pole_between_two_strong_neighbours_is_not_tracked(tmp_path: Path) -> None:
+    # 0.2 % of its neighbours' drive: the noise-dynamics pair of the demo model
+    doc = three_mode_document(2e-3, (0.5, 0.53, 0.56))
+    gated = _shadowed(doc)
+    assert list(gated) == [1]
+    assert "response to the actuators is" in gated[1]
+    assert "mode 0" in gated[1] or "mode 2" in gated[1]
+    # driven a tenth as hard it is a mode of its own; far from the others it takes no pole
+    assert _shadowed(three_mode_document(0.1, (0.5, 0.53, 0.56))) == {}
+    assert _shadowed(three_mode_document(2e-3, (0.2, 0.5, 1.3))) == {}
+    # a model without drives has nothing to compare
+    assert _shadowed(model_document(B=[[0.0]] * 4)) == {}
+    # in a session: the row says why, and the tracker neither tracks it nor lets it compete
+    path = tmp_path / "r.npz"
+    save_arrays(path, suspension="WE", sample_rate_hz=10.0, data=simulate_document(doc, 300, 3))
+    cfg = PipelineConfig(session_id="s", source_path=str(path), models=(("m", doc),))
+    p = Pipeline(cfg)
+    modes = p.info()["models"][0]["modes"]
+    assert [md["not_tracked"] is not None for md in modes] == [False, True, False]
+    tracked = {e["mode"] for e in p.advance(1e9, fast=True) if e["kind"] == "track"}
+    assert tracked == {modes[0]["index"], modes[2]["index"]}

@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from fastapi.testclient import TestClient
-from srv_helpers import model_document, simulate_plant
+from srv_helpers import model_document, simulate_document, simulate_plant, three_mode_document
 
 from server.app import create_app
 from server.messages import HsvMessage, ModeSample, ModesMessage, dump, message_adapter
@@ -256,3 +256,39 @@ def test_after_a_seek_modes_warm_up_again_without_their_old_estimates(
     last = {m.index: m for t, m in rows if t == rows[-1][0]}
     assert last[0].tracking_state == "tracked"  # the 0.5 Hz mode is tracked again
     assert last[0].frequency_hz is not None
+
+
+def test_a_shadowed_mode_is_untracked_with_its_reason_from_the_start(settings: Settings) -> None:
+    s = settings.model_copy(update={"client_queue_frames": 100_000, "frame_interval_s": 0.0})
+    doc = three_mode_document(2e-3, (0.5, 0.53, 0.56))
+    with TestClient(create_app(s)) as c:
+        hub = c.app.state.hub  # type: ignore[attr-defined]
+        data = simulate_document(doc, 300.0, 4)
+        rec = hub.recordings.add_arrays(suspension="WE", sample_rate_hz=10.0, data=data, name="t")[
+            "id"
+        ]
+        mid = c.post("/api/models", json=doc).json()["id"]
+        body = {"recording": rec, "models": [mid], "speed": 1}
+        sid = c.post("/api/sessions", json=body).json()["id"]
+        ctl = f"/api/sessions/{sid}/control"
+        c.post(ctl, json={"action": "pause"})
+        sess = hub.sessions.get(sid)
+        client = sess.fanout.add()
+        c.post(ctl, json={"action": "seek", "position_s": 0})
+        c.post(ctl, json={"action": "speed", "speed": 0})
+        c.post(ctl, json={"action": "play"})
+        t0 = time.monotonic()
+        while c.get(f"/api/sessions/{sid}").json()["state"] != "finished":
+            assert time.monotonic() - t0 < 60, "the replay did not finish"
+            time.sleep(0.02)
+    frames = [message_adapter.validate_json(t) for t in client.take(sess.id, 0.0)]
+    rows = [m for f in frames if f.type == "modes" for m in f.modes]
+    middle = [m for m in rows if 0.52 < m.reference_frequency_hz < 0.54]
+    assert middle
+    for m in middle:  # never "warming up": it will never have an estimate
+        assert m.tracking_state == "untracked"
+        assert m.tracked is False
+        assert "response to the actuators" in (m.untracked_reason or "")
+        assert m.frequency_hz is None
+    last = {round(m.reference_frequency_hz, 2): m for m in rows[-3:]}
+    assert last[0.5].tracking_state == last[0.56].tracking_state == "tracked"
