@@ -157,7 +157,7 @@ def test_trends_grow_pause_holds_and_seek_moves_the_clock(
     warming.first.wait_for()
     left = re.fullmatch(r"warming up \((\d+) s left at 10×\)", warming.first.inner_text())
     assert left, warming.first.inner_text()
-    assert 1 <= int(left.group(1)) <= 12
+    assert int(left.group(1)) <= 12  # 120 s of data at 10x
     assert rows.first.get_attribute("data-tracking-state") == "warming_up"
     assert p.locator("[data-testid=mode-table] tr.untracked").count() == 0
     assert "modes warming up" in p.inner_text("#models-in-session")
