@@ -62,14 +62,21 @@ def test_a_newest_modes_frame_still_queued_is_not_sent_twice() -> None:
 
 
 def _replay(
-    settings: Settings, *, duration_s: float = 600.0, louder_after_s: float | None = None
+    settings: Settings,
+    *,
+    duration_s: float = 600.0,
+    louder_after_s: float | None = None,
+    doc: dict[str, Any] | None = None,
 ) -> tuple[Any, Client, str]:
     """Replay at speed 0 with a stalled client; return the finished session and the client.
 
     ``louder_after_s``: the sensors' signals are 5 times larger from then on (the observer's
-    innovations grow 25-fold in NIS: an observer-health alarm).
+    innovations grow 25-fold in NIS: an observer-health alarm). ``doc``: the model, and the
+    plant the data come from (default :func:`model_document`, :func:`simulate_plant`).
     """
-    data = simulate_plant(duration_s, seed=2)
+    data = (
+        simulate_plant(duration_s, seed=2) if doc is None else simulate_document(doc, duration_s, 4)
+    )
     if louder_after_s is not None:
         k = int(louder_after_s * 10.0)
         for name in ("xLvdt", "zLvdt"):
@@ -79,7 +86,7 @@ def _replay(
         rec = hub.recordings.add_arrays(suspension="WE", sample_rate_hz=10.0, data=data, name="t")[
             "id"
         ]
-        mid = c.post("/api/models", json=model_document()).json()["id"]
+        mid = c.post("/api/models", json=model_document() if doc is None else doc).json()["id"]
         body = {"recording": rec, "models": [mid], "speed": 1}
         sid = c.post("/api/sessions", json=body).json()["id"]
         ctl = f"/api/sessions/{sid}/control"
@@ -260,27 +267,7 @@ def test_after_a_seek_modes_warm_up_again_without_their_old_estimates(
 
 def test_a_shadowed_mode_is_untracked_with_its_reason_from_the_start(settings: Settings) -> None:
     s = settings.model_copy(update={"client_queue_frames": 100_000, "frame_interval_s": 0.0})
-    doc = three_mode_document(2e-3, (0.5, 0.53, 0.56))
-    with TestClient(create_app(s)) as c:
-        hub = c.app.state.hub  # type: ignore[attr-defined]
-        data = simulate_document(doc, 300.0, 4)
-        rec = hub.recordings.add_arrays(suspension="WE", sample_rate_hz=10.0, data=data, name="t")[
-            "id"
-        ]
-        mid = c.post("/api/models", json=doc).json()["id"]
-        body = {"recording": rec, "models": [mid], "speed": 1}
-        sid = c.post("/api/sessions", json=body).json()["id"]
-        ctl = f"/api/sessions/{sid}/control"
-        c.post(ctl, json={"action": "pause"})
-        sess = hub.sessions.get(sid)
-        client = sess.fanout.add()
-        c.post(ctl, json={"action": "seek", "position_s": 0})
-        c.post(ctl, json={"action": "speed", "speed": 0})
-        c.post(ctl, json={"action": "play"})
-        t0 = time.monotonic()
-        while c.get(f"/api/sessions/{sid}").json()["state"] != "finished":
-            assert time.monotonic() - t0 < 60, "the replay did not finish"
-            time.sleep(0.02)
+    sess, client, _ = _replay(s, duration_s=300.0, doc=three_mode_document(2e-3, (0.5, 0.53, 0.56)))
     frames = [message_adapter.validate_json(t) for t in client.take(sess.id, 0.0)]
     rows = [m for f in frames if f.type == "modes" for m in f.modes]
     middle = [m for m in rows if 0.52 < m.reference_frequency_hz < 0.54]
