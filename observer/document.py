@@ -16,11 +16,12 @@ from typing import Any
 
 import numpy as np
 
+from . import _validation as check
 from .errors import DimensionError, ModelDocumentError, NumericalError
 from .gramians import _hsv_of_stable, _observability, spectral_radius
 from .kalman import steady_state_kalman
 from .modal import modal_form
-from .types import FloatArray, StateSpaceModel, as_matrix
+from .types import FloatArray, StateSpaceModel
 
 __all__ = [
     "FORMAT",
@@ -168,16 +169,14 @@ def model_from_document(doc: Mapping[str, Any]) -> StateSpaceModel:
             + (f"; it has only {', '.join(given)}" if given else "; it has none of them")
         )
     try:
-        A = as_matrix("A", doc["A"], (None, None))
+        A = check.square("A", doc["A"])
         n = A.shape[0]
-        if A.shape != (n, n):
-            raise DimensionError(f"A has shape {A.shape}, expected a square matrix")
-        B = as_matrix("B", doc["B"], (n, None))
-        C = as_matrix("C", doc["C"], (None, n))
+        B = check.matrix("B", doc["B"], (n, None))
+        C = check.matrix("C", doc["C"], (None, n))
         m, p = B.shape[1], C.shape[0]
         if m > MAX_SIGNALS:
             raise ModelDocumentError(f"B has {m} columns: at most {MAX_SIGNALS} inputs")
-        D = np.zeros((p, m)) if doc.get("D") is None else as_matrix("D", doc["D"], (p, m))
+        D = np.zeros((p, m)) if doc.get("D") is None else check.matrix("D", doc["D"], (p, m))
         ins = _names(doc, "inputs", m)
         outs = _names(doc, "outputs", p)
         name = doc.get("name") or ""
@@ -198,8 +197,8 @@ def model_from_document(doc: Mapping[str, Any]) -> StateSpaceModel:
             metadata={} if suspension is None else {"suspension": suspension},
         )
         if len(has_k) == 2:
-            K = as_matrix("K", doc["K"], (n, p))
-            R = as_matrix("noise_covariance", doc["noise_covariance"], (p, p))
+            K = check.matrix("K", doc["K"], (n, p))
+            R = check.matrix("noise_covariance", doc["noise_covariance"], (p, p))
             source = "identified"
         else:
             gains = steady_state_kalman(

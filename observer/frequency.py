@@ -13,30 +13,16 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as la
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from . import _validation as check
 from .errors import DimensionError, NumericalError
 from .modal import modal_form
-from .types import FloatArray, StateSpaceModel
+from .types import ComplexArray, FloatArray, StateSpaceModel
 
 __all__ = ["TransferFunctionEstimate", "bode_matrix", "transfer_function_estimate"]
 
-ComplexArray = NDArray[np.complex128]
-
 _FREQ_CHUNK = 256
-
-
-def _as_freq(freq_hz: ArrayLike) -> FloatArray:
-    f = np.asarray(freq_hz, dtype=np.float64)
-    if f.ndim == 0:
-        f = f.reshape(1)
-    if f.ndim != 1:
-        raise DimensionError(f"freq_hz must be 1-D, got an array of shape {f.shape}")
-    if not np.all(np.isfinite(f)):
-        raise DimensionError("freq_hz holds NaN or infinite values")
-    if np.any(f < 0):
-        raise DimensionError(f"freq_hz must be >= 0 Hz, got {float(f.min())}")
-    return f
 
 
 def _frf(
@@ -99,7 +85,7 @@ def bode_matrix(
     NumericalError
         When a pole lies exactly on an evaluation frequency, or the modal form fails.
     """
-    f = _as_freq(freq_hz)
+    f = check.frequencies_hz("freq_hz", freq_hz)
     z = np.exp(2j * np.pi * f * model.dt_s)
     if modal_states:
         mm = modal_form(model).model
@@ -129,21 +115,6 @@ class TransferFunctionEstimate:
     H: ComplexArray
     coherence: FloatArray
     n_segments: int
-
-
-def _signals(name: str, x: ArrayLike) -> FloatArray:
-    try:
-        arr = np.array(x, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise DimensionError(f"{name} is not numeric: {exc}") from None
-    if arr.ndim == 1:
-        arr = arr[None, :]
-    if arr.ndim != 2:
-        raise DimensionError(f"{name} must be (n_channels, n_samples), got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        bad = np.argwhere(~np.isfinite(arr))[0]
-        raise DimensionError(f"{name} has a non-finite sample at channel {bad[0]}, index {bad[1]}")
-    return arr
 
 
 def transfer_function_estimate(
@@ -187,13 +158,9 @@ def transfer_function_estimate(
         Mismatched lengths, non-finite samples, a segment longer than the data, a
         non-positive sample rate.
     """
-    U = _signals("u", u)
-    Y = _signals("y", y)
-    if U.shape[1] != Y.shape[1]:
-        raise DimensionError(f"u has {U.shape[1]} samples but y has {Y.shape[1]}")
-    fs = float(fs_hz)
-    if not np.isfinite(fs) or fs <= 0:
-        raise DimensionError(f"fs_hz must be a positive sample rate, got {fs_hz}")
+    U = check.signals("u", u)
+    Y = check.signals("y", y, n_samples=U.shape[1])
+    fs = check.positive_number("fs_hz", fs_hz, "a positive sample rate")
     N = U.shape[1]
     if nperseg is None:
         nperseg = max(8, 1 << max(0, int(np.floor(np.log2(max(N // 8, 1))))))

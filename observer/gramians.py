@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as la
 
+from . import _validation as check
 from .errors import NumericalError
 from .types import FloatArray, StateSpaceModel
 
@@ -247,8 +248,13 @@ def observability(model: StateSpaceModel, *, tol: float = 1e-9) -> Observability
     PBH test: Kailath 1980, Linear Systems, p. 135. For a stable model the condition number
     is that of the infinite observability gramian; otherwise of
     ``sum_{k<n} (A^T)^k C^T C A^k``.
+
+    Raises
+    ------
+    DimensionError
+        When ``tol`` is not a positive number.
     """
-    return _observability(model, tol)
+    return _observability(model, check.positive_number("tol", tol))
 
 
 def _observability(model: StateSpaceModel, tol: float) -> ObservabilityReport:

@@ -72,7 +72,8 @@ def from_control(sys: Any, *, name: str = "") -> StateSpaceModel:
     Raises
     ------
     DimensionError
-        When the system is continuous time or its sample period is unspecified.
+        When the system is continuous time or its sample period is unspecified, or a
+        matrix holds a non-finite entry (named).
     """
     ct = _control()
     ss = ct.ss(sys)
@@ -82,12 +83,13 @@ def from_control(sys: Any, *, name: str = "") -> StateSpaceModel:
             f"the system has dt={dt!r}: only discrete-time systems with a numeric sample "
             "period are supported (discretise with control.sample_system first)"
         )
+    # StateSpaceModel checks the matrices (shapes, finiteness, naming them) and dt_s
     return StateSpaceModel(
-        A=np.asarray(ss.A, dtype=np.float64),
-        B=np.asarray(ss.B, dtype=np.float64),
-        C=np.asarray(ss.C, dtype=np.float64),
-        D=np.asarray(ss.D, dtype=np.float64),
-        dt_s=float(dt),
+        A=ss.A,
+        B=ss.B,
+        C=ss.C,
+        D=ss.D,
+        dt_s=dt,
         input_names=tuple(str(s) for s in ss.input_labels),
         output_names=tuple(str(s) for s in ss.output_labels),
         name=name,

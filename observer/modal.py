@@ -14,6 +14,7 @@ from typing import Literal
 import numpy as np
 import scipy.linalg as la
 
+from . import _validation as check
 from .errors import NumericalError
 from .types import ModalModel, Mode, StateSpaceModel
 
@@ -108,6 +109,8 @@ def modal_form(model: StateSpaceModel, *, scaling: Scaling = "balanced") -> Moda
 
     Raises
     ------
+    DimensionError
+        On an unknown ``scaling``.
     NumericalError
         When the eigen-decomposition fails or the eigenvector basis is too ill
         conditioned (condition number above ``1e12``: defective, Jordan-type poles).
@@ -119,6 +122,7 @@ def modal_form(model: StateSpaceModel, *, scaling: Scaling = "balanced") -> Moda
     give exactly the required block. Eigenvectors come from LAPACK ``dgeev``, which
     returns exactly real eigenvalues as real and complex ones in conjugate pairs.
     """
+    check.choice("scaling", scaling, ("balanced", "unit_output", "none"))
     n = model.n_states
     if n == 0:
         return ModalModel(model=model, T=np.zeros((0, 0)), modes=())

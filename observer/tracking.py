@@ -35,9 +35,11 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 import scipy.signal
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from . import _validation as check
 from .errors import DimensionError
+from .types import ComplexArray, FloatArray
 
 __all__ = [
     "Calibration",
@@ -48,8 +50,6 @@ __all__ = [
     "frequency_uncertainty",
     "track_modes",
 ]
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -129,7 +129,7 @@ def damping_uncertainty(frequency_hz: float, damping_ratio: float, duration_s: f
     return z * math.sqrt(1.0 / (2 * math.pi * f * duration_s * z))
 
 
-def _projection(shapes: NDArray[np.complex128] | None, i: int, p: int) -> FloatArray:
+def _projection(shapes: ComplexArray | None, i: int, p: int) -> FloatArray:
     if shapes is None:
         w = np.ones(p)
     else:
@@ -163,7 +163,7 @@ def _sosfiltfilt(sos: FloatArray, x: FloatArray) -> FloatArray:
     return np.asarray(scipy.signal.sosfiltfilt(np.array(sos), x, axis=1), dtype=np.float64)
 
 
-def _ssi_poles(X: FloatArray, n: int, rows: int) -> NDArray[np.complex128]:
+def _ssi_poles(X: FloatArray, n: int, rows: int) -> ComplexArray:
     """Poles of covariance-driven stochastic subspace identification (SSI-cov).
 
     Output correlations ``R_k`` (k >= 1, so white measurement noise drops out) fill a
@@ -184,7 +184,7 @@ def _ssi_poles(X: FloatArray, n: int, rows: int) -> NDArray[np.complex128]:
     return np.linalg.eigvals(A).astype(np.complex128)
 
 
-def _ar_poles(x: FloatArray, order: int) -> NDArray[np.complex128]:
+def _ar_poles(x: FloatArray, order: int) -> ComplexArray:
     """Poles of a least-squares AR(order) fit of ``x`` (Ljung 1999, eq. 7.34, p. 204)."""
     n = x.size
     if n <= 3 * order:
@@ -196,7 +196,7 @@ def _ar_poles(x: FloatArray, order: int) -> NDArray[np.complex128]:
 
 def _arx_poles(
     x: FloatArray, U: FloatArray, order: int
-) -> tuple[NDArray[np.complex128], FloatArray, FloatArray]:
+) -> tuple[ComplexArray, FloatArray, FloatArray]:
     """Poles of a least-squares ARX(order, order) fit of ``x`` driven by ``U``, and their spread.
 
     ``A(q) x = sum_j B_j(q) u_j + e`` with ``A`` and every ``B_j`` of degree ``order``
@@ -313,11 +313,7 @@ def track_modes(
     DimensionError
         On a wrong shape or non-finite samples.
     """
-    Y = np.asarray(y, dtype=np.float64)
-    if Y.ndim != 2:
-        raise DimensionError(f"y must be (p, N), got an array of shape {Y.shape}")
-    if not np.all(np.isfinite(Y)):
-        raise DimensionError("y holds non-finite samples")
+    Y = check.signals("y", y, flat_ok=False)
     f_ref = np.atleast_1d(np.asarray(reference_hz, dtype=np.float64))
     z_ref = np.atleast_1d(np.asarray(reference_damping, dtype=np.float64))
     if f_ref.shape != z_ref.shape:
@@ -327,15 +323,11 @@ def track_modes(
         raise DimensionError(f"shapes has shape {S.shape}, expected {(f_ref.size, Y.shape[0])}")
     Uk: FloatArray | None = None
     if u is not None:
-        Uk = np.asarray(u, dtype=np.float64)
-        if Uk.ndim != 2 or Uk.shape[1] != Y.shape[1]:
-            raise DimensionError(f"u has shape {Uk.shape}, expected (m, {Y.shape[1]})")
-        if not np.all(np.isfinite(Uk)):
-            raise DimensionError("u holds non-finite samples")
+        Uk = check.signals("u", u, n_samples=Y.shape[1], flat_ok=False)
         Uk = Uk[np.std(Uk, axis=1) > 0]
         if Uk.shape[0] == 0:
             Uk = None
-    fs = float(fs_hz)
+    fs = check.positive_number("fs_hz", fs_hz, "a positive sample rate")
     T = Y.shape[1] / fs
     out = []
     wanted = range(f_ref.size) if only is None else [int(k) for k in only]
@@ -373,7 +365,7 @@ def _track_one(
     z0: float,
     f_ref: FloatArray,
     z_ref: FloatArray,
-    S: NDArray[np.complex128] | None,
+    S: ComplexArray | None,
     extra_order: int,
     oversample: float,
     band: float,

@@ -17,48 +17,26 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import _validation as check
 from .errors import DimensionError
 
-__all__ = ["FloatArray", "ModalModel", "Mode", "StateSpaceModel", "as_matrix"]
+__all__ = [
+    "BoolArray",
+    "ComplexArray",
+    "FloatArray",
+    "IntArray",
+    "KalmanGains",
+    "ModalModel",
+    "Mode",
+    "ObserverOutput",
+    "StateSpaceModel",
+]
 
+#: The array aliases of the three packages (observer, recordings, server), defined here only.
 FloatArray = NDArray[np.float64]
-
-
-def as_matrix(name: str, value: ArrayLike, shape: tuple[int | None, int | None]) -> FloatArray:
-    """Validate one matrix at a public boundary and return a read-only float64 copy.
-
-    Parameters
-    ----------
-    name : str
-        The matrix's name, used in the error message.
-    value : array_like
-        The matrix. A 1-D array is refused: the caller must say which way it points.
-    shape : (rows, cols)
-        Expected shape; ``None`` for a free dimension.
-
-    Raises
-    ------
-    DimensionError
-        On a wrong shape, a non-numeric or a non-finite entry, naming ``name``.
-    """
-    try:
-        arr = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise DimensionError(f"{name} is not a numeric matrix: {exc}") from None
-    if arr.ndim == 0 and shape == (1, 1):
-        arr = arr.reshape(1, 1)
-    if arr.ndim != 2:
-        raise DimensionError(f"{name} must be 2-D, got an array of shape {arr.shape}")
-    expected = tuple(a if e is None else e for a, e in zip(arr.shape, shape, strict=True))
-    if arr.shape != expected:
-        raise DimensionError(f"{name} has shape {arr.shape}, expected {expected}")
-    if not np.all(np.isfinite(arr)):
-        bad = np.argwhere(~np.isfinite(arr))[0]
-        raise DimensionError(
-            f"{name} has a non-finite entry at [{bad[0]}, {bad[1]}]: {arr[tuple(bad)]}"
-        )
-    arr.setflags(write=False)
-    return arr
+ComplexArray = NDArray[np.complex128]
+IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
 
 
 @dataclass(frozen=True, eq=False)
@@ -105,31 +83,25 @@ class StateSpaceModel:
     metadata: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        A = as_matrix("A", self.A, (None, None))
+        A = check.square("A", self.A)
         n = A.shape[0]
-        if A.shape != (n, n):
-            raise DimensionError(f"A has shape {A.shape}, expected a square matrix")
-        B = as_matrix("B", self.B, (n, None))
+        B = check.matrix("B", self.B, (n, None))
         m = B.shape[1]
-        C = as_matrix("C", self.C, (None, n))
+        C = check.matrix("C", self.C, (None, n))
         p = C.shape[0]
-        D = as_matrix("D", self.D, (p, m))
+        D = check.matrix("D", self.D, (p, m))
         set_ = object.__setattr__
         set_(self, "A", A)
         set_(self, "B", B)
         set_(self, "C", C)
         set_(self, "D", D)
         if self.K is not None:
-            set_(self, "K", as_matrix("K", self.K, (n, p)))
+            set_(self, "K", check.matrix("K", self.K, (n, p)))
         if self.noise_covariance is not None:
-            R = as_matrix("noise_covariance", self.noise_covariance, (p, p))
-            if not np.allclose(R, R.T, rtol=1e-8, atol=1e-12 * max(1.0, float(np.abs(R).max()))):
-                raise DimensionError("noise_covariance is not symmetric")
+            R = check.matrix("noise_covariance", self.noise_covariance, (p, p))
+            check.symmetric("noise_covariance", R)
             set_(self, "noise_covariance", R)
-        dt = float(self.dt_s)
-        if not np.isfinite(dt) or dt <= 0:
-            raise DimensionError(f"dt_s must be a positive number of seconds, got {self.dt_s}")
-        set_(self, "dt_s", dt)
+        set_(self, "dt_s", check.positive_number("dt_s", self.dt_s, "a positive number of seconds"))
         ins = tuple(self.input_names) or tuple(f"u{i}" for i in range(m))
         outs = tuple(self.output_names) or tuple(f"y{i}" for i in range(p))
         if len(ins) != m:
@@ -165,7 +137,7 @@ class StateSpaceModel:
         ``A' = T^-1 A T``, ``B' = T^-1 B``, ``C' = C T``, ``K' = T^-1 K``; D and the
         noise covariance are unchanged, so every input-output property is kept.
         """
-        Tm = as_matrix("T", T, (self.n_states, self.n_states))
+        Tm = check.matrix("T", T, (self.n_states, self.n_states))
         try:
             Ti = np.linalg.inv(Tm)
         except np.linalg.LinAlgError:
@@ -210,7 +182,7 @@ class Mode:
     damping_ratio: float
     pole: complex
     states: tuple[int, ...]
-    shape: NDArray[np.complex128]
+    shape: ComplexArray
 
     @property
     def is_real(self) -> bool:
@@ -235,3 +207,70 @@ class ModalModel:
     model: StateSpaceModel
     T: FloatArray
     modes: tuple[Mode, ...]
+
+
+@dataclass(frozen=True)
+class KalmanGains:
+    """Steady-state Kalman gains of a model.
+
+    Attributes
+    ----------
+    predictor_gain : (n, p) array
+        ``K`` of the innovation form, ``x^[k+1|k] = A x^[k|k-1] + B u + K e``.
+    filter_gain : (n, p) array
+        ``L`` with ``x^[k|k] = x^[k|k-1] + L e[k]``, ``L = P C^T S^-1``.
+    predicted_covariance : (n, n) array
+        ``P``, the covariance of ``x - x^[k|k-1]`` (the DARE solution).
+    filtered_covariance : (n, n) array
+        Covariance of ``x - x^[k|k]``, ``P - L S L^T``.
+    innovation_covariance : (p, p) array
+        ``S = C P C^T + R``, the covariance of ``e``; normalises the NIS.
+    source : str
+        ``"model"`` (the model's identified ``K`` and innovation covariance) or ``"dare"``.
+    dare_residual : float
+        Largest DARE residual relative to the scale of ``P`` and ``Q`` (0 for ``"model"``).
+    observer_spectral_radius : float
+        ``max |eig(A - K C)|``, below 1.
+    """
+
+    predictor_gain: FloatArray
+    filter_gain: FloatArray
+    predicted_covariance: FloatArray
+    filtered_covariance: FloatArray
+    innovation_covariance: FloatArray
+    source: str
+    dare_residual: float
+    observer_spectral_radius: float
+
+
+@dataclass(frozen=True)
+class ObserverOutput:
+    """What the observer produces for a stretch of samples.
+
+    Attributes
+    ----------
+    states : (n, N) array
+        One-step predictions ``x^[k|k-1]`` of every state, in the model's coordinates.
+    outputs : (p, N) array
+        Output estimates ``y^[k] = C x^[k] + D u[k]``.
+    innovations : (p, N) array
+        ``e[k] = y[k] - y^[k]``.
+    nis : (N,) array
+        Normalised innovation squared ``e^T S^-1 e`` (chi-square with ``p`` degrees of
+        freedom when the model is right).
+    final_state : (n,) array
+        ``x^[N]``, the prediction for the sample after the last one.
+
+    Notes
+    -----
+    ``states`` and ``outputs`` are transposed views of one sample-major ``(N, n + p)``
+    buffer (the layout the lifted GEMMs write without a transposing copy; use
+    ``np.ascontiguousarray`` where row-contiguous memory matters); ``innovations`` is
+    C-contiguous.
+    """
+
+    states: FloatArray
+    outputs: FloatArray
+    innovations: FloatArray
+    nis: FloatArray
+    final_state: FloatArray

@@ -94,7 +94,7 @@ def test_coherence_falls_with_output_noise(rng):
 
 def test_estimate_errors(rng):
     u = rng.standard_normal((1, 100))
-    with pytest.raises(DimensionError, match="u has 100 samples but y has 99"):
+    with pytest.raises(DimensionError, match="y has 99 samples, expected 100"):
         transfer_function_estimate(u, u[:, :99], 50.0)
     bad = u.copy()
     bad[0, 3] = np.inf

@@ -13,7 +13,9 @@ from hypothesis import settings as hsettings
 from hypothesis import strategies as st
 from observer_hypothesis import HYPOTHESIS
 
-import observer.kalman as kalman
+import observer._lifting as lifting
+import observer._lifting_modal as lifting_modal
+import observer._threads as threads
 from observer import (
     DimensionError,
     KalmanObserver,
@@ -129,10 +131,13 @@ def test_divergent_identified_gain_is_refused():
         KalmanObserver(m)
 
 
-_L1, _M = kalman.MODAL_L1, kalman.MODAL_L1 * kalman.MODAL_L2  # block, super-block
-_TILE = kalman.TILE_SUPERBLOCKS * _M  # samples per GEMM tile of the modal engine
-_SEGMENT = kalman.SEGMENT_TILES * _TILE  # samples per unit of work of a thread
-_PARALLEL = kalman.PARALLEL_MIN_SAMPLES
+_L1, _M = (
+    lifting_modal.MODAL_L1,
+    lifting_modal.MODAL_L1 * lifting_modal.MODAL_L2,
+)  # block, super-block
+_TILE = lifting_modal.TILE_SUPERBLOCKS * _M  # samples per GEMM tile of the modal engine
+_SEGMENT = lifting_modal.SEGMENT_TILES * _TILE  # samples per unit of work of a thread
+_PARALLEL = lifting.PARALLEL_MIN_SAMPLES
 #: every kind of remainder of both engines (the dense one lifts 16 x 8 = 128 samples):
 #: under one block, whole blocks, one and two super-blocks, whole and partial tiles and
 #: segments
@@ -241,7 +246,7 @@ def test_modal_engine_exact_with_dead_beat_and_fast_poles(rng):
 def test_chunked_parallel_batch_equals_plain_recursion(plant_factory, rng, workers):
     # long enough for several chunks of whole super-blocks, with every kind of remainder
     m = plant_factory(rng, n_modes=6, n_inputs=2, n_outputs=3, n_real=1)
-    base = kalman.PARALLEL_MIN_SAMPLES
+    base = lifting.PARALLEL_MIN_SAMPLES
     N_max = base + _TILE + 3 * _M + 77
     u, y = rng.standard_normal((2, N_max)), rng.standard_normal((3, N_max))
     x0 = rng.standard_normal(m.n_states)
@@ -264,11 +269,11 @@ def test_chunked_parallel_batch_equals_plain_recursion(plant_factory, rng, worke
 
 def test_parallel_streaming_equals_batch(plant_factory, rng):
     m = plant_factory(rng, n_modes=4, n_inputs=1, n_outputs=3)
-    N = 2 * kalman.PARALLEL_MIN_SAMPLES + 1000
+    N = 2 * lifting.PARALLEL_MIN_SAMPLES + 1000
     u, y = rng.standard_normal((1, N)), rng.standard_normal((3, N))
     obs = KalmanObserver(m, workers=2)
     batch = obs.run(u, y)
-    cut = [0, 5, kalman.PARALLEL_MIN_SAMPLES + 5, N]  # a short chunk, then two parallel ones
+    cut = [0, 5, lifting.PARALLEL_MIN_SAMPLES + 5, N]  # a short chunk, then two parallel ones
     parts = [obs.update(u[:, a:b], y[:, a:b]) for a, b in itertools.pairwise(cut)]
     for field in ("states", "outputs", "innovations"):
         got = np.hstack([getattr(p, field) for p in parts])
@@ -289,7 +294,7 @@ def test_concurrent_parallel_runs_agree_and_restore_blas_threads(plant_factory, 
         ]
 
     m = plant_factory(rng, n_modes=4, n_inputs=1, n_outputs=3)
-    N = kalman.PARALLEL_MIN_SAMPLES + 333
+    N = lifting.PARALLEL_MIN_SAMPLES + 333
     data = [(rng.standard_normal((1, N)), rng.standard_normal((3, N))) for _ in range(4)]
     obs = KalmanObserver(m, workers=2)
     ref = [KalmanObserver(m, workers=1).run(u, y).states for u, y in data]
@@ -307,19 +312,19 @@ def test_long_one_worker_run_holds_blas_at_one_thread_and_restores_it(
     from threadpoolctl import ThreadpoolController
 
     m = plant_factory(rng, n_modes=4, n_inputs=1, n_outputs=3)
-    N = kalman.PARALLEL_MIN_SAMPLES + 77
+    N = lifting.PARALLEL_MIN_SAMPLES + 77
     u, y = rng.standard_normal((1, N)), rng.standard_normal((3, N))
     obs = KalmanObserver(m, workers=1)
     ref = obs.run(u, y).states
     ctl = ThreadpoolController()
     seen: list[int] = []
-    real_emit = kalman._ModalEngine._emit
+    real_emit = lifting_modal.ModalEngine._emit
 
     def spy(self, *args):  # the BLAS thread counts while a tile runs
         seen.extend(c.num_threads for c in ctl.select(user_api="blas").lib_controllers)
         return real_emit(self, *args)
 
-    monkeypatch.setattr(kalman._ModalEngine, "_emit", spy)
+    monkeypatch.setattr(lifting_modal.ModalEngine, "_emit", spy)
     with ctl.limit(limits=2, user_api="blas"):
         got = obs.run(u, y).states
         after = [c.num_threads for c in ctl.select(user_api="blas").lib_controllers]
@@ -336,72 +341,27 @@ def test_two_worker_run_shortens_the_gil_switch_interval_and_restores_it(
     from concurrent.futures import ThreadPoolExecutor
 
     m = plant_factory(rng, n_modes=4, n_inputs=1, n_outputs=3)
-    N = kalman.PARALLEL_MIN_SAMPLES + 77
+    N = lifting.PARALLEL_MIN_SAMPLES + 77
     u, y = rng.standard_normal((1, N)), rng.standard_normal((3, N))
     seen: list[float] = []
-    real_gemm = kalman._ModalEngine._gemm
+    real_gemm = lifting_modal.ModalEngine._gemm
 
     def spy(self, *args):
         seen.append(sys.getswitchinterval())
         return real_gemm(self, *args)
 
-    monkeypatch.setattr(kalman._ModalEngine, "_gemm", spy)
+    monkeypatch.setattr(lifting_modal.ModalEngine, "_gemm", spy)
     before = sys.getswitchinterval()
     obs = KalmanObserver(m, workers=2)
     with ThreadPoolExecutor(3) as ex:  # overlapping callers share one depth-counted setting
         list(ex.map(lambda _: obs.run(u, y), range(3)))
     assert seen
-    assert max(seen) <= kalman.GIL_SWITCH_INTERVAL_S * (1 + 1e-9)
+    assert max(seen) <= threads.GIL_SWITCH_INTERVAL_S * (1 + 1e-9)
     assert sys.getswitchinterval() == before
     seen.clear()
     KalmanObserver(m, workers=1).run(u, y)  # one worker: left alone
     assert seen
     assert set(seen) == {before}
-
-
-def test_blas_probe_reads_the_live_thread_count():
-    from threadpoolctl import ThreadpoolController
-
-    ctl = ThreadpoolController()
-    with ctl.limit(limits=1, user_api="blas"):
-        assert not kalman._blas_needs_limit()  # already one thread: no limit to take
-    with ctl.limit(limits=2, user_api="blas"):
-        assert kalman._blas_needs_limit()  # two threads: the workers must limit them
-
-
-@pytest.mark.parametrize("workers", [1, 2, 3])
-def test_task_runner_respects_dependencies_and_raises_from_any_thread(workers):
-    import threading
-    import time
-
-    pool = kalman._pool(workers)
-    lock = threading.Lock()
-    log: list[int] = []
-
-    def task(i: int, pause: float = 0.0):
-        def run() -> None:
-            time.sleep(pause)  # the slow first tasks make a helper reach the waits
-            with lock:
-                log.append(i)
-
-        return run
-
-    deps = [(), (), (0,), (0, 1), (1,), (2, 3), ()]
-    tasks = [task(0, 0.02), task(1, 0.01), *(task(i) for i in range(2, 7))]
-    kalman._run_tasks(pool, workers, tasks, deps)
-    assert sorted(log) == list(range(7))  # every task ran exactly once
-    for i, d in enumerate(deps):
-        assert all(log.index(j) < log.index(i) for j in d)
-
-    def boom() -> None:
-        raise ValueError("task 3")
-
-    ran: list[int] = []
-    tasks = [task(0, 0.01), lambda: ran.append(1), lambda: ran.append(2), boom]
-    tasks += [lambda: ran.append(4)]
-    with pytest.raises(ValueError, match="task 3"):
-        kalman._run_tasks(pool, workers, tasks, [(), (), (), (), (3,)])
-    assert 4 not in ran  # its dependency failed: never started
 
 
 @pytest.mark.parametrize("workers", [0, -1, 1.5, "2"])

@@ -87,10 +87,12 @@ def test_a_frequency_shift_is_seen() -> None:
 
 
 def test_bad_input() -> None:
-    with pytest.raises(DimensionError, match="y must be"):
+    with pytest.raises(DimensionError, match=r"y has shape \(10,\), expected \(n_channels"):
         track_modes(np.zeros(10), 10.0, [1.0], [0.01])
-    with pytest.raises(DimensionError, match="non-finite"):
+    with pytest.raises(DimensionError, match="y has a non-finite sample at channel 0, index 0"):
         track_modes(np.full((1, 100), np.nan), 10.0, [1.0], [0.01])
+    with pytest.raises(DimensionError, match="fs_hz must be a positive sample rate, got 0"):
+        track_modes(np.zeros((1, 100)), 0.0, [1.0], [0.01])
     with pytest.raises(DimensionError, match="shapes has shape"):
         track_modes(np.zeros((2, 100)), 10.0, [1.0], [0.01], shapes=np.ones((1, 3)))
     with pytest.raises(DimensionError, match="reference_damping"):
@@ -160,9 +162,9 @@ def test_zero_or_absent_drive_falls_back_to_outputs_only() -> None:
     assert a.frequency_hz == pytest.approx(b.frequency_hz)
     assert math.isnan(a.fit_frequency_sigma_hz)
     assert a.best_frequency_sigma_hz == a.frequency_sigma_hz
-    with pytest.raises(DimensionError, match="u has shape"):
+    with pytest.raises(DimensionError, match=f"u has {u.shape[1] - 1} samples, expected"):
         track_modes(y, 5.0, [0.6], [0.005], u=u[:, :-1])
-    with pytest.raises(DimensionError, match="u holds non-finite"):
+    with pytest.raises(DimensionError, match="u has a non-finite sample at channel 0, index 0"):
         track_modes(y, 5.0, [0.6], [0.005], u=np.full_like(u, np.nan))
 
 
