@@ -26,12 +26,18 @@ similar load; the two-worker figure needs two idle cores, and a wall time far ab
 means other processes held the cores).
 Usage: .venv/bin/python bench/observer.py [--reps 5] [--threads N]  (--threads sets OPENBLAS/OMP
 threads for this process only; default 1, 0 = as set).
+
+Before and after a change: ``--baseline DIR`` with another revision's tree in DIR
+(``git archive REV | tar -x -C DIR``) also runs that tree's observer in this process, rep by
+rep between ours, as base_batch, base_batch_1w, base_batch_out and base_stream_1s, and prints
+each ours / base ratio and both against the anchors.
 """
 
 from __future__ import annotations
 
 import argparse
 import atexit
+import importlib
 import json
 import os
 import shutil
@@ -40,6 +46,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from types import ModuleType
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--reps", type=int, default=5)
@@ -52,6 +59,12 @@ ap.add_argument(
 )
 ap.add_argument("--no-anchors", action="store_true")
 ap.add_argument("--json", type=str, default=None, help="write the results here")
+ap.add_argument(
+    "--baseline",
+    type=Path,
+    default=None,
+    help="another revision's tree (git archive REV | tar -x -C DIR): its observer runs beside ours",
+)
 args, _unknown = ap.parse_known_args()
 if args.threads:
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -63,12 +76,44 @@ import scipy.signal as sig  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+from collections.abc import Callable  # noqa: E402
+from typing import Any  # noqa: E402
+
 from observer import (  # noqa: E402
     KalmanObserver,
     ObserverOutput,
     StateSpaceModel,
     observer_system,
 )
+
+
+def load_baseline(tree: Path) -> ModuleType:
+    """Import another tree's ``observer`` package beside ours (both stay usable).
+
+    Our modules leave ``sys.modules`` while the baseline imports (so its relative imports
+    bind to its own files), then come back; the baseline's modules are kept alive only by
+    the returned package.
+    """
+
+    def take() -> dict[str, ModuleType]:
+        return {
+            k: sys.modules.pop(k)
+            for k in list(sys.modules)
+            if k == "observer" or k.startswith("observer.")
+        }
+
+    ours = take()
+    sys.path.insert(0, str(tree.resolve()))
+    try:
+        base = importlib.import_module("observer")
+    finally:
+        sys.path.remove(str(tree.resolve()))
+        take()
+        sys.modules.update(ours)
+    if Path(base.__file__ or "").resolve().parent != (tree / "observer").resolve():
+        raise SystemExit(f"--baseline {tree}: imported {base.__file__} instead")
+    return base
+
 
 ANCHOR_PY = ROOT / "bench" / ".anchors" / "bin" / "python"
 FS_HZ, N, N_MODES = 50.0, 90_000, 15
@@ -195,13 +240,35 @@ def ours_stream() -> list[ObserverOutput]:
     return [obs.update(u[:, i : i + step], y[:, i : i + step]) for i in range(0, N, step)]
 
 
-def as_matrix(res: np.ndarray | ObserverOutput | list[ObserverOutput]) -> np.ndarray:
+base_methods: dict[str, Callable[[], Any]] = {}
+if args.baseline is not None:
+    _base = load_baseline(args.baseline)
+    _bm = _base.StateSpaceModel(m.A, m.B, m.C, m.D, m.dt_s)
+    base_obs = _base.KalmanObserver(_bm, process_noise=Qn, measurement_noise=Rn)
+    base_obs_1w = _base.KalmanObserver(_bm, gains=base_obs.gains, workers=1)
+    BASE_BUF = np.empty((N, q))
+
+    def base_stream() -> list[Any]:
+        base_obs.reset()
+        step = int(FS_HZ)
+        return [base_obs.update(u[:, i : i + step], y[:, i : i + step]) for i in range(0, N, step)]
+
+    base_methods = {
+        "base_batch": lambda: base_obs.run(u, y),
+        "base_batch_1w": lambda: base_obs_1w.run(u, y),
+        "base_batch_out": lambda: base_obs.run(u, y, out=BASE_BUF),
+        "base_stream_1s": base_stream,
+    }
+    print(f"baseline: {_base.__file__}", flush=True)
+
+
+def as_matrix(res: Any) -> np.ndarray:
     """(33, N) [x^; y^] of any method, built after the clock stops (not part of the timing)."""
-    if isinstance(res, ObserverOutput):
-        return np.vstack([res.states, res.outputs])
     if isinstance(res, list):
         return np.vstack([np.hstack([p.states for p in res]), np.hstack([p.outputs for p in res])])
-    return res
+    if hasattr(res, "states"):  # an ObserverOutput, ours or the baseline's
+        return np.vstack([res.states, res.outputs])
+    return np.asarray(res)
 
 
 def scipy_dlsim() -> np.ndarray:
@@ -281,6 +348,7 @@ methods = {
     "ours_batch_1w": ours_batch_1w,
     "ours_batch_out": ours_batch_out,
     "ours_stream_1s": ours_stream,
+    **base_methods,
     "numpy_loop": numpy_loop,
 }
 if _BLAS_CTL is not None:
@@ -296,9 +364,13 @@ ext: dict[str, list[dict[str, float]]] = {}
 outs: dict[str, np.ndarray] = {}
 ours_batch()  # warm-up (allocations, BLAS and worker threads)
 ours_batch_1w()
+for name in ("base_batch", "base_batch_1w"):
+    if name in methods:
+        methods[name]()
 spare = [spare_cores()]
 for rep in range(args.reps):
-    for name, fn in methods.items():
+    # every other rep in reverse order: no method always runs just after the same other
+    for name, fn in list(methods.items())[:: -1 if rep % 2 else 1]:
         if name == "numpy_loop" and rep >= 2:
             continue  # ~1 s each; two repetitions are enough for the reference
         limiter = None
@@ -409,5 +481,18 @@ for anchor, issue_sps in (("scipy_dlsim", 0.24e6), ("control_forced", 0.20e6)):
             f"{need:.0f}x where the issue measured it "
             f"({'met' if ours / a_sps >= need else 'NOT met'})"
         )
+if base_methods:
+    print("\nagainst the baseline (median samples/s, ours / base; above 1: ours faster):")
+    for name in base_methods:
+        mine = rows[name.replace("base_", "ours_")]["samples_per_s"]
+        theirs = rows[name]["samples_per_s"]
+        assert isinstance(mine, float)
+        assert isinstance(theirs, float)
+        line = f"  {name.replace('base_', 'ours_'):16s} / {name:16s} {mine / theirs:6.3f}"
+        for anchor in ("scipy_dlsim", "control_forced"):
+            a_sps = rows.get(anchor, {}).get("samples_per_s")
+            if isinstance(a_sps, float):
+                line += f"; {anchor} x: ours {mine / a_sps:6.1f}, base {theirs / a_sps:6.1f}"
+        print(line)
 if args.json:
     Path(args.json).write_text(json.dumps(rows, indent=1))

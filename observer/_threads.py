@@ -19,7 +19,7 @@ from __future__ import annotations
 import contextlib
 import sys
 import threading
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
@@ -46,11 +46,13 @@ __all__ = [
 GIL_SWITCH_INTERVAL_S = 1e-4
 
 
-class _SharedSetting:
+class _SharedSetting(contextlib.AbstractContextManager[None]):
     """One process-wide setting held by overlapping callers, depth-counted.
 
-    ``apply()`` changes the setting and returns the function that undoes it; it runs when
-    the first holder enters, the undo when the last one leaves.
+    Used as a context manager from any number of threads at once: ``apply()`` changes the
+    setting and returns the function that undoes it; it runs when the first holder
+    enters, the undo when the last one leaves. (A class rather than a generator: entering
+    costs a third less, and the short streaming updates enter twice per call.)
     """
 
     def __init__(self, apply: Callable[[], Callable[[], None]]) -> None:
@@ -59,24 +61,18 @@ class _SharedSetting:
         self._depth = 0
         self._undo: Callable[[], None] | None = None
 
-    @contextlib.contextmanager
-    def hold(self, active: bool = True) -> Iterator[None]:
-        """Hold the setting for the block (nothing at all when ``active`` is false)."""
-        if not active:
-            yield
-            return
+    def __enter__(self) -> None:
         with self._lock:
             if self._depth == 0:
                 self._undo = self._apply()
             self._depth += 1
-        try:
-            yield
-        finally:
-            with self._lock:
-                self._depth -= 1
-                if self._depth == 0 and self._undo is not None:
-                    self._undo()
-                    self._undo = None
+
+    def __exit__(self, *exc: object) -> None:
+        with self._lock:
+            self._depth -= 1
+            if self._depth == 0 and self._undo is not None:
+                self._undo()
+                self._undo = None
 
 
 _SCAN_LOCK = threading.Lock()
@@ -113,16 +109,17 @@ def _shorten_switch_interval() -> Callable[[], None]:
 
 _BLAS = _SharedSetting(_limit_blas)
 _SWITCH = _SharedSetting(_shorten_switch_interval)
+_NOTHING = contextlib.nullcontext()
 
 
 def one_blas_thread(active: bool = True) -> contextlib.AbstractContextManager[None]:
     """Hold BLAS at one thread for the block (shared, depth-counted; a no-op if inactive)."""
-    return _BLAS.hold(active and ThreadpoolController is not None)
+    return _BLAS if active and ThreadpoolController is not None else _NOTHING
 
 
 def short_switch_interval(active: bool = True) -> contextlib.AbstractContextManager[None]:
     """Hold ``sys.getswitchinterval()`` at :data:`GIL_SWITCH_INTERVAL_S` for the block."""
-    return _SWITCH.hold(active)
+    return _SWITCH if active else _NOTHING
 
 
 def blas_needs_limit() -> bool:

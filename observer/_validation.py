@@ -39,7 +39,7 @@ _T = TypeVar("_T")
 
 
 def _first_non_finite(arr: np.ndarray) -> tuple[int, ...] | None:
-    if np.all(np.isfinite(arr)):
+    if np.isfinite(arr).all():  # the method, not np.all: a third of a 1-sample update's check
         return None
     return tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
 
