@@ -1,6 +1,8 @@
 """modescope observer core: pure numerics for identification and modal observers.
 
-Imports numpy and scipy only (python-control in :mod:`observer.interop` alone).
+Imports numpy and scipy only (python-control in :mod:`observer.interop` alone). The array
+aliases (``FloatArray`` ...) are exported for recordings and server, which must not
+define their own.
 """
 
 from .document import load_model_file, model_from_document, model_to_document, summarize_model
@@ -40,13 +42,17 @@ from .tracking import (
     frequency_uncertainty,
     track_modes,
 )
-from .types import ModalModel, Mode, StateSpaceModel
+from .types import BoolArray, ComplexArray, FloatArray, IntArray, ModalModel, Mode, StateSpaceModel
 
 __all__ = [
+    "BoolArray",
     "Calibration",
+    "ComplexArray",
     "DimensionError",
+    "FloatArray",
     "IdentificationError",
     "IdentificationResult",
+    "IntArray",
     "KalmanGains",
     "KalmanObserver",
     "ModalModel",
