@@ -23,7 +23,8 @@ from typing import Any, Literal
 
 import numpy as np
 import orjson
-from numpy.typing import NDArray
+
+from observer import FloatArray, IntArray
 
 from . import _mcap
 from .errors import (
@@ -43,9 +44,6 @@ __all__ = [
     "TimingReport",
     "open_recording",
 ]
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
 
 
 @dataclass(frozen=True)

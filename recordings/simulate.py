@@ -39,7 +39,7 @@ import scipy.linalg as la
 import scipy.signal as sig
 from numpy.typing import ArrayLike, NDArray
 
-from observer import StateSpaceModel
+from observer import FloatArray, StateSpaceModel
 
 from .errors import RecordingError
 from .writer import RecordingWriter
@@ -58,8 +58,6 @@ __all__ = [
     "write_demo",
     "write_simulation",
 ]
-
-FloatArray = NDArray[np.float64]
 
 G_MS2: Final = 9.81
 INPUT_NAMES: Final = ("xCorr", "zCorr", "tyCorr")

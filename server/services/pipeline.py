@@ -20,15 +20,13 @@ import scipy.signal
 from numpy.typing import NDArray
 
 import observer
-from observer import StateSpaceModel, track_modes
+from observer import FloatArray, StateSpaceModel, track_modes
 
 from . import backend
 from .errors import InvalidInputError
 from .sources import SignalSource, open_source
 
 __all__ = ["ModelRuntime", "Pipeline", "PipelineConfig", "Ring"]
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

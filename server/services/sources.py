@@ -15,16 +15,14 @@ from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
-from numpy.typing import NDArray
 
 import recordings
+from observer import FloatArray
 
 from . import backend
 from .errors import InvalidInputError
 
 __all__ = ["ArraySource", "McapSource", "SignalSource", "open_source", "save_arrays"]
-
-FloatArray = NDArray[np.float64]
 
 
 class SignalSource(Protocol):
