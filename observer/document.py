@@ -8,7 +8,6 @@ steady-state gain comes from the DARE, :func:`observer.kalman.steady_state_kalma
 
 from __future__ import annotations
 
-import io
 import json
 import math
 from collections.abc import Mapping
@@ -17,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from . import _validation as check
+from ._model_files import from_mat, from_npz
 from .errors import DimensionError, ModelDocumentError, NumericalError
 from .gramians import _hsv_of_stable, _observability, spectral_radius
 from .kalman import steady_state_kalman
@@ -115,30 +115,11 @@ def _rows(doc: Mapping[str, Any], key: str) -> int:
         raise ModelDocumentError(f"{key} must be a matrix (a list of rows)") from None
 
 
-def model_from_document(doc: Mapping[str, Any]) -> StateSpaceModel:
-    """Build a model from a ``modescope.model/1`` document.
+def _check_header(doc: Mapping[str, Any]) -> tuple[float, bool]:
+    """Check a document's form before its matrices; return its sample rate and gain kind.
 
-    Parameters
-    ----------
-    doc : mapping
-        The document (parsed JSON, or arrays from a ``.mat`` / ``.npz`` file).
-
-    Returns
-    -------
-    StateSpaceModel
-        With ``K`` and ``noise_covariance`` (solved from the DARE when the document gives
-        ``process_noise`` and ``measurement_noise``), ``dt_s = 1 / sample_rate_hz``,
-        name from ``name`` and ``metadata["suspension"]``.
-
-    Raises
-    ------
-    ModelDocumentError
-        On a wrong ``format``, missing keys (named), names that do not match the
-        matrices, an order above ``MAX_STATES``, an invalid sample rate, mis-shaped or
-        non-finite matrices (message naming the matrix and the shapes).
-    NotObservableError, NumericalError
-        When the Riccati equation for ``process_noise``/``measurement_noise`` has no
-        stabilising solution.
+    The kind is True for ``K`` with ``noise_covariance``, False for ``process_noise`` with
+    ``measurement_noise``.
     """
     if not isinstance(doc, Mapping):
         raise ModelDocumentError(
@@ -168,6 +149,35 @@ def model_from_document(doc: Mapping[str, Any]) -> StateSpaceModel:
             "measurement_noise"
             + (f"; it has only {', '.join(given)}" if given else "; it has none of them")
         )
+    return float(rate), len(has_k) == 2
+
+
+def model_from_document(doc: Mapping[str, Any]) -> StateSpaceModel:
+    """Build a model from a ``modescope.model/1`` document.
+
+    Parameters
+    ----------
+    doc : mapping
+        The document (parsed JSON, or arrays from a ``.mat`` / ``.npz`` file).
+
+    Returns
+    -------
+    StateSpaceModel
+        With ``K`` and ``noise_covariance`` (solved from the DARE when the document gives
+        ``process_noise`` and ``measurement_noise``), ``dt_s = 1 / sample_rate_hz``,
+        name from ``name`` and ``metadata["suspension"]``.
+
+    Raises
+    ------
+    ModelDocumentError
+        On a wrong ``format``, missing keys (named), names that do not match the
+        matrices, an order above ``MAX_STATES``, an invalid sample rate, mis-shaped or
+        non-finite matrices (message naming the matrix and the shapes).
+    NotObservableError, NumericalError
+        When the Riccati equation for ``process_noise``/``measurement_noise`` has no
+        stabilising solution.
+    """
+    rate, identified = _check_header(doc)
     try:
         A = check.square("A", doc["A"])
         n = A.shape[0]
@@ -196,7 +206,7 @@ def model_from_document(doc: Mapping[str, Any]) -> StateSpaceModel:
             name=name,
             metadata={} if suspension is None else {"suspension": suspension},
         )
-        if len(has_k) == 2:
+        if identified:
             K = check.matrix("K", doc["K"], (n, p))
             R = check.matrix("noise_covariance", doc["noise_covariance"], (p, p))
             source = "identified"
@@ -223,97 +233,6 @@ def model_from_document(doc: Mapping[str, Any]) -> StateSpaceModel:
         )
     except DimensionError as exc:
         raise ModelDocumentError(str(exc)) from None
-
-
-def _mat_names(value: Any) -> list[str] | None:
-    """Flatten a MATLAB char array or cell array of names from loadmat into strings."""
-    arr = np.asarray(value)
-    if arr.dtype.kind == "U":
-        return [str(s).strip() for s in arr.ravel()]
-    if arr.dtype == object:
-        out: list[str] = []
-        for item in arr.ravel():
-            sub = _mat_names(item)
-            if sub is None:
-                return None
-            out.extend(sub)
-        return out
-    return None
-
-
-def _from_mat(data: bytes) -> dict[str, Any]:
-    import scipy.io
-
-    try:
-        mat = scipy.io.loadmat(io.BytesIO(data), squeeze_me=False, mat_dtype=True)  # type: ignore[arg-type]
-    except NotImplementedError:
-        raise ModelDocumentError(
-            "MATLAB v7.3 (HDF5) files are not supported: save with save(..., '-v7')"
-        ) from None
-    except Exception as exc:  # scipy raises many types for damaged files
-        raise ModelDocumentError(f"not a readable MATLAB .mat file: {exc}") from None
-    missing = [k for k in ("A", "B", "C", "Ts") if k not in mat]
-    if missing:
-        raise ModelDocumentError(f"the .mat file lacks the variable(s) {', '.join(missing)}")
-    ts = np.asarray(mat["Ts"], dtype=np.float64).ravel()
-    if ts.size != 1 or not np.isfinite(ts[0]) or ts[0] <= 0:
-        raise ModelDocumentError(
-            f"Ts must be one positive sample period in seconds (a discrete idss), got {ts.tolist()}"
-        )
-    doc: dict[str, Any] = {"format": FORMAT, "sample_rate_hz": 1.0 / float(ts[0])}
-    for src, dst in (
-        ("A", "A"),
-        ("B", "B"),
-        ("C", "C"),
-        ("D", "D"),
-        ("K", "K"),
-        ("NoiseVariance", "noise_covariance"),
-        ("process_noise", "process_noise"),
-        ("measurement_noise", "measurement_noise"),
-    ):
-        if src in mat:
-            arr = np.asarray(mat[src])
-            if arr.dtype.kind not in "fiub":
-                raise ModelDocumentError(f"{src} in the .mat file is not a numeric matrix")
-            doc[dst] = np.atleast_2d(arr.astype(np.float64))
-    for src, dst in (("InputName", "inputs"), ("OutputName", "outputs")):
-        if src in mat:
-            names = _mat_names(mat[src])
-            if names is None:
-                raise ModelDocumentError(f"{src} in the .mat file is not a list of names")
-            doc[dst] = names
-    for key in ("name", "suspension"):
-        if key in mat:
-            names = _mat_names(mat[key])
-            if names:
-                doc[key] = names[0]
-    return doc
-
-
-def _from_npz(data: bytes) -> dict[str, Any]:
-    try:
-        npz = np.load(io.BytesIO(data), allow_pickle=False)
-    except Exception as exc:
-        raise ModelDocumentError(f"not a readable .npz file: {exc}") from None
-    doc: dict[str, Any] = {}
-    with npz:
-        for key in npz.files:
-            try:
-                arr = npz[key]
-            except ValueError as exc:
-                raise ModelDocumentError(
-                    f"{key} in the .npz file is a pickled object array, which is refused "
-                    f"for safety ({exc}); store numbers and strings only"
-                ) from None
-            if arr.dtype.kind == "U":
-                doc[key] = str(arr[()]) if arr.ndim == 0 else [str(s) for s in arr.ravel()]
-            elif arr.dtype.kind in "fiub":
-                doc[key] = arr.item() if arr.ndim == 0 else arr
-            else:
-                raise ModelDocumentError(
-                    f"{key} in the .npz file has unsupported dtype {arr.dtype}"
-                )
-    return doc
 
 
 def load_model_file(data: bytes, filename: str) -> StateSpaceModel:
@@ -347,9 +266,9 @@ def load_model_file(data: bytes, filename: str) -> StateSpaceModel:
         except (ValueError, UnicodeDecodeError) as exc:
             raise ModelDocumentError(f"{filename} is not valid JSON: {exc}") from None
     elif ext == "mat":
-        doc = _from_mat(data)
+        doc = from_mat(data)
     elif ext == "npz":
-        doc = _from_npz(data)
+        doc = from_npz(data)
     else:
         raise ModelDocumentError(
             f"unsupported model file type {('.' + ext) if ext else filename!r}: "

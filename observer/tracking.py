@@ -32,12 +32,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 import scipy.optimize
 import scipy.signal
 from numpy.typing import ArrayLike
 
 from . import _validation as check
+from ._poles import arx_poles, pole_sigma, ssi_poles
 from .errors import DimensionError
 from .types import ComplexArray, FloatArray
 
@@ -163,101 +163,6 @@ def _sosfiltfilt(sos: FloatArray, x: FloatArray) -> FloatArray:
     return np.asarray(scipy.signal.sosfiltfilt(np.array(sos), x, axis=1), dtype=np.float64)
 
 
-def _ssi_poles(X: FloatArray, n: int, rows: int) -> ComplexArray:
-    """Poles of covariance-driven stochastic subspace identification (SSI-cov).
-
-    Output correlations ``R_k`` (k >= 1, so white measurement noise drops out) fill a
-    block Toeplitz matrix whose SVD gives the observability matrix; its shift invariance
-    gives ``A`` (Peeters & De Roeck 1999, "Reference-based stochastic subspace
-    identification for output-only modal analysis", MSSP 13, 855-878, eqs. 8-12, p. 859).
-    """
-    p, N = X.shape
-    lags = 2 * rows
-    R = [X[:, k:] @ X[:, : N - k].T / (N - k) for k in range(1, lags + 1)]
-    H = np.block([[R[r + c] for c in range(rows)] for r in range(rows)])
-    U, sv, _ = np.linalg.svd(H)
-    n = min(n, int(np.count_nonzero(sv > sv[0] * 1e-12)), (rows - 1) * p)
-    if n < 2:
-        return np.zeros(0, dtype=np.complex128)
-    Obs = U[:, :n] * np.sqrt(sv[:n])
-    A = np.linalg.lstsq(Obs[:-p], Obs[p:], rcond=None)[0]
-    return np.linalg.eigvals(A).astype(np.complex128)
-
-
-def _ar_poles(x: FloatArray, order: int) -> ComplexArray:
-    """Poles of a least-squares AR(order) fit of ``x`` (Ljung 1999, eq. 7.34, p. 204)."""
-    n = x.size
-    if n <= 3 * order:
-        return np.zeros(0, dtype=np.complex128)
-    X = np.column_stack([x[order - j - 1 : n - j - 1] for j in range(order)])
-    a, *_ = np.linalg.lstsq(X, x[order:], rcond=None)
-    return np.roots(np.concatenate(([1.0], -a))).astype(np.complex128)
-
-
-def _arx_poles(
-    x: FloatArray, U: FloatArray, order: int
-) -> tuple[ComplexArray, FloatArray, FloatArray]:
-    """Poles of a least-squares ARX(order, order) fit of ``x`` driven by ``U``, and their spread.
-
-    ``A(q) x = sum_j B_j(q) u_j + e`` with ``A`` and every ``B_j`` of degree ``order``
-    (Ljung 1999, eq. 4.7 and 7.34, pp. 81 and 204). Returns the poles, the parameter
-    covariance ``sigma_e^2 (Phi^T Phi)^-1`` of the ``order`` AR coefficients (Ljung 1999,
-    eq. 9.17, p. 284) and the AR coefficients ``a`` (``x_k = sum a_j x_{k-j} + ...``).
-    """
-    n = x.size
-    m = U.shape[0]
-    n_par = order * (1 + m) + m
-    if n <= 3 * n_par:
-        return np.zeros(0, dtype=np.complex128), np.zeros((0, 0)), np.zeros(0)
-    cols = [x[order - j - 1 : n - j - 1] for j in range(order)]
-    for k in range(m):
-        cols += [U[k, order - j : n - j] for j in range(order + 1)]
-    Phi = np.column_stack(cols)
-    scale = np.sqrt(np.mean(Phi * Phi, axis=0))
-    scale[scale == 0] = 1.0
-    Phi = Phi / scale
-    target = x[order:]
-    # normal equations (columns scaled to unit RMS, a whisker of ridge for rank-deficient
-    # drives): one Cholesky solve instead of an SVD, and the inverse is the covariance
-    G = Phi.T @ Phi
-    G[np.diag_indices_from(G)] += 1e-9 * float(np.trace(G)) / G.shape[0]
-    try:
-        cho = scipy.linalg.cho_factor(G)
-    except np.linalg.LinAlgError:
-        return np.zeros(0, dtype=np.complex128), np.zeros((0, 0)), np.zeros(0)
-    theta = scipy.linalg.cho_solve(cho, Phi.T @ target)
-    resid = target - Phi @ theta
-    dof = max(1, target.size - Phi.shape[1])
-    s2 = float(resid @ resid) / dof
-    cov = s2 * scipy.linalg.cho_solve(cho, np.eye(G.shape[0])[:, :order])[:order]
-    a = theta[:order] / scale[:order]
-    cov_a = cov[:, :order] / np.outer(scale[:order], scale[:order])
-    poles = np.roots(np.concatenate(([1.0], -a))).astype(np.complex128)
-    return poles, cov_a, a
-
-
-def _pole_sigma(z: complex, a: FloatArray, cov_a: FloatArray, fs_d: float) -> tuple[float, float]:
-    """One-sigma frequency (Hz) and damping of the pole ``z`` of ``z^n - sum a_j z^(n-j)``.
-
-    First-order propagation: ``dz / da_j = z^(n-j) / A'(z)`` (implicit differentiation of
-    ``A(z) = 0``), then ``s = fs log z``, ``f = |s| / 2 pi``, ``zeta = -Re s / |s|``.
-    """
-    n = a.size
-    dA = n * z ** (n - 1) - sum((n - j) * a[j - 1] * z ** (n - j - 1) for j in range(1, n))
-    if dA == 0:
-        return math.nan, math.nan
-    g = np.array([z ** (n - j) for j in range(1, n + 1)]) / dA  # dz/da_j
-    s = np.log(z) * fs_d
-    ds = fs_d * g / z
-    mag = abs(s)
-    # df = Re(conj(s) ds) / (2 pi |s|); dzeta = -Re(ds)/|s| + Re(s) Re(conj(s) ds)/|s|^3
-    r_f = (np.conj(s) * ds).real / (2 * np.pi * mag)
-    r_z = -ds.real / mag + s.real * (np.conj(s) * ds).real / mag**3
-    var_f = float(r_f @ cov_a @ r_f)
-    var_z = float(r_z @ cov_a @ r_z)
-    return math.sqrt(max(var_f, 0.0)), math.sqrt(max(var_z, 0.0))
-
-
 def track_modes(
     y: ArrayLike,
     fs_hz: float,
@@ -313,21 +218,7 @@ def track_modes(
     DimensionError
         On a wrong shape or non-finite samples.
     """
-    Y = check.signals("y", y, flat_ok=False)
-    f_ref = np.atleast_1d(np.asarray(reference_hz, dtype=np.float64))
-    z_ref = np.atleast_1d(np.asarray(reference_damping, dtype=np.float64))
-    if f_ref.shape != z_ref.shape:
-        raise DimensionError(f"reference_damping has shape {z_ref.shape}, expected {f_ref.shape}")
-    S = None if shapes is None else np.asarray(shapes, dtype=np.complex128)
-    if S is not None and S.shape != (f_ref.size, Y.shape[0]):
-        raise DimensionError(f"shapes has shape {S.shape}, expected {(f_ref.size, Y.shape[0])}")
-    Uk: FloatArray | None = None
-    if u is not None:
-        Uk = check.signals("u", u, n_samples=Y.shape[1], flat_ok=False)
-        Uk = Uk[np.std(Uk, axis=1) > 0]
-        if Uk.shape[0] == 0:
-            Uk = None
-    fs = check.positive_number("fs_hz", fs_hz, "a positive sample rate")
+    Y, fs, f_ref, z_ref, S, Uk = _checked(y, fs_hz, reference_hz, reference_damping, shapes, u)
     T = Y.shape[1] / fs
     out = []
     wanted = range(f_ref.size) if only is None else [int(k) for k in only]
@@ -354,6 +245,33 @@ def track_modes(
             )
         )
     return tuple(out)
+
+
+def _checked(
+    y: ArrayLike,
+    fs_hz: float,
+    reference_hz: ArrayLike,
+    reference_damping: ArrayLike,
+    shapes: ArrayLike | None,
+    u: ArrayLike | None,
+) -> tuple[FloatArray, float, FloatArray, FloatArray, ComplexArray | None, FloatArray | None]:
+    """Check the inputs of :func:`track_modes`; return them with ``u`` without silent channels."""
+    Y = check.signals("y", y, flat_ok=False)
+    f_ref = np.atleast_1d(np.asarray(reference_hz, dtype=np.float64))
+    z_ref = np.atleast_1d(np.asarray(reference_damping, dtype=np.float64))
+    if f_ref.shape != z_ref.shape:
+        raise DimensionError(f"reference_damping has shape {z_ref.shape}, expected {f_ref.shape}")
+    S = None if shapes is None else np.asarray(shapes, dtype=np.complex128)
+    if S is not None and S.shape != (f_ref.size, Y.shape[0]):
+        raise DimensionError(f"shapes has shape {S.shape}, expected {(f_ref.size, Y.shape[0])}")
+    Uk: FloatArray | None = None
+    if u is not None:
+        Uk = check.signals("u", u, n_samples=Y.shape[1], flat_ok=False)
+        Uk = Uk[np.std(Uk, axis=1) > 0]
+        if Uk.shape[0] == 0:
+            Uk = None
+    fs = check.positive_number("fs_hz", fs_hz, "a positive sample rate")
+    return Y, fs, f_ref, z_ref, S, Uk
 
 
 def _track_one(
@@ -397,12 +315,12 @@ def _track_one(
     if U is not None:
         Uf = XUf[p:]
         x = _projection(S, i, p) @ Xf if S is not None else Xf.sum(axis=0)
-        poles, cov_a, a = _arx_poles(x, Uf, n_ssi)
+        poles, cov_a, a = arx_poles(x, Uf, n_ssi)
     else:
         if S is not None:
             # weight the channels by how strongly this mode shows on them (a spatial filter)
             Xf = Xf * (0.1 + np.abs(_projection(S, i, p)))[:, None]
-        poles = _ssi_poles(Xf, n_ssi, rows)
+        poles = ssi_poles(Xf, n_ssi, rows)
     poles = poles[(poles.imag > 1e-9) & (np.abs(poles) < 1.0) & (np.abs(poles) > 0)]
     if poles.size == 0:
         return nan
@@ -430,7 +348,7 @@ def _track_one(
                 return nan
             sf = sz = math.nan
             if a is not None and cov_a is not None:
-                sf, sz = _pole_sigma(complex(poles[c]), a, cov_a, fs_d)
+                sf, sz = pole_sigma(complex(poles[c]), a, cov_a, fs_d)
             return float(fc[c]), float(zc[c]), sf, sz, method
     return nan
 
