@@ -322,10 +322,26 @@ def _message(buf: Buffer, path: str, layout: Layout, pos: int, nxt: int) -> None
     layout.add_times(1, t, t)
 
 
+_SCANNED = frozenset(
+    (
+        _mcap.OP_HEADER,
+        _mcap.OP_SCHEMA,
+        _mcap.OP_CHANNEL,
+        _mcap.OP_CHUNK,
+        _mcap.OP_METADATA,
+        _mcap.OP_ATTACHMENT,
+        _mcap.OP_DATA_END,
+        _mcap.OP_FOOTER,
+    )
+)
+
+
 def _record(
     buf: Buffer, path: str, layout: Layout, op: int, pos: int, nxt: int, *, open_chunks: bool
 ) -> bool:
     """Take one record of the data section into ``layout``; True at its end."""
+    if op not in _SCANNED:
+        return False  # message indexes, and opcodes a later version may add
     r = rec.decode(buf, op, pos + 9, nxt, _mcap.where(path, pos, "record"))
     if isinstance(r, rec.Header):
         layout.library = r.library

@@ -8,8 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from mcap.reader import make_reader
-from mcap.writer import Writer
-from rec_helpers import SIGNALS, T0_NS, write_recording
+from mcap.writer import CompressionType, IndexType, Writer
+from rec_helpers import SIGNALS, T0_NS, make_signals, write_recording
+from test_official_writer import write_official
 
 from recordings import (
     CorruptRecordingError,
@@ -264,17 +265,135 @@ def test_bodies_in_another_key_order_or_spacing_read_correctly(tmp_path: Path) -
     np.testing.assert_array_equal(data[2], 0.5 * np.arange(30.0))
 
 
-def test_lz4_chunks_are_unsupported_not_corrupt(tmp_path: Path) -> None:
+def test_unknown_compression_is_unsupported_not_corrupt(tmp_path: Path) -> None:
     from recordings import UnsupportedRecordingError
 
-    path = tmp_path / "lz4.mcap"
+    path = tmp_path / "brotli.mcap"
     _handmade(path, [_body(i) for i in range(10)])
     data = bytearray(path.read_bytes())
     offsets = _chunk_offsets(path)
-    # the chunk's compression string follows start, end, size, crc: "zstd" -> "lz4!"
+    # the chunk's compression string follows start, end, size, crc: "zstd" -> "brot"
     at = offsets[0] + 9 + 28 + 4
     assert data[at : at + 4] == b"zstd"
-    data[at : at + 4] = b"lz4!"
+    data[at : at + 4] = b"brot"
     path.write_bytes(bytes(data))
-    with pytest.raises(UnsupportedRecordingError, match="compression 'lz4!'"):
+    with pytest.raises(UnsupportedRecordingError, match="compression 'brot'; only zstd, lz4"):
         open_recording(path).read("xLvdt")
+
+
+def _official(
+    tmp_path: Path, compression: CompressionType, **options: object
+) -> tuple[Path, dict[str, np.ndarray], list[int]]:
+    """An official-writer file in the contract's layout, 200 samples in many chunks."""
+    path = tmp_path / f"official-{compression.name.lower()}.mcap"
+    sig = make_signals(200, seed=11)
+    write_official(path, sig, compression=compression, **options)
+    return path, sig, _top_level_chunks(path)
+
+
+def _top_level_chunks(path: Path) -> list[int]:
+    """Offsets of the top-level Chunk records (the data section walked by hand)."""
+    data = path.read_bytes()
+    pos, out = 8, []
+    while pos < len(data) - 8:
+        op, length = struct.unpack_from("<BQ", data, pos)
+        if op == 0x06:
+            out.append(pos)
+        if op == 0x02:
+            break
+        pos += 9 + length
+    return out
+
+
+@pytest.mark.parametrize(
+    "compression", [CompressionType.LZ4, CompressionType.ZSTD, CompressionType.NONE]
+)
+def test_chunk_cut_short_names_file_and_offset(
+    tmp_path: Path, compression: CompressionType
+) -> None:
+    """A chunk whose records were cut short (record and sizes shrunk to match, no summary)."""
+    path, sig, offsets = _official(
+        tmp_path,
+        compression,
+        use_statistics=False,
+        index_types=IndexType.NONE,
+        repeat_channels=False,
+        repeat_schemas=False,
+        use_summary_offsets=False,
+    )
+    assert len(offsets) > 4
+    at = offsets[3]
+    data = bytearray(path.read_bytes())
+    (length,) = struct.unpack_from("<Q", data, at + 1)
+    comp_len = len(compression.name) if compression != CompressionType.NONE else 0
+    size_at = at + 9 + 8 + 8 + 8 + 4 + 4 + comp_len  # the records' byte length
+    (n,) = struct.unpack_from("<Q", data, size_at)
+    cut = 12
+    struct.pack_into("<Q", data, at + 1, length - cut)
+    struct.pack_into("<Q", data, size_at, n - cut)
+    del data[size_at + 8 + n - cut : size_at + 8 + n]
+    bad = tmp_path / "cut.mcap"
+    bad.write_bytes(bytes(data))
+    with pytest.raises(CorruptRecordingError, match=rf"cut\.mcap: chunk at byte {at}") as err:
+        open_recording(bad).read(list(SIGNALS))
+    assert isinstance(err.value, RecordingError)
+    rec = open_recording(bad, salvage=True)
+    assert isinstance(rec.damage, CorruptRecordingError)
+    _, got = rec.read(list(SIGNALS), on_timing="ignore")
+    assert 0 < got.shape[1] < 200
+    np.testing.assert_array_equal(got[3], sig["xLvdt"][: got.shape[1]])
+
+
+def test_lz4_chunk_with_a_bad_crc(tmp_path: Path) -> None:
+    path, sig, offsets = _official(tmp_path, CompressionType.LZ4)
+    at = offsets[2]
+    crc_at = at + 9 + 24
+    data = bytearray(path.read_bytes())
+    data[crc_at] ^= 0x01
+    bad = tmp_path / "crc.mcap"
+    bad.write_bytes(bytes(data))
+    rec = open_recording(bad)  # the summary is sound: the damage is met when reading
+    with pytest.raises(
+        CorruptRecordingError, match=rf"crc\.mcap: chunk at byte {at} fails its CRC"
+    ):
+        rec.read(list(SIGNALS))
+    assert isinstance(rec.check(), CorruptRecordingError)
+    rec = open_recording(bad, salvage=True)
+    _, got = rec.read(list(SIGNALS), on_timing="ignore")
+    assert isinstance(rec.damage, CorruptRecordingError)
+    assert 0 < got.shape[1] < 200
+    np.testing.assert_array_equal(got[0], sig["xCorr"][: got.shape[1]])
+
+
+def test_lz4_chunk_with_damaged_data(tmp_path: Path) -> None:
+    path, _, offsets = _official(tmp_path, CompressionType.LZ4)
+    at = offsets[1]
+    data = bytearray(path.read_bytes())
+    payload = at + 9 + 8 + 8 + 8 + 4 + 4 + 3 + 8
+    data[payload + 4 : payload + 40] = b"\xff" * 36  # past the frame's magic number
+    bad = tmp_path / "lz4data.mcap"
+    bad.write_bytes(bytes(data))
+    with pytest.raises(CorruptRecordingError, match=rf"lz4data\.mcap: chunk at byte {at}"):
+        open_recording(bad).read(list(SIGNALS))
+
+
+def test_random_damage_to_lz4_never_leaks_a_foreign_exception(tmp_path: Path) -> None:
+    path, _, _ = _official(tmp_path, CompressionType.LZ4)
+    src = path.read_bytes()
+    rng = np.random.default_rng(8)
+    bad = tmp_path / "fuzz.mcap"
+    for trial in range(60):
+        data = bytearray(src)
+        if trial % 3 == 0:
+            data = data[: int(rng.integers(0, len(data)))]
+        else:
+            for pos in rng.integers(0, len(data), size=int(rng.integers(1, 4))):
+                data[pos] = int(rng.integers(0, 256))
+        bad.write_bytes(bytes(data))
+        for salvage in (False, True):
+            try:
+                rec = open_recording(bad, salvage=salvage)
+                rec.read(list(rec.signals) or ["xLvdt"], on_timing="ignore")
+                rec.check()
+            except RecordingError:
+                pass
