@@ -9,9 +9,42 @@ Channels. Reference: the MCAP format specification, https://mcap.dev/spec ("Stat
 
 from __future__ import annotations
 
+from ._decode import Signal
 from ._layout import Layout, scan
 from ._mcap import Buffer
-from .errors import CorruptRecordingError, RecordingError
+from ._records import attachment_at
+from ._source import ChunkSource
+from .errors import CorruptRecordingError, RecordingError, TruncatedRecordingError
+
+
+def check(
+    src: ChunkSource, sigs: list[Signal], alarm_channels: set[int], alarm_topic: str
+) -> RecordingError | None:
+    """Return the first damage of a recording, or None: what ``Recording.check`` does.
+
+    The summary is audited, every chunk read and its signal messages decoded, the alarm
+    log parsed and every attachment's CRC checked.
+    """
+    if src.damage is not None:
+        return src.damage
+    if not src.layout.complete:
+        return TruncatedRecordingError(
+            f"{src.path}: the file has no footer (truncated, or still being written)"
+        )
+    try:
+        found = audit(src.buf, src.path, src.layout)
+        if found is not None:
+            return found
+        for _ in src.decoded(sigs, None, None):
+            pass
+        if src.damage is not None:
+            return src.damage
+        src.alarms(alarm_channels, alarm_topic)
+        for a in src.layout.attachments:
+            attachment_at(src.buf, src.path, a.offset)
+    except RecordingError as exc:
+        return exc
+    return None
 
 
 def audit(buf: Buffer, path: str, layout: Layout) -> RecordingError | None:

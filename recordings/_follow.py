@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import mmap
-import os
 from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 
@@ -11,18 +9,11 @@ import numpy as np
 
 from . import _mcap, _signals
 from ._decode import FloatArray, IntArray, Signal, stream_blocks
+from ._files import map_growing
 from ._layout import Layout, scan
 from ._source import ChunkSource
 from .errors import TruncatedRecordingError, UnknownSignalError
 from .schema import SESSION_METADATA
-
-
-def _map_growing(path: Path) -> _mcap.Buffer:
-    """Map a file that is being appended to (growth is safe under a map)."""
-    with path.open("rb") as f:
-        if os.fstat(f.fileno()).st_size == 0:
-            return b""
-        return mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
 
 
 def _signals_so_far(
@@ -61,7 +52,7 @@ def follow(
     size = -1
     start_ns: int | None = None
     while True:
-        buf = _map_growing(path)  # only the new pages are touched
+        buf = map_growing(path)  # only the new pages are touched
         if len(buf) != size:
             size = len(buf)
             idle = 0.0

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
+from operator import itemgetter
+from typing import Any
 
 import numpy as np
 
 from . import _mcap
-from ._decode import BadMessageError, ChannelData, FieldKey, Origin, Signal, decode
+from ._decode import BadMessageError, ChannelData, FieldKey, Origin, Signal, decode, loads_one
 from ._layout import Layout
 from ._mcap import Buffer, ChunkRef, Slots
 from .errors import RecordingError
@@ -116,3 +118,17 @@ class ChunkSource:
             yield out
             if stop_ns is not None:
                 return
+
+    def alarms(self, channels: set[int], topic: str) -> list[dict[str, Any]]:
+        """Return the ``alarm`` objects logged on ``channels``, with ``t_ns``, in time order."""
+        out: list[tuple[int, dict[str, Any]]] = []
+        for ref, slots in self.walk(channels, None, None):
+            for ch in channels:
+                times, bodies = slots[ch]
+                for t, b in zip(times, bodies, strict=True):
+                    obj = loads_one(b, self.origin, topic, t, ref.offset)
+                    alarm = obj.get("alarm") if isinstance(obj, dict) else None
+                    if isinstance(alarm, dict):
+                        out.append((t, {**alarm, "t_ns": t}))
+        out.sort(key=itemgetter(0))
+        return [a for _, a in out]

@@ -10,12 +10,9 @@ chunk (:mod:`recordings._decode`).
 from __future__ import annotations
 
 import mmap
-import os
 import time
 import warnings
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from dataclasses import dataclass
-from operator import itemgetter
 from pathlib import Path
 from typing import Any, Literal
 
@@ -24,13 +21,14 @@ import orjson
 
 from . import _audit, _decode, _follow, _layout, _mcap, _records, _signals
 from ._decode import FloatArray, IntArray, Signal
+from ._files import map_file
 from ._source import ChunkSource
 from ._timing import TimingIssue, TimingReport, timing_report
+from ._types import Attachment, ChannelInfo, channel_infos
 from .errors import (
     InvalidMessageError,
     RecordingError,
     TimingWarning,
-    TruncatedRecordingError,
     UnknownSignalError,
 )
 from .schema import ALARM_TOPIC, MODEL_MEDIA_TYPE, SESSION_METADATA
@@ -43,31 +41,6 @@ __all__ = [
     "TimingReport",
     "open_recording",
 ]
-
-
-@dataclass(frozen=True)
-class Attachment:
-    """An attachment of a recording (its data via :meth:`Recording.attachment`)."""
-
-    name: str
-    media_type: str
-    log_time_ns: int
-    create_time_ns: int
-    size: int
-
-
-@dataclass(frozen=True)
-class ChannelInfo:
-    """A channel of a recording and its schema (``schema_name`` empty when schemaless)."""
-
-    id: int
-    topic: str
-    message_encoding: str
-    metadata: dict[str, str]
-    schema_id: int
-    schema_name: str
-    schema_encoding: str
-    schema_data: bytes
 
 
 def open_recording(
@@ -106,26 +79,9 @@ def open_recording(
         When the file cannot be read.
     """
     p = Path(path)
-    buf = _map_file(p)
+    buf = map_file(p)
     layout = _layout.read_layout(buf, str(p), salvage=salvage)
     return Recording(p, buf, layout, mapping=mapping, salvage=salvage)
-
-
-_MAP_BYTES = 128 << 20
-
-
-def _map_file(path: Path) -> _mcap.Buffer:
-    """Return the file's bytes: read whole when small, memory-mapped when large.
-
-    A map means opening touches only the summary's pages; it is kept for large files
-    only because a file truncated in place under a live map faults the process (the
-    writer unlinks before rewriting a path, so its own rewrites are safe).
-    """
-    with path.open("rb") as f:
-        size = os.fstat(f.fileno()).st_size
-        if size < _MAP_BYTES:
-            return f.read()
-        return mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
 
 
 class Recording:
@@ -233,22 +189,7 @@ class Recording:
     @property
     def channels(self) -> tuple[ChannelInfo, ...]:
         """Every channel of the file with its schema, by channel id."""
-        out = []
-        for c in sorted(self._layout.channels.values(), key=lambda c: c.id):
-            s = self._layout.schemas.get(c.schema_id) or _records.Schema(0, "", "", b"")
-            out.append(
-                ChannelInfo(
-                    c.id,
-                    c.topic,
-                    c.message_encoding,
-                    dict(c.metadata),
-                    c.schema_id,
-                    s.name,
-                    s.encoding,
-                    s.data,
-                )
-            )
-        return tuple(out)
+        return channel_infos(self._layout.channels, self._layout.schemas)
 
     def signal_topic(self, signal: str) -> str:
         """Return the ``topic.field`` path a signal is read from."""
@@ -309,20 +250,8 @@ class Recording:
 
         Each is the logged ``alarm`` object plus ``t_ns`` (its log time).
         """
-        chans = [c.id for c in self._layout.channels.values() if c.topic == ALARM_TOPIC]
-        if not chans:
-            return []
-        out: list[tuple[int, dict[str, Any]]] = []
-        for ref, slots in self._src.walk(set(chans), None, None):
-            for ch in chans:
-                times, bodies = slots[ch]
-                for t, b in zip(times, bodies, strict=True):
-                    obj = _decode.loads_one(b, self._src.origin, ALARM_TOPIC, t, ref.offset)
-                    alarm = obj.get("alarm") if isinstance(obj, dict) else None
-                    if isinstance(alarm, dict):
-                        out.append((t, {**alarm, "t_ns": t}))
-        out.sort(key=itemgetter(0))
-        return [a for _, a in out]
+        chans = {c.id for c in self._layout.channels.values() if c.topic == ALARM_TOPIC}
+        return self._src.alarms(chans, ALARM_TOPIC)
 
     def _rel(self, t_ns: IntArray) -> FloatArray:
         return np.asarray((t_ns - self.start_ns) * 1e-9, dtype=np.float64)
@@ -471,24 +400,6 @@ class Recording:
         section holds; every chunk's and attachment's CRC is checked. Never raises for
         damage (that is what it reports); ``None`` for a sound file.
         """
-        if self.damage is not None:
-            return self.damage
-        if not self.complete:
-            return TruncatedRecordingError(
-                f"{self.path}: the file has no footer (truncated, or still being written)"
-            )
         sigs = list({s.channel: s for s in self._signals.values()}.values())
-        try:
-            audit = _audit.audit(self._buf, str(self.path), self._layout)
-            if audit is not None:
-                return audit
-            for _ in self._src.decoded(sigs, None, None):
-                pass
-            if self.damage is not None:
-                return self.damage
-            self.alarms()
-            for a in self._layout.attachments:
-                _records.attachment_at(self._buf, str(self.path), a.offset)
-        except RecordingError as exc:
-            return exc
-        return None
+        alarm_channels = {c.id for c in self._layout.channels.values() if c.topic == ALARM_TOPIC}
+        return _audit.check(self._src, sigs, alarm_channels, ALARM_TOPIC)

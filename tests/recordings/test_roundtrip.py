@@ -212,9 +212,9 @@ def test_large_files_are_memory_mapped(
 ) -> None:
     import mmap
 
-    from recordings import reader
+    from recordings import _files
 
-    monkeypatch.setattr(reader, "_MAP_BYTES", 1)
+    monkeypatch.setattr(_files, "_MAP_BYTES", 1)
     rec = open_recording(small[0])
     assert isinstance(rec._buf, mmap.mmap)
     _, data = rec.read("tyLvdt")
