@@ -144,7 +144,7 @@ def _read_summary(buf: Buffer, path: str) -> tuple[Summary | None, int]:
             raise CorruptRecordingError(
                 _mcap.where(path, pos, f"summary {_mcap.opname(op)} record overruns")
             )
-        r = rec.decode(buf, op, pos + 9, nxt, _mcap.where(path, pos, "summary record"))
+        r = rec.decode(buf, op, pos + 9, nxt, path, pos)
         if isinstance(r, rec.Schema):
             summary.schemas[r.id] = r
         elif isinstance(r, rec.Channel):
@@ -187,9 +187,7 @@ def _from_summary(buf: Buffer, path: str, summary: Summary, stop: int, *, salvag
         )
     for mi in summary.metadata_indexes:
         end = _mcap.record_end(buf, path, mi.offset, expect=_mcap.OP_METADATA)
-        md = rec.decode(
-            buf, _mcap.OP_METADATA, mi.offset + 9, end, _mcap.where(path, mi.offset, "")
-        )
+        md = rec.decode(buf, _mcap.OP_METADATA, mi.offset + 9, end, path, mi.offset)
         if isinstance(md, rec.Metadata):
             layout.metadata.append((md.name, md.metadata))
     n_chunks = len(summary.chunk_indexes)
@@ -342,7 +340,7 @@ def _record(
     """Take one record of the data section into ``layout``; True at its end."""
     if op not in _SCANNED:
         return False  # message indexes, and opcodes a later version may add
-    r = rec.decode(buf, op, pos + 9, nxt, _mcap.where(path, pos, "record"))
+    r = rec.decode(buf, op, pos + 9, nxt, path, pos)
     if isinstance(r, rec.Header):
         layout.library = r.library
     elif isinstance(r, rec.Schema):
@@ -390,7 +388,7 @@ def _open_chunk(buf: Buffer, path: str, layout: Layout, ref: ChunkRef) -> bool:
             lo = t if lo is None or t < lo else lo
             hi = t if hi is None or t > hi else hi
         elif op in (_mcap.OP_SCHEMA, _mcap.OP_CHANNEL):
-            r = rec.decode(data, op, body, end, f"{path}: chunk at byte {ref.offset}")
+            r = rec.decode(data, op, body, end, path, body - 9, ref.offset)
             if isinstance(r, rec.Schema):
                 schemas.append(r)
             elif isinstance(r, rec.Channel):

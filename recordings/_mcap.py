@@ -71,6 +71,9 @@ OPCODE_NAMES: Final = {
 
 RUN: Final = "\x00records"  # ChunkRef.compression of a run of messages outside chunks
 HDR = struct.Struct("<BQ")
+_U16 = struct.Struct("<H").unpack_from
+_U32 = struct.Struct("<I").unpack_from
+_U64 = struct.Struct("<Q").unpack_from
 MSG = struct.Struct("<HIQ")
 _MSG_FULL = struct.Struct("<BQHIQ")  # record header and message header together
 FOOTER_LEN: Final = 1 + 8 + 8 + 8 + 4  # opcode, length, summary_start, summary_offset_start, crc
@@ -113,15 +116,15 @@ class Cursor:
 
     def u16(self) -> int:
         """Read a uint16."""
-        return int(struct.unpack_from("<H", self.buf, self.take(2))[0])
+        return int(_U16(self.buf, self.take(2))[0])
 
     def u32(self) -> int:
         """Read a uint32."""
-        return int(struct.unpack_from("<I", self.buf, self.take(4))[0])
+        return int(_U32(self.buf, self.take(4))[0])
 
     def u64(self) -> int:
         """Read a uint64."""
-        return int(struct.unpack_from("<Q", self.buf, self.take(8))[0])
+        return int(_U64(self.buf, self.take(8))[0])
 
     def raw(self, n: int) -> bytes:
         """Read ``n`` bytes."""

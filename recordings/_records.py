@@ -10,6 +10,7 @@ Reference: the MCAP format specification, https://mcap.dev/spec ("Records").
 
 from __future__ import annotations
 
+import struct
 import zlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -206,6 +207,19 @@ def _message_index(c: Cursor) -> MessageIndex:
     return MessageIndex(ch, entries)
 
 
+_CHUNK_INDEX_HEAD = struct.Struct("<QQQQI")
+
+
+def _chunk_index(c: Cursor) -> ChunkIndex:
+    """Decode a Chunk Index with a few ``struct`` calls (a summary holds one per chunk)."""
+    t0, t1, offset, length, map_size = _CHUNK_INDEX_HEAD.unpack_from(c.buf, c.take(36))
+    p = c.take(map_size)
+    if map_size % 10:
+        raise ShortError
+    offsets = dict(struct.iter_unpack("<HQ", c.buf[p : p + map_size]))
+    return ChunkIndex(t0, t1, offset, length, offsets, c.u64(), c.string(), c.u64(), c.u64())
+
+
 def _attachment(c: Cursor) -> Attachment:
     log_t, create_t, name, media = c.u64(), c.u64(), c.string(), c.string()
     data = c.bytes64()
@@ -220,9 +234,7 @@ _DECODERS: Final[dict[int, Callable[[Cursor], Record]]] = {
     _mcap.OP_MESSAGE: lambda c: Message(c.u16(), c.u32(), c.u64(), c.u64(), c.raw(c.end - c.pos)),
     _mcap.OP_CHUNK: lambda c: ChunkHeader(c.u64(), c.u64(), c.u64(), c.u32(), c.string(), c.u64()),
     _mcap.OP_MESSAGE_INDEX: _message_index,
-    _mcap.OP_CHUNK_INDEX: lambda c: ChunkIndex(
-        c.u64(), c.u64(), c.u64(), c.u64(), c.u16_u64_map(), c.u64(), c.string(), c.u64(), c.u64()
-    ),
+    _mcap.OP_CHUNK_INDEX: _chunk_index,
     _mcap.OP_ATTACHMENT: _attachment,
     _mcap.OP_ATTACHMENT_INDEX: lambda c: AttachmentIndex(
         c.u64(), c.u64(), c.u64(), c.u64(), c.u64(), c.string(), c.string()
@@ -237,10 +249,13 @@ _DECODERS: Final[dict[int, Callable[[Cursor], Record]]] = {
 }
 
 
-def decode(buf: Buffer, op: int, body: int, end: int, what: str) -> Record | None:
+def decode(
+    buf: Buffer, op: int, body: int, end: int, path: str, offset: int, chunk: int = -1
+) -> Record | None:
     """Decode the record of opcode ``op`` in ``buf[body:end]``; None for an unknown opcode.
 
-    ``what`` locates the record in errors (``"f.mcap: ... at byte 123"``).
+    ``offset`` (of the record's opcode) locates it in errors: in the file, or, with
+    ``chunk`` (the chunk's offset in the file), in that chunk's records.
 
     Raises
     ------
@@ -253,8 +268,14 @@ def decode(buf: Buffer, op: int, body: int, end: int, what: str) -> Record | Non
     try:
         return dec(Cursor(buf, body, end))
     except ShortError:
+        name = _mcap.opname(op)
+        if chunk >= 0:
+            raise CorruptRecordingError(
+                f"{path}: chunk at byte {chunk}: {name} record at offset {offset} of its "
+                "records is too short for its fields"
+            ) from None
         raise CorruptRecordingError(
-            f"{what}: {_mcap.opname(op)} record too short for its fields"
+            _mcap.where(path, offset, f"{name} record too short for its fields")
         ) from None
 
 
@@ -306,14 +327,14 @@ def iter_records(buf: Buffer, path: str) -> Iterator[Record]:
                 f"{path}: the file ends at byte {size}, inside a {_mcap.opname(op)} record "
                 f"starting at byte {pos} ({length} bytes declared)"
             )
-        rec = decode(buf, op, pos + 9, nxt, _mcap.where(path, pos, "record"))
+        rec = decode(buf, op, pos + 9, nxt, path, pos)
         if isinstance(rec, ChunkHeader):
             ref = _mcap.ChunkRef(
                 pos, rec.message_start_time, rec.message_end_time, rec.compression, 0
             )
             data = _mcap.chunk_data(buf, path, ref)
             for iop, body, end in _mcap.chunk_records(data, path, pos):
-                inner = decode(data, iop, body, end, f"{path}: chunk at byte {pos}")
+                inner = decode(data, iop, body, end, path, body - 9, pos)
                 if inner is not None:
                     yield inner
         elif rec is not None:
