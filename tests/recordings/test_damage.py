@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import struct
 from pathlib import Path
 
@@ -397,3 +398,66 @@ def test_random_damage_to_lz4_never_leaks_a_foreign_exception(tmp_path: Path) ->
                 rec.check()
             except RecordingError:
                 pass
+
+
+def _summary_records(data: bytes) -> list[tuple[int, int, int]]:
+    """(opcode, offset, length) of each summary record (the footer read by hand)."""
+    foot = len(data) - 8 - 29
+    start, offsets_start = struct.unpack_from("<QQ", data, foot + 9)
+    end = offsets_start or foot
+    out, pos = [], start
+    while pos < end:
+        op, length = struct.unpack_from("<BQ", data, pos)
+        out.append((op, pos, length))
+        pos += 9 + length
+    return out
+
+
+def _doctor_statistics(src: Path, tmp_path: Path, at: int, value: int, fmt: str) -> Path:
+    """Overwrite one field of the Statistics record (``at`` bytes into it); drop the CRC."""
+    data = bytearray(src.read_bytes())
+    (stats,) = [pos for op, pos, _ in _summary_records(bytes(data)) if op == 0x0B]
+    struct.pack_into(fmt, data, stats + 9 + at, value)
+    struct.pack_into("<I", data, len(data) - 8 - 4, 0)  # summary CRC 0: not checked
+    out = tmp_path / "doctored.mcap"
+    out.write_bytes(bytes(data))
+    return out
+
+
+def test_check_compares_the_statistics_with_the_data(good, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    path, _, offsets = good
+    assert open_recording(path).check() is None
+    # message_count (u64 at 0): the summary claims one message more than the chunks hold
+    bad = _doctor_statistics(path, tmp_path, 0, 501, "<Q")
+    rec = open_recording(bad)
+    assert rec.message_count == 501  # opening trusts the summary ...
+    err = rec.check()  # ... check() does not
+    assert isinstance(err, CorruptRecordingError)
+    assert re.search(r"doctored\.mcap: the summary at byte \d+ disagrees", str(err))
+    assert "Statistics count 501 messages, the data section holds 500" in str(err)
+    # chunk_count (u32 after message, schema, channel, attachment, metadata counts)
+    bad = _doctor_statistics(path, tmp_path, 8 + 2 + 4 + 4 + 4, len(offsets) + 1, "<I")
+    err = open_recording(bad).check()
+    assert isinstance(err, CorruptRecordingError)
+    assert f"count {len(offsets) + 1} chunks, the data section holds {len(offsets)}" in str(err)
+    # message_end_time (u64 after the chunk count)
+    bad = _doctor_statistics(path, tmp_path, 8 + 2 + 4 + 4 + 4 + 4 + 8, T0_NS, "<Q")
+    err = open_recording(bad).check()
+    assert isinstance(err, CorruptRecordingError)
+    assert "span" in str(err)
+
+
+def test_statistics_without_chunk_indexes_still_find_every_chunk(good, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """Chunk Index records turned into padding-free unknown records: the data are scanned."""
+    path, sig, _ = good
+    data = bytearray(path.read_bytes())
+    for op, pos, _ in _summary_records(bytes(data)):
+        if op == 0x08:
+            data[pos] = 0x80  # an opcode this reader does not know: skipped
+    struct.pack_into("<I", data, len(data) - 8 - 4, 0)
+    bad = tmp_path / "nochx.mcap"
+    bad.write_bytes(bytes(data))
+    rec = open_recording(bad)
+    _, got = rec.read(list(SIGNALS))
+    np.testing.assert_array_equal(got[3], sig["xLvdt"])
+    assert rec.check() is None

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import orjson
 import pytest
-from mcap.writer import Writer
+from mcap.writer import CompressionType, IndexType, Writer
 from rec_helpers import SIGNALS, T0_NS, make_signals
 
 from recordings import (
@@ -55,13 +56,13 @@ def test_regular_recording_reads_without_warning(tmp_path: Path) -> None:
         open_recording(path).read(list(SIGNALS))
 
 
-def _foreign(path: Path) -> dict[str, np.ndarray]:
+def _foreign(path: Path, **options: Any) -> dict[str, np.ndarray]:
     """Another tool's file: other topics and fields, nested, one topic per channel, no session."""
     rng = np.random.default_rng(5)
     n = 200
     x, yaw, drive = rng.standard_normal((3, n))
     with path.open("wb") as f:
-        w = Writer(f)
+        w = Writer(f, **options)
         w.start(profile="", library="elsewhere")
         sid = w.register_schema("ext.Pose", "jsonschema", b"{}")
         pose = w.register_channel("/ext/ip.pose", "json", sid)
@@ -81,9 +82,24 @@ def _foreign(path: Path) -> dict[str, np.ndarray]:
     return {"x": x, "yaw": yaw, "drive": drive[::2]}
 
 
-def test_foreign_recording_through_a_mapping(tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    "options",
+    [
+        {},
+        # channels only in the data section (inside the chunks): found there
+        {"repeat_channels": False, "repeat_schemas": False},
+        # neither statistics nor indexes: counts and times from the data
+        {
+            "use_statistics": False,
+            "index_types": IndexType.NONE,
+            "compression": CompressionType.LZ4,
+        },
+    ],
+    ids=["summary", "no-channels-in-summary", "no-statistics-lz4"],
+)
+def test_foreign_recording_through_a_mapping(tmp_path: Path, options: dict[str, Any]) -> None:
     path = tmp_path / "foreign.mcap"
-    truth = _foreign(path)
+    truth = _foreign(path, **options)
     mapping = {
         "xLvdt": "/ext/ip.pose.position.x",
         "tyLvdt": "/ext/ip.pose.position.yaw",
@@ -91,6 +107,8 @@ def test_foreign_recording_through_a_mapping(tmp_path: Path) -> None:
     }
     rec = open_recording(path, mapping=mapping)
     assert rec.metadata == {}
+    assert rec.message_count == 300
+    assert rec.check() is None
     assert rec.sample_rate_hz == pytest.approx(25.0)  # from the timestamps
     assert rec.signal_topic("tyLvdt") == "/ext/ip.pose.position.yaw"
     _, data = rec.read(["xLvdt", "tyLvdt"])
