@@ -4,8 +4,9 @@ Every group of the summary section is optional (MCAP specification, "Summary Sec
 a file may lack Statistics, Chunk Indexes, the repeated Schemas and Channels, the
 Attachment and Metadata Indexes, or the whole summary. What the summary holds is taken
 from it; what it lacks is found by scanning the data section (decompressing the chunks
-only when the channels or the message counts are needed from them). :func:`audit`
-compares a summary with what the data section holds.
+only when the channels or the message counts are needed from them). (The summary
+itself is read in :mod:`recordings._summary`; :mod:`recordings._audit` compares it with
+what the data section holds.)
 
 Reference: the MCAP format specification, https://mcap.dev/spec ("Summary Section",
 "Statistics", "Chunk Index") and its implementation notes, https://mcap.dev/spec/notes.
@@ -13,13 +14,12 @@ Reference: the MCAP format specification, https://mcap.dev/spec ("Summary Sectio
 
 from __future__ import annotations
 
-import struct
-import zlib
 from dataclasses import dataclass, field, replace
 
 from . import _mcap
 from . import _records as rec
 from ._mcap import MAGIC, Buffer, ChunkRef
+from ._summary import Known, Summary, footer, read_summary
 from .errors import CorruptRecordingError, RecordingError, TruncatedRecordingError
 
 
@@ -33,19 +33,6 @@ class AttachmentRef:
     log_time_ns: int
     create_time_ns: int
     size: int
-
-
-@dataclass
-class Summary:
-    """The records of a summary section, by group (each possibly empty), and its start."""
-
-    start: int = 0
-    schemas: dict[int, rec.Schema] = field(default_factory=dict)
-    channels: dict[int, rec.Channel] = field(default_factory=dict)
-    chunk_indexes: list[rec.ChunkIndex] = field(default_factory=list)
-    attachment_indexes: list[rec.AttachmentIndex] = field(default_factory=list)
-    metadata_indexes: list[rec.MetadataIndex] = field(default_factory=list)
-    statistics: rec.Statistics | None = None
 
 
 @dataclass
@@ -89,7 +76,7 @@ def read_layout(buf: Buffer, path: str, *, salvage: bool) -> Layout:
     """
     _mcap.check_magic(buf, path)
     try:
-        summary, stop = _read_summary(buf, path)
+        summary, stop = read_summary(buf, path)
         if summary is not None:
             return _from_summary(buf, path, summary, stop, salvage=salvage)
     except CorruptRecordingError as exc:
@@ -102,63 +89,6 @@ def read_layout(buf: Buffer, path: str, *, salvage: bool) -> Layout:
     layout = Layout()
     scan(buf, path, layout, salvage=salvage)
     return layout
-
-
-def _footer(buf: Buffer) -> int | None:
-    """Return the offset of the footer record, or None when the file has none."""
-    size = len(buf)
-    if size < len(MAGIC) * 2 + _mcap.FOOTER_LEN or bytes(buf[-len(MAGIC) :]) != MAGIC:
-        return None
-    foot = size - len(MAGIC) - _mcap.FOOTER_LEN
-    op, length = _mcap.HDR.unpack_from(buf, foot)
-    return foot if op == _mcap.OP_FOOTER and length == 20 else None
-
-
-def _read_summary(buf: Buffer, path: str) -> tuple[Summary | None, int]:
-    """Return the summary section's records (None without one) and where it starts."""
-    foot = _footer(buf)
-    if foot is None:
-        return None, 0
-    start, offsets_start, crc = struct.unpack_from("<QQI", buf, foot + 9)
-    if start == 0:
-        return None, 0  # no summary: scan
-    if not len(MAGIC) <= start <= foot or not (
-        offsets_start == 0 or start <= offsets_start <= foot
-    ):
-        raise CorruptRecordingError(
-            _mcap.where(path, foot, f"footer points to a summary at byte {start}")
-        )
-    if crc and zlib.crc32(bytes(buf[start : foot + 9 + 16])) != crc:
-        raise CorruptRecordingError(_mcap.where(path, start, "summary section fails its CRC check"))
-    summary = Summary(start=start)
-    end = foot if offsets_start == 0 else offsets_start
-    pos = start
-    while pos < end:
-        if pos + 9 > end:
-            raise CorruptRecordingError(
-                _mcap.where(path, pos, "summary ends inside a record header")
-            )
-        op, length = _mcap.HDR.unpack_from(buf, pos)
-        nxt = pos + 9 + length
-        if nxt > end:
-            raise CorruptRecordingError(
-                _mcap.where(path, pos, f"summary {_mcap.opname(op)} record overruns")
-            )
-        r = rec.decode(buf, op, pos + 9, nxt, path, pos)
-        if isinstance(r, rec.Schema):
-            summary.schemas[r.id] = r
-        elif isinstance(r, rec.Channel):
-            summary.channels[r.id] = r
-        elif isinstance(r, rec.ChunkIndex):
-            summary.chunk_indexes.append(r)
-        elif isinstance(r, rec.AttachmentIndex):
-            summary.attachment_indexes.append(r)
-        elif isinstance(r, rec.MetadataIndex):
-            summary.metadata_indexes.append(r)
-        elif isinstance(r, rec.Statistics):
-            summary.statistics = r
-        pos = nxt
-    return summary, start
 
 
 def _from_summary(buf: Buffer, path: str, summary: Summary, stop: int, *, salvage: bool) -> Layout:
@@ -190,43 +120,27 @@ def _from_summary(buf: Buffer, path: str, summary: Summary, stop: int, *, salvag
         md = rec.decode(buf, _mcap.OP_METADATA, mi.offset + 9, end, path, mi.offset)
         if isinstance(md, rec.Metadata):
             layout.metadata.append((md.name, md.metadata))
-    n_chunks = len(summary.chunk_indexes)
     if st is not None:
         layout.message_count = st.message_count
         if st.message_count:
             layout.start_ns, layout.end_ns = st.message_start_time, st.message_end_time
-        chunks_known = st.chunk_count == n_chunks and (n_chunks > 0 or st.message_count == 0)
-        attachments_known = st.attachment_count == len(summary.attachment_indexes)
-        metadata_known = st.metadata_count == len(summary.metadata_indexes)
-    else:
-        chunks_known = n_chunks > 0
-        attachments_known = bool(summary.attachment_indexes)
-        metadata_known = bool(summary.metadata_indexes)
-    needed = set(st.channel_message_counts) if st is not None else set()
-    for ci in summary.chunk_indexes:
-        needed.update(ci.message_index_offsets)
-    channels_known = needed <= set(summary.channels) and (
-        st.channel_count <= len(summary.channels) if st is not None else bool(summary.channels)
-    )
-    schemas_known = {c.schema_id for c in summary.channels.values()} - {0} <= set(
-        summary.schemas
-    ) and (st is None or st.schema_count <= len(summary.schemas))
-    channels_known = channels_known and schemas_known
-    if chunks_known and attachments_known and metadata_known and channels_known and st:
+    known = Known.of(summary)
+    if known.everything:
         return layout
     data = Layout(complete=True)
-    scan(buf, path, data, salvage=salvage, open_chunks=not (channels_known and st), stop=stop)
+    open_chunks = not (known.channels and known.counts)
+    scan(buf, path, data, salvage=salvage, open_chunks=open_chunks, stop=stop)
     layout.damage = data.damage
-    if not chunks_known:
+    if not known.chunks:
         layout.chunks = data.chunks
-    if not channels_known:
+    if not known.channels:
         layout.schemas.update(data.schemas)
         layout.channels.update(data.channels)
-    if not attachments_known:
+    if not known.attachments:
         layout.attachments = data.attachments
-    if not metadata_known:
+    if not known.metadata:
         layout.metadata = data.metadata
-    if st is None:
+    if not known.counts:
         layout.message_count = data.message_count or 0
         layout.start_ns, layout.end_ns = data.start_ns, data.end_ns
         layout.channel_counts = data.channel_counts
@@ -362,7 +276,7 @@ def _record(
         )
     elif isinstance(r, rec.DataEnd | rec.Footer):
         layout.scan_offset = nxt
-        if isinstance(r, rec.DataEnd) and _footer(buf) is None:
+        if isinstance(r, rec.DataEnd) and footer(buf) is None:
             raise TruncatedRecordingError(
                 f"{path}: the file ends at byte {len(buf)}, after its data section but "
                 "without its footer (the summary is lost; the data are complete)"
