@@ -13,7 +13,7 @@ from .errors import (
     UnknownSignalError,
     UnsupportedRecordingError,
 )
-from .reader import Attachment, Recording, TimingIssue, TimingReport, open_recording
+from .reader import Attachment, ChannelInfo, Recording, TimingIssue, TimingReport, open_recording
 from .simulate import (
     DemoSet,
     Plant,
@@ -30,6 +30,7 @@ from .writer import RecordingWriter
 
 __all__ = [
     "Attachment",
+    "ChannelInfo",
     "CorruptRecordingError",
     "DemoSet",
     "InvalidMessageError",

@@ -106,6 +106,8 @@ class Recording:
     metadata_records : tuple of (name, dict)
         Every metadata record.
     attachments : tuple of Attachment
+    channels : tuple of ChannelInfo
+        Every channel with its schema (a property), from the summary or the data section.
     message_count : int
     complete : bool
         True when the file has its footer (the writer closed it).
