@@ -32,8 +32,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np
 
-from recordings.simulate import (
+from recordings.sim import (
     Scenario,
+    scenario_named,
     simulate_ambient,
     superattenuator_plant,
     write_demo,
@@ -172,7 +173,7 @@ def main() -> int:
             coef = plant.modes[1].frequency_hz
             warm = superattenuator_plant(0, ip_temperature_k=1.0).modes[1].frequency_hz
             dk = 0.03 / abs(1 - warm / coef)
-            sc = Scenario("temperature_drift", start_s=T_ON, ramp_s=1800.0, temperature_k=dk)
+            sc = scenario_named("temperature_drift", start_s=T_ON, ramp_s=1800.0, temperature_k=dk)
             r = replay(tmp, doc, sc, 7200.0, 11, args.excitation_rms)
             # each IP plant mode names the model mode within 2 % of it, if any (one-to-one:
             # a missing IP-ty must not relabel a neighbour, nor a spurious pole pair)
@@ -207,7 +208,7 @@ def main() -> int:
                 else [int(k) for k in args.chain.split(",")]
             )
             for pm in chain:
-                sc = Scenario(
+                sc = scenario_named(
                     "frequency_step", start_s=T_ON, ramp_s=0.0, mode=pm, frequency_factor=1.01
                 )
                 r = replay(tmp, doc, sc, T_ON + 900.0, 20 + pm, args.excitation_rms)
@@ -243,7 +244,9 @@ def main() -> int:
             n_false = 0
             rows: dict[int, list[tuple[float, ...]]] = {}
             for s in range(args.stationary_seeds):
-                r = replay(tmp, doc, Scenario("stationary"), 7200.0, 100 + s, args.excitation_rms)
+                r = replay(
+                    tmp, doc, scenario_named("stationary"), 7200.0, 100 + s, args.excitation_rms
+                )
                 n_false += len(r["fired"])
                 for a in r["fired"]:
                     print(f"  false alarm seed {100 + s}: {a}")

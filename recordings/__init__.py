@@ -14,7 +14,7 @@ from .errors import (
     UnsupportedRecordingError,
 )
 from .reader import Attachment, Recording, TimingIssue, TimingReport, open_recording
-from .simulate import (
+from .sim import (
     DemoSet,
     Plant,
     PlantMode,

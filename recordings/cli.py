@@ -23,10 +23,10 @@ import observer
 
 from .errors import RecordingError
 from .reader import Recording, open_recording
-from .simulate import (
+from .sim import (
     INPUT_NAMES,
     SCENARIOS,
-    Scenario,
+    scenario_named,
     simulate_ambient,
     simulate_experiment,
     superattenuator_plant,
@@ -192,7 +192,7 @@ def _simulate(args: argparse.Namespace) -> int:
             sim = simulate_ambient(
                 plant,
                 args.duration_s or 7200.0,
-                scenario=Scenario(args.scenario),
+                scenario=scenario_named(args.scenario),
                 seed=args.seed + 1,
             )
             text = f"ambient session, scenario {args.scenario}"

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from recordings import RecordingWriter, open_recording, simulate_experiment, superattenuator_plant
-from recordings.simulate import write_simulation
+from recordings.sim import write_simulation
 
 HERE = Path(__file__).resolve().parent
 FIXTURES = HERE.parent / "recordings" / "fixtures"

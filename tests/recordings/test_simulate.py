@@ -14,14 +14,14 @@ from scipy.optimize import linear_sum_assignment
 
 import observer
 from recordings import (
-    Scenario,
     open_recording,
     simulate_ambient,
     simulate_experiment,
     superattenuator_plant,
     write_demo,
 )
-from recordings.simulate import _run, chain_matrices, write_simulation
+from recordings.sim import chain_matrices, scenario_named, write_simulation
+from recordings.sim.timedomain import run_modal
 
 G = 9.81
 
@@ -108,7 +108,7 @@ def test_modal_simulation_matches_scipy_dlsim(plant) -> None:  # type: ignore[no
     rng = np.random.default_rng(1)
     u = rng.standard_normal((3, 400))
     x0 = rng.standard_normal(plant.n_states) * 1e-3
-    xs, x_end = _run(plant.A_d, plant.B_d @ u, x0)
+    xs, x_end = run_modal(plant.A_d, plant.B_d @ u, x0)
     _, _y_ref, x_ref = sig.dlsim(
         (plant.A_d, plant.B_d, np.eye(30), np.zeros((30, 3)), plant.dt_s), u.T, x0=x0
     )
@@ -130,7 +130,7 @@ def test_experiment_drives_one_input_in_band(plant) -> None:  # type: ignore[no-
 
 
 def test_temperature_drift_shifts_the_ip_by_a_few_percent(plant) -> None:  # type: ignore[no-untyped-def]
-    sc = Scenario("temperature_drift", start_s=100, ramp_s=300)
+    sc = scenario_named("temperature_drift", start_s=100, ramp_s=300)
     sim = simulate_ambient(plant, 600, scenario=sc, seed=1)
     tracks = sim.truth["tracks"]
     ix = next(m.index for m in plant.modes if m.name == "IP-x")
@@ -146,12 +146,15 @@ def test_temperature_drift_shifts_the_ip_by_a_few_percent(plant) -> None:  # typ
 def test_sensor_scenarios(plant) -> None:  # type: ignore[no-untyped-def]
     base = simulate_ambient(plant, 200, seed=5)
     step = simulate_ambient(
-        plant, 200, scenario=Scenario("sensor_gain_step", start_s=100, gain_factor=1.5), seed=5
+        plant,
+        200,
+        scenario=scenario_named("sensor_gain_step", start_s=100, gain_factor=1.5),
+        seed=5,
     )
     np.testing.assert_allclose(step.y[1, 5000:], 1.5 * base.y[1, 5000:])
     np.testing.assert_array_equal(step.y[1, :5000], base.y[1, :5000])
     dead = simulate_ambient(
-        plant, 200, scenario=Scenario("dead_sensor", start_s=100, channel="xLvdt"), seed=5
+        plant, 200, scenario=scenario_named("dead_sensor", start_s=100, channel="xLvdt"), seed=5
     )
     assert dead.y[0, 5000:].std() == pytest.approx(plant.lvdt_noise[0], rel=0.1)
     assert base.y[0, 5000:].std() > 5 * plant.lvdt_noise[0]
@@ -216,7 +219,7 @@ def test_recordings_identify_back_to_the_plant_modes(plant, tmp_path: Path) -> N
 
 
 def test_damping_change_scenario(plant) -> None:  # type: ignore[no-untyped-def]
-    sc = Scenario("damping_change", start_s=60, ramp_s=60, damping_factor=0.4)
+    sc = scenario_named("damping_change", start_s=60, ramp_s=60, damping_factor=0.4)
     sim = simulate_ambient(plant, 180, scenario=sc, seed=2, segment_s=20)
     first, last = sim.truth["tracks"][0], sim.truth["tracks"][-1]
     for m in plant.modes:
@@ -229,7 +232,7 @@ def test_unknown_scenario_and_drive_are_refused(plant) -> None:  # type: ignore[
     from recordings import RecordingError
 
     with pytest.raises(RecordingError, match="unknown scenario 'earthquake'"):
-        Scenario("earthquake")
+        scenario_named("earthquake")
     with pytest.raises(RecordingError, match="drive must be one of"):
         simulate_experiment(plant, "yCorr", 10)
 
@@ -237,7 +240,7 @@ def test_unknown_scenario_and_drive_are_refused(plant) -> None:  # type: ignore[
 def test_frequency_step_scenario_moves_one_mode_and_keeps_its_shape(plant) -> None:  # type: ignore[no-untyped-def]
     from recordings import RecordingError
 
-    sc = Scenario("frequency_step", start_s=60, ramp_s=0, mode=5, frequency_factor=1.01)
+    sc = scenario_named("frequency_step", start_s=60, ramp_s=0, mode=5, frequency_factor=1.01)
     sim = simulate_ambient(plant, 120, scenario=sc, seed=3, segment_s=20)
     first, last = sim.truth["tracks"][0], sim.truth["tracks"][-1]
     ratio = np.array(last["frequency_hz"]) / np.array(first["frequency_hz"])
@@ -253,4 +256,4 @@ def test_frequency_step_scenario_moves_one_mode_and_keeps_its_shape(plant) -> No
     np.testing.assert_allclose(np.abs(np.sum(Phi * (plant.M @ Phi_0), axis=0)), 1.0, atol=1e-8)
     np.testing.assert_allclose(w2 / w2_0, s**2, rtol=1e-9)
     with pytest.raises(RecordingError, match="scenario mode 99"):
-        simulate_ambient(plant, 10, scenario=Scenario("frequency_step", mode=99))
+        simulate_ambient(plant, 10, scenario=scenario_named("frequency_step", mode=99))

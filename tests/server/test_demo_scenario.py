@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 
 from recordings import RecordingError
-from recordings.simulate import Scenario, simulate_ambient, superattenuator_plant, write_demo
+from recordings.sim import scenario_named, simulate_ambient, superattenuator_plant, write_demo
 
 
 def test_temperature_drift_with_an_extra_step_of_one_mode() -> None:
     plant = superattenuator_plant(0)
-    sc = Scenario(
+    sc = scenario_named(
         "temperature_drift",
         start_s=1000.0,  # the drift starts after this short session: only the step acts
         ramp_s=100.0,
@@ -36,7 +36,7 @@ def test_temperature_drift_with_an_extra_step_of_one_mode() -> None:
     assert f"{plant.modes[7].name} frequency x1.01" in events
     assert sim.truth["scenario"]["step_mode"] == 7
     with pytest.raises(RecordingError, match="step_mode 99"):
-        simulate_ambient(plant, 10.0, scenario=Scenario("temperature_drift", step_mode=99))
+        simulate_ambient(plant, 10.0, scenario=scenario_named("temperature_drift", step_mode=99))
 
 
 def test_demo_parts_write_the_same_files_as_all(tmp_path: Path) -> None:

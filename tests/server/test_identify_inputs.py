@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from recordings.simulate import simulate_experiment, superattenuator_plant, write_simulation
+from recordings.sim import simulate_experiment, superattenuator_plant, write_simulation
 from server.services.identify import default_signals, identify_recordings
 from server.services.sources import open_source
 

@@ -1,0 +1,293 @@
+"""Simulated sessions: the paper's open-loop experiments and ambient monitoring sessions.
+
+Ground motion with a microseismic peak drives the IP legs' base, which the LVDTs (ring
+relative to ground) also see directly; white LVDT readout noise is added to every
+readout. Time-varying scenarios re-discretise the plant piecewise (the state is carried
+exactly across the pieces), so the truth's mode table at each piece is the plant that
+produced those samples.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Final
+
+import numpy as np
+import scipy.linalg as la
+import scipy.signal as sig
+from numpy.typing import NDArray
+
+from ..errors import RecordingError
+from .plant import INPUT_NAMES, OUTPUT_NAMES, Plant
+from .scenarios import Scenario, scenario_named
+from .timedomain import band_noise, ground_motion, mm, n_samples, run_modal
+
+__all__ = [
+    "DEMO_T0_NS",
+    "Simulation",
+    "mode_snr_db",
+    "plant_truth",
+    "simulate_ambient",
+    "simulate_experiment",
+]
+
+FloatArray = NDArray[np.float64]
+
+DEMO_T0_NS: Final = 1_767_261_600_000_000_000  # 2026-01-01T10:00:00Z
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """A simulated session: signals and their truth.
+
+    Attributes
+    ----------
+    u : (3, N) array
+        Virtual drives xCorr, zCorr, tyCorr (N, N, N m).
+    y : (3, N) array
+        Virtual readouts xLvdt, zLvdt, tyLvdt (m, m, rad).
+    sample_rate_hz : float
+    t0_ns : int
+        Time of the first sample, ns since the Unix epoch.
+    truth : dict
+        JSON-ready: plant modes, the scenario and its timeline.
+    """
+
+    u: FloatArray
+    y: FloatArray
+    sample_rate_hz: float
+    t0_ns: int
+    truth: dict[str, Any]
+    excitation: str = "none"
+
+    @property
+    def duration_s(self) -> float:
+        """Length, s."""
+        return float(self.u.shape[1] / self.sample_rate_hz)
+
+    def signals(self) -> dict[str, FloatArray]:
+        """Return the signals by contract name, for :meth:`RecordingWriter.write_block`."""
+        out = {n: self.u[i] for i, n in enumerate(INPUT_NAMES)}
+        out.update({n: self.y[i] for i, n in enumerate(OUTPUT_NAMES)})
+        return out
+
+
+def plant_truth(plant: Plant) -> dict[str, Any]:
+    """Return the plant's part of a truth file: seed, rate, names and analytic modes."""
+    return {
+        "seed": plant.seed,
+        "sample_rate_hz": plant.sample_rate_hz,
+        "n_states": plant.n_states,
+        "inputs": list(INPUT_NAMES),
+        "outputs": list(OUTPUT_NAMES),
+        "modes": plant.mode_table(),
+    }
+
+
+def mode_snr_db(
+    plant: Plant,
+    drive: str,
+    excitation_rms: float,
+    band_hz: tuple[float, float] = (0.01, 5.0),
+    *,
+    seed: int = 0,
+    noise_s: float = 600.0,
+) -> FloatArray:
+    """Per mode: how far its resonance stands above the noise in an experiment, dB.
+
+    For mode ``i`` at ``f_i``: the excitation PSD times the squared single-mode response
+    ``|c_i b_i| / (2 zeta_i w_i^2)`` (mass-normalised modal coordinates), over the PSD
+    at ``f_i`` of an unexcited run (ground motion and LVDT noise, Welch), the best output.
+    A mode more than 10 dB above the noise counts as excited (as in the shared bench).
+
+    Returns
+    -------
+    (15,) array
+    """
+    j = INPUT_NAMES.index(drive)
+    fs = plant.sample_rate_hz
+    sos = sig.butter(4, band_hz, btype="bandpass", fs=fs, output="sos")
+    ff = np.linspace(1e-4, fs / 2, 100_000)
+    _, hb = sig.sosfreqz(sos, worN=ff, fs=fs)
+    s_white = excitation_rms**2 / np.trapezoid(np.abs(hb) ** 2, ff)
+    quiet = simulate_experiment(plant, drive, noise_s, seed=seed, excitation_rms=0.0, warmup_s=50)
+    f_n, p_n = sig.welch(quiet.y, fs=fs, nperseg=min(quiet.y.shape[1], 8192), axis=1)
+    _, Phi = la.eigh(plant.K, plant.M)
+    nd = plant.M.shape[0]
+    force = plant.M @ plant.B_c[nd:, j]  # generalized force per unit drive
+    out = np.empty(len(plant.modes))
+    for i, m in enumerate(plant.modes):
+        w = 2 * math.pi * m.frequency_hz
+        _, hu = sig.sosfreqz(sos, worN=[m.frequency_hz], fs=fs)
+        su = s_white * abs(hu[0]) ** 2
+        c = plant.C_y[:, :nd] @ Phi[:, i]
+        b = Phi[:, i] @ force
+        h = np.abs(c * b) / (2 * m.damping_ratio * w * w)
+        noise = np.array([np.interp(m.frequency_hz, f_n, p_n[k]) for k in range(3)])
+        out[i] = 10 * np.log10(np.max(su * h**2 / noise))
+    return out
+
+
+def simulate_experiment(
+    plant: Plant,
+    drive: str = "xCorr",
+    duration_s: float = 1800.0,
+    *,
+    seed: int = 0,
+    excitation_rms: float | None = None,
+    band_hz: tuple[float, float] = (0.01, 5.0),
+    warmup_s: float = 200.0,
+    t0_ns: int = DEMO_T0_NS,
+    with_snr: bool = False,
+) -> Simulation:
+    """Simulate one of the paper's open-loop experiments.
+
+    Band-limited white noise (4th-order Butterworth band-pass ``band_hz``) on one virtual
+    drive, the other two at zero; ground motion and LVDT noise throughout.
+
+    Parameters
+    ----------
+    plant : Plant
+    drive : {"xCorr", "zCorr", "tyCorr"}
+    duration_s : float
+        Length of the record, s (1800 s in the paper).
+    seed : int
+    excitation_rms : float, optional
+        RMS of the drive (N or N m); by default 0.1 N and 0.03 N m.
+    band_hz : (float, float)
+    warmup_s : float
+        Simulated and dropped first, so the record starts in steady state.
+    t0_ns : int
+        Time of the first sample.
+    with_snr : bool
+        Put each mode's :func:`mode_snr_db` and ``excited`` flag in the truth.
+
+    Returns
+    -------
+    Simulation
+    """
+    if drive not in INPUT_NAMES:
+        raise RecordingError(f"drive must be one of {', '.join(INPUT_NAMES)}, got {drive!r}")
+    fs = plant.sample_rate_hz
+    n = n_samples(duration_s, fs)
+    warm = round(warmup_s * fs)
+    rng = np.random.default_rng(seed)
+    j = INPUT_NAMES.index(drive)
+    level = excitation_rms if excitation_rms is not None else (0.03 if j == 2 else 0.1)
+    u = np.zeros((3, n + warm))
+    u[j] = level * band_noise(rng, n + warm, fs, band_hz)
+    g = ground_motion(rng, n + warm, plant)
+    x, _ = run_modal(plant.A_d, mm(plant.B_d, u) + mm(plant.G_d, g), np.zeros(plant.n_states))
+    y = mm(plant.C_y, x) - mm(plant.S_g, g)
+    y += plant.lvdt_noise[:, None] * rng.standard_normal(y.shape)
+    snr = mode_snr_db(plant, drive, level, band_hz, seed=seed + 7919) if with_snr else None
+    truth = {
+        "kind": "experiment",
+        "excitation": drive,
+        "mode_snr_db": None if snr is None else [float(v) for v in snr],
+        "excited": None if snr is None else [bool(v >= 10.0) for v in snr],
+        "excitation_rms": level,
+        "band_hz": list(band_hz),
+        "seed": seed,
+        "duration_s": n / fs,
+        "plant": plant_truth(plant),
+    }
+    return Simulation(u[:, warm:], y[:, warm:], fs, t0_ns, truth, excitation=drive)
+
+
+def _track(t_s: float, plant: Plant) -> dict[str, Any]:
+    return {
+        "t_s": max(0.0, t_s),
+        "frequency_hz": [m.frequency_hz for m in plant.modes],
+        "damping_ratio": [m.damping_ratio for m in plant.modes],
+    }
+
+
+def simulate_ambient(
+    plant: Plant,
+    duration_s: float = 7200.0,
+    *,
+    scenario: Scenario | str = "stationary",
+    seed: int = 0,
+    excitation_rms: float = 0.0,
+    segment_s: float = 30.0,
+    warmup_s: float = 200.0,
+    t0_ns: int = DEMO_T0_NS,
+) -> Simulation:
+    """Simulate an ambient monitoring session, stationary or with a scenario.
+
+    The time-varying plant is rebuilt and re-discretised every ``segment_s`` (piecewise
+    constant, exact within each piece; the state is carried across), so the truth's mode
+    table at each segment is the plant that produced those samples.
+
+    Parameters
+    ----------
+    plant : Plant
+        The plant at the session's start (its seed and parameters are reused).
+    duration_s : float
+    scenario : Scenario or str
+        A scenario, or the name of one with its default parameters (:data:`SCENARIOS`).
+    seed : int
+    excitation_rms : float
+        Optional low-level white calibration drive on all three virtual drives (N, N m),
+        so that measured transfer functions exist; 0 for pure ambient.
+    segment_s : float
+        Length of the piecewise-constant pieces of a time-varying plant, s.
+
+    Returns
+    -------
+    Simulation
+        Its truth has the scenario, its timeline (events) and ``tracks``: every segment's
+        start time and mode frequencies and damping ratios.
+    """
+    sc = scenario_named(scenario) if isinstance(scenario, str) else scenario
+    fs = plant.sample_rate_hz
+    n = n_samples(duration_s, fs)
+    warm = round(warmup_s * fs)
+    rng = np.random.default_rng(seed)
+    total = n + warm
+    u = np.zeros((3, total))
+    if excitation_rms > 0:
+        for j in range(3):
+            u[j] = (
+                excitation_rms * (0.3 if j == 2 else 1.0) * band_noise(rng, total, fs, (0.01, 5.0))
+            )
+    g = ground_motion(rng, total, plant)
+    t_s = (np.arange(total) - warm) / fs
+    sc.check(plant)
+    seg = max(1, round(segment_s * fs)) if sc.varying else total
+    x = np.zeros(plant.n_states)
+    y = np.empty((3, total))
+    tracks: list[dict[str, Any]] = []
+    current = plant
+    key: tuple[float, ...] | None = None
+    for a in range(0, total, seg):
+        b = min(total, a + seg)
+        changed = a == 0
+        if sc.varying:
+            new_key = sc.plant_key(float(t_s[a]))
+            changed = new_key != key
+            if changed:
+                current = sc.plant_at(plant, float(t_s[a]))
+                key = new_key
+        if (t_s[a] >= 0 or b > warm) and (not tracks or changed):
+            tracks.append(_track(float(t_s[a]), current))
+        xs, x = run_modal(current.A_d, mm(current.B_d, u[:, a:b]) + mm(current.G_d, g[:, a:b]), x)
+        y[:, a:b] = mm(current.C_y, xs) - mm(current.S_g, g[:, a:b])
+    y += plant.lvdt_noise[:, None] * rng.standard_normal(y.shape)
+    fault = sc.readout_fault(t_s, plant, rng)
+    if fault is not None:
+        fault.apply(y)
+    truth = {
+        "kind": "ambient",
+        "excitation": "none" if excitation_rms <= 0 else "calibration",
+        "excitation_rms": excitation_rms,
+        "seed": seed,
+        "duration_s": n / fs,
+        "scenario": sc.truth(),
+        "timeline": sc.timeline(plant),
+        "tracks": tracks,
+        "plant": plant_truth(plant),
+    }
+    return Simulation(u[:, warm:], y[:, warm:], fs, t0_ns, truth, excitation="none")
