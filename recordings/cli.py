@@ -115,6 +115,18 @@ def register_commands(subparsers: Any) -> None:
     p.add_argument("--scenario", choices=list(SCENARIOS), default="stationary")
     p.add_argument("--duration-s", type=float, default=None, help="length (s)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--loops",
+        choices=["open", "closed"],
+        default="open",
+        help="ambient: the IP damping loops open, or closed (coil signals = corrections)",
+    )
+    p.add_argument(
+        "--variation",
+        type=float,
+        default=0.0,
+        help="0: the nominal plant; 1: the seed's member of the plant family (experiment, ambient)",
+    )
     p.add_argument("--suspension", default="WE")
     p.set_defaults(handler=_guarded("simulate", _simulate))
 
@@ -174,6 +186,8 @@ def _simulate(args: argparse.Namespace) -> int:
     bar = ProgressBar("simulate")
     t0 = time.monotonic()
     if args.kind == "demo":
+        if args.loops != "open" or args.variation != 0:
+            return _fail("simulate", "the demo set is the nominal plant, loops open")
         kw: dict[str, Any] = {}
         if args.duration_s is not None:
             kw = {"experiment_s": args.duration_s, "ambient_s": 4 * args.duration_s}
@@ -182,8 +196,10 @@ def _simulate(args: argparse.Namespace) -> int:
     else:
         if out.suffix != ".mcap":
             return _fail("simulate", f"{out}: with --kind {args.kind}, give a .mcap file name")
-        plant = superattenuator_plant(args.seed)
+        plant = superattenuator_plant(args.seed, variation=args.variation)
         if args.kind == "experiment":
+            if args.loops != "open":
+                return _fail("simulate", "the excitation experiments run with the loops open")
             sim = simulate_experiment(
                 plant, args.drive, args.duration_s or 1800.0, seed=args.seed + 1
             )
@@ -194,8 +210,9 @@ def _simulate(args: argparse.Namespace) -> int:
                 args.duration_s or 7200.0,
                 scenario=scenario_named(args.scenario),
                 seed=args.seed + 1,
+                loops=args.loops,
             )
-            text = f"ambient session, scenario {args.scenario}"
+            text = f"ambient session, scenario {args.scenario}, loops {args.loops}"
         out.parent.mkdir(parents=True, exist_ok=True)
         paths = list(write_simulation(sim, out, suspension=args.suspension, description=text))
     bar.close()

@@ -4,11 +4,17 @@
 - :mod:`.plant`: the state space and its zero-order hold (:func:`superattenuator_plant`);
 - :mod:`.timedomain`: the modal recursion, the drives and the ground motion;
 - :mod:`.scenarios`: one frozen class per ambient scenario;
-- :mod:`.sessions`: :func:`simulate_experiment` and :func:`simulate_ambient`;
+- :mod:`.family`: the plant family (``superattenuator_plant(seed, variation=1)``);
+- :mod:`.loops`: the IP's velocity-damping loops, their design and closed-loop modes;
+- :mod:`.sessions`: what a simulation holds, and :func:`simulate_experiment`;
+- :mod:`.ambient`: :func:`simulate_ambient`, loops open or closed;
 - :mod:`.demo`: writing simulations and the demo set to recordings with their truth.
 """
 
+from .ambient import simulate_ambient
 from .demo import DemoSet, write_demo, write_simulation
+from .family import family_parameters
+from .loops import DampingLoops, closed_loop_modes, damping_loops
 from .mechanics import PlantParameters, chain_matrices
 from .plant import INPUT_NAMES, OUTPUT_NAMES, Plant, PlantMode, superattenuator_plant
 from .scenarios import (
@@ -22,7 +28,7 @@ from .scenarios import (
     TemperatureDrift,
     scenario_named,
 )
-from .sessions import DEMO_T0_NS, Simulation, mode_snr_db, simulate_ambient, simulate_experiment
+from .sessions import DEMO_T0_NS, Simulation, mode_snr_db, simulate_experiment
 
 __all__ = [
     "DEMO_T0_NS",
@@ -30,6 +36,7 @@ __all__ = [
     "OUTPUT_NAMES",
     "SCENARIOS",
     "DampingChange",
+    "DampingLoops",
     "DeadSensor",
     "DemoSet",
     "FrequencyStep",
@@ -42,6 +49,9 @@ __all__ = [
     "Stationary",
     "TemperatureDrift",
     "chain_matrices",
+    "closed_loop_modes",
+    "damping_loops",
+    "family_parameters",
     "mode_snr_db",
     "scenario_named",
     "simulate_ambient",

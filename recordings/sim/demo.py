@@ -10,9 +10,10 @@ from pathlib import Path
 
 from ..errors import RecordingError
 from ..writer import RecordingWriter
+from .ambient import simulate_ambient
 from .plant import INPUT_NAMES, Plant, superattenuator_plant
 from .scenarios import TemperatureDrift
-from .sessions import DEMO_T0_NS, Simulation, plant_truth, simulate_ambient, simulate_experiment
+from .sessions import DEMO_T0_NS, Simulation, plant_truth, simulate_experiment
 
 __all__ = ["DemoSet", "write_demo", "write_simulation"]
 
@@ -120,10 +121,13 @@ def write_demo(
     amb_path = out / f"{suspension}_ambient_temperature_drift.mcap"
     if parts == "experiments":
         return DemoSet(experiments, amb_path, truth, plant_path)
-    sim = simulate_ambient(
+    truth[amb_path.name] = _write_ambient(
+        amb_path,
         plant,
+        seed,
         ambient_s,
-        scenario=TemperatureDrift(
+        suspension,
+        TemperatureDrift(
             start_s=min(drift_start_s, ambient_s / 8),
             ramp_s=min(drift_ramp_s, ambient_s / 3),
             temperature_k=drift_k,
@@ -132,18 +136,8 @@ def write_demo(
             step_stop_s=step_stop_s,
             step_factor=step_factor,
         ),
-        seed=seed * 100 + 10,
-        excitation_rms=0.02,
-        t0_ns=t0,
+        t0,
     )
-    _, tr = write_simulation(
-        sim,
-        amb_path,
-        suspension=suspension,
-        description="ambient monitoring, IP temperature drift",
-        chunk_duration_s=10.0,
-    )
-    truth[amb_path.name] = tr
     plant_path.write_text(json.dumps(plant_truth(plant), indent=1) + "\n")
     if progress is not None:
         progress(1.0)
@@ -182,3 +176,26 @@ def _write_experiments(
                 progress((j + 1) * experiment_s / (3 * experiment_s + ambient_s))
         t0 += round((experiment_s + 600) * 1e9)
     return experiments
+
+
+def _write_ambient(
+    path: Path,
+    plant: Plant,
+    seed: int,
+    ambient_s: float,
+    suspension: str,
+    scenario: TemperatureDrift,
+    t0_ns: int,
+) -> Path:
+    """Write the demo's ambient session (calibration drive 0.02 N); return its truth."""
+    sim = simulate_ambient(
+        plant, ambient_s, scenario=scenario, seed=seed * 100 + 10, excitation_rms=0.02, t0_ns=t0_ns
+    )
+    _, tr = write_simulation(
+        sim,
+        path,
+        suspension=suspension,
+        description="ambient monitoring, IP temperature drift",
+        chunk_duration_s=10.0,
+    )
+    return tr

@@ -19,6 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 from observer import StateSpaceModel
 
 from ..errors import RecordingError
+from .family import FREQUENCY_SPREAD, family_parameters
 from .mechanics import N_STAGES, PlantParameters, build_mechanics, modes_and_damping
 
 __all__ = ["INPUT_NAMES", "OUTPUT_NAMES", "Plant", "PlantMode", "superattenuator_plant"]
@@ -98,6 +99,7 @@ class Plant:
     modes: tuple[PlantMode, ...]
     lvdt_noise: FloatArray
     ip_temperature_k: float = 0.0
+    variation: float = 0.0
     extras: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -215,6 +217,7 @@ def superattenuator_plant(
     ip_temperature_k: float = 0.0,
     damping_scale: ArrayLike | None = None,
     frequency_scale: ArrayLike | None = None,
+    variation: float = 0.0,
 ) -> Plant:
     """Build the superattenuator plant (seeded: anisotropy and calibration errors).
 
@@ -233,6 +236,11 @@ def superattenuator_plant(
     frequency_scale : (15,) sequence, optional
         Multiplies each mode's frequency, keeping the mode shapes: the stiffness becomes
         ``M Phi diag(s^2 w^2) Phi^T M`` (mass-normalised ``Phi``).
+    variation : float
+        0 (the default) is the nominal plant of ``seed``, the demo's and the benches';
+        1 draws the seed's member of the plant family (:mod:`.family`: mode frequencies
+        within +-15 % of nominal, damping, couplings and calibration errors varied);
+        values between shrink the spread.
 
     Returns
     -------
@@ -242,6 +250,42 @@ def superattenuator_plant(
     fs = float(sample_rate_hz)
     if not fs > 0:
         raise RecordingError(f"sample_rate_hz must be positive, got {sample_rate_hz}")
+    if not 0.0 <= variation <= 1.0:
+        raise RecordingError(f"variation must lie in [0, 1], got {variation}")
+    if variation > 0:
+        pr = _family_member(seed, fs, pr, variation)
+    return _assemble(
+        seed, fs, pr, ip_temperature_k, damping_scale, frequency_scale, float(variation)
+    )
+
+
+def _family_member(
+    seed: int, fs: float, base: PlantParameters, variation: float
+) -> PlantParameters:
+    """Draw the seed's member, redrawing any whose modes leave the frequency spread."""
+    f_nom = np.array([m.frequency_hz for m in _assemble(seed, fs, base).modes])
+    rng = np.random.default_rng((seed, 0xFA11))
+    for _ in range(100):
+        pr = family_parameters(base, rng, variation)
+        try:
+            f = np.array([m.frequency_hz for m in _assemble(seed, fs, pr).modes])
+        except RecordingError:  # an unstable draw of the IP: draw again
+            continue
+        if np.all(np.abs(f / f_nom - 1.0) <= FREQUENCY_SPREAD):
+            return pr
+    raise RecordingError(f"no member of the plant family within the spread for seed {seed}")
+
+
+def _assemble(
+    seed: int,
+    fs: float,
+    pr: PlantParameters,
+    ip_temperature_k: float = 0.0,
+    damping_scale: ArrayLike | None = None,
+    frequency_scale: ArrayLike | None = None,
+    variation: float = 0.0,
+) -> Plant:
+    """Build the plant from its parameters (validated by the caller)."""
     b = build_mechanics(pr, seed, ip_temperature_k)
     M, K = b.M, b.K
     if frequency_scale is not None:
@@ -291,4 +335,5 @@ def superattenuator_plant(
         modes=modes,
         lvdt_noise=np.array([pr.lvdt_noise_m, pr.lvdt_noise_m, pr.lvdt_noise_rad]),
         ip_temperature_k=ip_temperature_k,
+        variation=variation,
     )

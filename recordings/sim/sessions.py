@@ -1,14 +1,13 @@
-"""Simulated sessions: the paper's open-loop experiments and ambient monitoring sessions.
+"""Simulated sessions: what they hold, their truth, and the paper's open-loop experiments.
 
 Ground motion with a microseismic peak drives the IP legs' base, which the LVDTs (ring
 relative to ground) also see directly; white LVDT readout noise is added to every
-readout. Time-varying scenarios re-discretise the plant piecewise (the state is carried
-exactly across the pieces), so the truth's mode table at each piece is the plant that
-produced those samples.
+readout. Ambient sessions are in :mod:`.ambient`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any, Final
@@ -20,7 +19,6 @@ from numpy.typing import NDArray
 
 from ..errors import RecordingError
 from .plant import INPUT_NAMES, OUTPUT_NAMES, Plant
-from .scenarios import Scenario, scenario_named
 from .timedomain import band_noise, ground_motion, mm, n_samples, run_modal
 
 __all__ = [
@@ -28,7 +26,6 @@ __all__ = [
     "Simulation",
     "mode_snr_db",
     "plant_truth",
-    "simulate_ambient",
     "simulate_experiment",
 ]
 
@@ -74,8 +71,12 @@ class Simulation:
 
 
 def plant_truth(plant: Plant) -> dict[str, Any]:
-    """Return the plant's part of a truth file: seed, rate, names and analytic modes."""
-    return {
+    """Return the plant's part of a truth file: seed, rate, names and analytic modes.
+
+    A member of the plant family (``variation > 0``) also gives its variation and its
+    drawn parameters.
+    """
+    out: dict[str, Any] = {
         "seed": plant.seed,
         "sample_rate_hz": plant.sample_rate_hz,
         "n_states": plant.n_states,
@@ -83,6 +84,10 @@ def plant_truth(plant: Plant) -> dict[str, Any]:
         "outputs": list(OUTPUT_NAMES),
         "modes": plant.mode_table(),
     }
+    if plant.variation > 0:
+        out["variation"] = plant.variation
+        out["parameters"] = dataclasses.asdict(plant.params)
+    return out
 
 
 def mode_snr_db(
@@ -194,100 +199,3 @@ def simulate_experiment(
         "plant": plant_truth(plant),
     }
     return Simulation(u[:, warm:], y[:, warm:], fs, t0_ns, truth, excitation=drive)
-
-
-def _track(t_s: float, plant: Plant) -> dict[str, Any]:
-    return {
-        "t_s": max(0.0, t_s),
-        "frequency_hz": [m.frequency_hz for m in plant.modes],
-        "damping_ratio": [m.damping_ratio for m in plant.modes],
-    }
-
-
-def simulate_ambient(
-    plant: Plant,
-    duration_s: float = 7200.0,
-    *,
-    scenario: Scenario | str = "stationary",
-    seed: int = 0,
-    excitation_rms: float = 0.0,
-    segment_s: float = 30.0,
-    warmup_s: float = 200.0,
-    t0_ns: int = DEMO_T0_NS,
-) -> Simulation:
-    """Simulate an ambient monitoring session, stationary or with a scenario.
-
-    The time-varying plant is rebuilt and re-discretised every ``segment_s`` (piecewise
-    constant, exact within each piece; the state is carried across), so the truth's mode
-    table at each segment is the plant that produced those samples.
-
-    Parameters
-    ----------
-    plant : Plant
-        The plant at the session's start (its seed and parameters are reused).
-    duration_s : float
-    scenario : Scenario or str
-        A scenario, or the name of one with its default parameters (:data:`SCENARIOS`).
-    seed : int
-    excitation_rms : float
-        Optional low-level white calibration drive on all three virtual drives (N, N m),
-        so that measured transfer functions exist; 0 for pure ambient.
-    segment_s : float
-        Length of the piecewise-constant pieces of a time-varying plant, s.
-
-    Returns
-    -------
-    Simulation
-        Its truth has the scenario, its timeline (events) and ``tracks``: every segment's
-        start time and mode frequencies and damping ratios.
-    """
-    sc = scenario_named(scenario) if isinstance(scenario, str) else scenario
-    fs = plant.sample_rate_hz
-    n = n_samples(duration_s, fs)
-    warm = round(warmup_s * fs)
-    rng = np.random.default_rng(seed)
-    total = n + warm
-    u = np.zeros((3, total))
-    if excitation_rms > 0:
-        for j in range(3):
-            u[j] = (
-                excitation_rms * (0.3 if j == 2 else 1.0) * band_noise(rng, total, fs, (0.01, 5.0))
-            )
-    g = ground_motion(rng, total, plant)
-    t_s = (np.arange(total) - warm) / fs
-    sc.check(plant)
-    seg = max(1, round(segment_s * fs)) if sc.varying else total
-    x = np.zeros(plant.n_states)
-    y = np.empty((3, total))
-    tracks: list[dict[str, Any]] = []
-    current = plant
-    key: tuple[float, ...] | None = None
-    for a in range(0, total, seg):
-        b = min(total, a + seg)
-        changed = a == 0
-        if sc.varying:
-            new_key = sc.plant_key(float(t_s[a]))
-            changed = new_key != key
-            if changed:
-                current = sc.plant_at(plant, float(t_s[a]))
-                key = new_key
-        if (t_s[a] >= 0 or b > warm) and (not tracks or changed):
-            tracks.append(_track(float(t_s[a]), current))
-        xs, x = run_modal(current.A_d, mm(current.B_d, u[:, a:b]) + mm(current.G_d, g[:, a:b]), x)
-        y[:, a:b] = mm(current.C_y, xs) - mm(current.S_g, g[:, a:b])
-    y += plant.lvdt_noise[:, None] * rng.standard_normal(y.shape)
-    fault = sc.readout_fault(t_s, plant, rng)
-    if fault is not None:
-        fault.apply(y)
-    truth = {
-        "kind": "ambient",
-        "excitation": "none" if excitation_rms <= 0 else "calibration",
-        "excitation_rms": excitation_rms,
-        "seed": seed,
-        "duration_s": n / fs,
-        "scenario": sc.truth(),
-        "timeline": sc.timeline(plant),
-        "tracks": tracks,
-        "plant": plant_truth(plant),
-    }
-    return Simulation(u[:, warm:], y[:, warm:], fs, t0_ns, truth, excitation="none")
