@@ -33,11 +33,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np
 
 from recordings.sim import (
+    INPUT_NAMES,
+    Plant,
     Scenario,
     scenario_named,
     simulate_ambient,
+    simulate_experiment,
     superattenuator_plant,
-    write_demo,
     write_simulation,
 )
 from server.services.alarms import AlarmDB, AlarmEngine, Thresholds
@@ -49,13 +51,19 @@ from server.settings import Settings
 T_ON = 2700.0  # onset of every change: after the 1800 s reference period and a margin
 
 
-def identify(tmp: Path, experiment_s: float, cache: Path | None = None) -> dict[str, Any]:
+def identify(
+    tmp: Path, experiment_s: float, plant: Plant, cache: Path | None = None
+) -> dict[str, Any]:
     if cache is not None and cache.is_file():
         cached: dict[str, Any] = json.loads(cache.read_text())
         print(f"the model from {cache} (identified earlier from 3 x {experiment_s:.0f} s)")
         return cached
-    demo = write_demo(tmp / "demo", seed=0, experiment_s=experiment_s, ambient_s=60.0)
-    paths = [str(p) for p in demo.experiments.values()]
+    # the demo's three excitations (write_demo's seeds), of the plant under test
+    paths = []
+    for j, drive in enumerate(INPUT_NAMES):
+        sim = simulate_experiment(plant, drive, experiment_s, seed=1 + j)
+        path, _ = write_simulation(sim, tmp / f"exc_{drive}.mcap", chunk_duration_s=10.0)
+        paths.append(str(path))
     ins, outs = default_signals(open_source(Path(paths[0])).signals)
     t = time.perf_counter()
     res = identify_recordings(paths, ins, outs, 30)
@@ -73,11 +81,17 @@ def replay(
     duration_s: float,
     seed: int,
     excitation_rms: float = 0.02,
+    plant: Plant | None = None,
+    loops: str = "open",
 ) -> dict[str, Any]:
     """Replay one ambient session; return the alarms and the tracked estimates."""
-    plant = superattenuator_plant(0)
     sim = simulate_ambient(
-        plant, duration_s, scenario=scenario, seed=seed, excitation_rms=excitation_rms
+        plant or superattenuator_plant(0),
+        duration_s,
+        scenario=scenario,
+        seed=seed,
+        excitation_rms=excitation_rms,
+        loops=loops,
     )
     path, _ = write_simulation(sim, tmp / f"amb_{scenario.name}_{seed}.mcap", chunk_duration_s=10.0)
     st = Settings()  # the server's own defaults, as SessionManager builds them
@@ -162,19 +176,32 @@ def main() -> int:
         default=0.02,
         help="rms of the sessions' calibration drive (0: pure ambient, outputs-only tracking)",
     )
+    ap.add_argument(
+        "--loops", choices=["open", "closed"], default="open", help="the IP damping loops"
+    )
+    ap.add_argument("--plant-seed", type=int, default=0, help="the plant's seed")
+    ap.add_argument(
+        "--variation",
+        type=float,
+        default=0.0,
+        help="0: the nominal plant (the demo's); 1: the seed's member of the plant family "
+        "(give it its own --model-cache)",
+    )
     args = ap.parse_args()
-    plant = superattenuator_plant(0)
+    plant = superattenuator_plant(args.plant_seed, variation=args.variation)
+    play = {"plant": plant, "loops": args.loops}
+    print(f"plant seed {args.plant_seed}, variation {args.variation:g}, loops {args.loops}")
     results: list[tuple[str, bool | None, str]] = []
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
-        doc = identify(tmp, args.experiment_s, args.model_cache)
+        doc = identify(tmp, args.experiment_s, plant, args.model_cache)
         if args.only in (None, "ip"):
             # IP-x: -0.684 % per K, so 4.4 K is -3 %, spread over 30 minutes from t = 900 s
             coef = plant.modes[1].frequency_hz
-            warm = superattenuator_plant(0, ip_temperature_k=1.0).modes[1].frequency_hz
+            warm = plant.rebuilt(ip_temperature_k=1.0).modes[1].frequency_hz
             dk = 0.03 / abs(1 - warm / coef)
             sc = scenario_named("temperature_drift", start_s=T_ON, ramp_s=1800.0, temperature_k=dk)
-            r = replay(tmp, doc, sc, 7200.0, 11, args.excitation_rms)
+            r = replay(tmp, doc, sc, 7200.0, 11, args.excitation_rms, **play)
             # each IP plant mode names the model mode within 2 % of it, if any (one-to-one:
             # a missing IP-ty must not relabel a neighbour, nor a spurious pole pair)
             ip: dict[int, str] = {}
@@ -191,7 +218,7 @@ def main() -> int:
                     "IP-x -3 % over 30 min fires within 60 min of onset",
                     ok,
                     f"first firing after onset: {first or 'none'} s; "
-                    f"IP-z (drifts {100 * (1 - superattenuator_plant(0, ip_temperature_k=dk).modes[0].frequency_hz / plant.modes[0].frequency_hz):.1f} %) too; "
+                    f"IP-z (drifts {100 * (1 - plant.rebuilt(ip_temperature_k=dk).modes[0].frequency_hz / plant.modes[0].frequency_hz):.1f} %) too; "
                     f"{len(others)} alarms of non-IP modes",
                 )
             )
@@ -211,7 +238,7 @@ def main() -> int:
                 sc = scenario_named(
                     "frequency_step", start_s=T_ON, ramp_s=0.0, mode=pm, frequency_factor=1.01
                 )
-                r = replay(tmp, doc, sc, T_ON + 900.0, 20 + pm, args.excitation_rms)
+                r = replay(tmp, doc, sc, T_ON + 900.0, 20 + pm, args.excitation_rms, **play)
                 k = nearest(r["refs"], plant.modes[pm].frequency_hz)
                 if (
                     abs(math.log(r["refs"][k]["frequency_hz"] / plant.modes[pm].frequency_hz))
@@ -245,7 +272,13 @@ def main() -> int:
             rows: dict[int, list[tuple[float, ...]]] = {}
             for s in range(args.stationary_seeds):
                 r = replay(
-                    tmp, doc, scenario_named("stationary"), 7200.0, 100 + s, args.excitation_rms
+                    tmp,
+                    doc,
+                    scenario_named("stationary"),
+                    7200.0,
+                    100 + s,
+                    args.excitation_rms,
+                    **play,
                 )
                 n_false += len(r["fired"])
                 for a in r["fired"]:
