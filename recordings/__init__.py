@@ -2,17 +2,25 @@
 
 from .cli import register_commands
 from .errors import (
+    ArchiveError,
+    ChannelMapError,
     CorruptRecordingError,
     InvalidMessageError,
+    MissingChannelError,
+    NoDataError,
+    NotAFrameFileError,
     NotARecordingError,
+    OverlappingSourcesError,
     RecordingError,
     RecordingWarning,
+    SampleRateError,
     SchemaMismatchError,
     TimingWarning,
     TruncatedRecordingError,
     UnknownSignalError,
     UnsupportedRecordingError,
 )
+from .importers import ImportResult, import_archive
 from .reader import Attachment, Recording, TimingIssue, TimingReport, open_recording
 from .simulate import (
     DemoSet,
@@ -29,17 +37,25 @@ from .simulate import (
 from .writer import RecordingWriter
 
 __all__ = [
+    "ArchiveError",
     "Attachment",
+    "ChannelMapError",
     "CorruptRecordingError",
     "DemoSet",
+    "ImportResult",
     "InvalidMessageError",
+    "MissingChannelError",
+    "NoDataError",
+    "NotAFrameFileError",
     "NotARecordingError",
+    "OverlappingSourcesError",
     "Plant",
     "PlantMode",
     "Recording",
     "RecordingError",
     "RecordingWarning",
     "RecordingWriter",
+    "SampleRateError",
     "Scenario",
     "SchemaMismatchError",
     "Simulation",
@@ -49,6 +65,7 @@ __all__ = [
     "TruncatedRecordingError",
     "UnknownSignalError",
     "UnsupportedRecordingError",
+    "import_archive",
     "open_recording",
     "register_commands",
     "simulate_ambient",

@@ -146,6 +146,9 @@ def register_commands(subparsers: Any) -> None:
     p.add_argument("--name", default=None, help="model name")
     p.add_argument("-o", "--output", required=True, help="model document to write (.json)")
     p.set_defaults(handler=_guarded("identify", _identify))
+    from .import_cli import register_import  # here: import_cli imports this module
+
+    register_import(subparsers)
 
 
 def _mapping_option(p: argparse.ArgumentParser) -> None:

@@ -74,3 +74,49 @@ class TimingWarning(RecordingWarning):
     The data are returned as recorded (sorted by time, never interpolated across a gap);
     ``Recording.timing_report()`` lists every irregularity.
     """
+
+
+class ArchiveError(RecordingError, ValueError):
+    """A source of ``modescope import`` (frame, HDF5, CSV or NPZ file) cannot be imported.
+
+    The message names the file, the channel or the GPS span at fault. Nothing is written
+    when it is raised: the recording is built in a temporary file and renamed at the end.
+    """
+
+
+class NotAFrameFileError(ArchiveError):
+    """A source is not a GWF frame file, an HDF5, CSV or NPZ file of time series."""
+
+
+class MissingChannelError(ArchiveError, LookupError):
+    """A source file lacks a channel that the channel map asks for."""
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else ""
+
+
+class ChannelMapError(ArchiveError):
+    """The channel map (``map.toml``) is malformed or maps what the contract does not know."""
+
+
+class SampleRateError(ArchiveError):
+    """A channel's sample rate is not an integer multiple of the target rate."""
+
+
+class OverlappingSourcesError(ArchiveError):
+    """Two sources hold the same channel over an overlapping GPS span."""
+
+
+class NoDataError(ArchiveError):
+    """The span asked for holds no sample where every mapped channel has data."""
+
+
+__all__ += [
+    "ArchiveError",
+    "ChannelMapError",
+    "MissingChannelError",
+    "NoDataError",
+    "NotAFrameFileError",
+    "OverlappingSourcesError",
+    "SampleRateError",
+]

@@ -33,7 +33,11 @@ ALLOWED: dict[str, set[str]] = {
     },
 }
 # python-control is allowed in exactly one interop module of observer
-EXTRA = {ROOT / "observer" / "interop.py": {"control"}}
+EXTRA = {
+    ROOT / "observer" / "interop.py": {"control"},
+    # gwpy (and the h5py under it) in the one module that reads frame files
+    ROOT / "recordings" / "importers" / "_frames.py": {"gwpy", "h5py"},
+}
 
 
 def _imports(path: Path) -> list[tuple[int, str, int]]:
