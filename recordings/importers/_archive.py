@@ -176,7 +176,7 @@ def import_archive(
         "source_gps_end": last,
         "source_gaps_gps": json.dumps([list(g) for g in gaps]),
         "resampling": "scipy.signal.resample_poly (Kaiser-window FIR, down by rate/target), "
-        "mean-padded at gaps",
+        "the 10 samples nearest each gap, where the filter reaches past the data, left out",
         "time_scale": "UTC from GPS with leap seconds (gwpy from_gps)",
     }
     if excitation is not None:

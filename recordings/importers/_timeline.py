@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.signal import resample_poly
+from scipy.signal import firwin, resample_poly
 
 from ..errors import ArchiveError, NoDataError, OverlappingSourcesError, SampleRateError
 from ._sources import Segment
@@ -23,6 +23,7 @@ __all__ = ["Run", "crop", "decimate", "gps_text", "intersect", "join", "slice_ru
 
 FloatArray = np.ndarray[Any, np.dtype[np.float64]]
 Interval = tuple[int, int]
+_HALF_TAPS = 10  # the anti-aliasing FIR reaches this many output samples to either side
 
 
 def gps_text(t_ns: int) -> str:
@@ -93,9 +94,9 @@ def decimate(segment: Segment, target_hz: float, anchor_ns: int) -> Run | None:
     multiple ``q`` of the target; :func:`scipy.signal.resample_poly` with ``down=q``
     applies its zero-phase Kaiser-window FIR (anti-aliasing, cut-off at the new Nyquist
     frequency) and keeps every ``q``-th sample, so output sample ``k`` is the filtered
-    value at input sample ``i0 + k q``. The segment is padded with its mean at both ends:
-    the few output samples within the filter's half-length (10 output samples) of a gap
-    carry its edge transient.
+    value at input sample ``i0 + k q``. The 10 output samples nearest each end of a
+    decimated segment (the filter's half-length) are not kept: there the filter would
+    reach past the data. A segment already at the target rate is kept whole.
 
     Returns
     -------
@@ -128,8 +129,30 @@ def decimate(segment: Segment, target_hz: float, anchor_ns: int) -> Run | None:
     x = segment.values[i0:]
     if not x.size:
         return None
-    y = x.copy() if q == 1 else resample_poly(x, 1, q, padtype="mean")
-    return Run((m + i0) // q, np.asarray(y, dtype=np.float64))
+    if q == 1:
+        return Run((m + i0) // q, x.copy())
+    y = _filter_down(x, q)
+    return Run((m + i0) // q + _HALF_TAPS, y) if y.size else None
+
+
+def _filter_down(x: FloatArray, q: int) -> FloatArray:
+    """Anti-alias and keep every ``q``-th sample where the filter lies inside the data.
+
+    The filter is resample_poly's own default, made explicit so its reach is known: a
+    Kaiser-window (beta 5) low-pass FIR of ``2 * 10 q + 1`` taps cut off at the new
+    Nyquist frequency (``scipy.signal.firwin``). Output ``k`` (input ``k q``) is written
+    only when all its taps fall on samples, ``10 <= k <= (n - 1 - 10 q) / q``: any padding
+    beyond the data (zeros, a constant, a reflection) bends the samples next to a gap by
+    a few percent when the signal has power near the new Nyquist frequency.
+    """
+    half = _HALF_TAPS * q
+    last = (x.size - 1 - half) // q
+    if last < _HALF_TAPS:
+        return np.zeros(0)
+    taps = firwin(2 * half + 1, 1.0 / q, window=("kaiser", 5.0))
+    # scipy documents window as "string, tuple, or array_like"; scipy-stubs omit arrays.
+    y = resample_poly(x, 1, q, window=taps)  # type: ignore[call-overload]
+    return np.asarray(y[_HALF_TAPS : last + 1], dtype=np.float64)
 
 
 def _intersect_two(a: Sequence[Interval], b: Sequence[Interval]) -> list[Interval]:
