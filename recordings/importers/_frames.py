@@ -22,11 +22,13 @@ from ..errors import ArchiveError, MissingChannelError, NotAFrameFileError
 __all__ = [
     "backend_versions",
     "check_channels",
+    "check_gwf",
     "gps_utc_offset_ns",
     "list_channels",
     "read_series",
 ]
 
+_GWF_VERSION = 8
 _INSTALL = "install the frames extra: pip install 'modescope[frames]'"
 
 
@@ -65,9 +67,48 @@ def gps_utc_offset_ns(gps_ns: int) -> int:
     return _offset_ns(gps_ns // 1_000_000_000)
 
 
+def check_gwf(path: Path) -> None:
+    """Check a frame file's header and, for format version 8, that it is complete.
+
+    LALFrame (FrameL) crashes the process on a frame file cut short or with a damaged
+    header (measured: segmentation fault in ``get_channel_names``), so these are checked
+    here first, from the frame specification (LIGO-T970130): the 40-byte file header
+    with its word sizes and byte-order markers, and the ``FrEndOfFile`` structure whose
+    ``nBytes`` (the 8 bytes 28 from the end) is the file's length.
+
+    Raises
+    ------
+    NotAFrameFileError
+        Naming the file and what is wrong.
+    """
+    size = path.stat().st_size
+    with path.open("rb") as f:
+        head = f.read(40)
+        f.seek(max(0, size - 32))
+        tail = f.read(32)
+    if len(head) < 40 or head[:5] != b"IGWD\0" or head[7:12] != bytes([2, 4, 8, 4, 8]):
+        raise NotAFrameFileError(f"{path}: not a GWF file (no frame file header)")
+    order = {b"\x34\x12": "<", b"\x12\x34": ">"}.get(head[12:14])
+    if order is None:
+        raise NotAFrameFileError(f"{path}: not a GWF file (bad byte-order marker)")
+    version = head[5]
+    if version != _GWF_VERSION:
+        raise NotAFrameFileError(
+            f"{path}: frame format version {version}; this importer reads version {_GWF_VERSION}"
+        )
+    n_bytes = int.from_bytes(tail[4:12], "little" if order == "<" else "big")
+    if len(tail) < 32 or n_bytes != size:
+        raise NotAFrameFileError(
+            f"{path}: truncated or damaged GWF file: {size} bytes, and no end-of-file "
+            "record giving that length at its end"
+        )
+
+
 def list_channels(path: Path, kind: str) -> list[str]:
     """Return the channel names a GWF (``kind="gwf"``) or HDF5 file holds."""
     _gwpy()
+    if kind == "gwf":
+        check_gwf(path)
     try:
         if kind == "gwf":
             from gwpy.io.gwf import get_channel_names
@@ -113,7 +154,9 @@ def read_series(
     try:
         data = tsd.read(str(path), list(channels), format=kind, **backend)
     except (OSError, RuntimeError, ValueError, KeyError) as exc:
-        raise NotAFrameFileError(f"{path}: cannot read {', '.join(channels)}: {exc}") from None
+        raise NotAFrameFileError(
+            f"{path}: damaged {kind.upper()} file: cannot read {', '.join(channels)}: {exc}"
+        ) from None
     out = []
     for c in channels:
         ts = data[c]

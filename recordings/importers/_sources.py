@@ -194,7 +194,7 @@ def _read_csv(path: Path, channels: Sequence[str]) -> list[tuple[str, float, flo
 def _read_npz(path: Path, channels: Sequence[str]) -> list[tuple[str, float, float, FloatArray]]:
     """Read an NPZ: an array per channel, ``gps_start`` and ``sample_rate_hz`` (README)."""
     try:
-        with np.load(path, allow_pickle=False) as npz:
+        with path.open("rb") as f, np.load(f, allow_pickle=False) as npz:
             arrays = {k: npz[k] for k in npz.files}
     except (OSError, ValueError, zipfile.BadZipFile) as exc:
         raise NotAFrameFileError(f"{path}: not a readable .npz file: {exc}") from None
