@@ -75,8 +75,9 @@ def gps_ns(gps_s: float, sample_rate_hz: float) -> int:
 def _rate(rate: float, where: str) -> float:
     if not math.isfinite(rate) or rate <= 0:
         raise ArchiveError(f"{where}: sample rate {rate} Hz is not positive")
+    # Archive rates are whole numbers of Hz; 1/dt from float times misses them by ~1e-8.
     r = round(rate)
-    return float(r) if r and abs(rate - r) < 1e-9 * rate else float(rate)
+    return float(r) if r and abs(rate - r) < 1e-6 * rate else float(rate)
 
 
 def source_format(path: Path) -> str:
@@ -182,7 +183,9 @@ def _read_csv(path: Path, channels: Sequence[str]) -> list[tuple[str, float, flo
             f"{path}: {CSV_TIME} is not evenly sampled at row {i + 2}: "
             f"step {steps[i]:.9g} s, the usual step {dt:.9g} s"
         )
-    rate = 1.0 / dt
+    # The period over the whole file, not one step: GPS times as text near 1.4e9 s carry
+    # ~0.2 us of rounding, 1e-5 of a 20 ms step but 4e-8 of a few seconds.
+    rate = float(np.round(steps / dt).sum()) / float(t[-1] - t[0])
     # A step of 1.5 periods or more is a gap: each run of rows becomes its own series.
     cuts = [0, *(np.flatnonzero(steps >= 1.5 * dt) + 1).tolist(), t.size]
     out: list[tuple[str, float, float, FloatArray]] = []
