@@ -175,6 +175,7 @@ def test_gps_window_crops_on_the_grid(tmp_path: Path) -> None:
     np.testing.assert_array_equal(data, data_all[:, k : k + 149])
 
 
+@pytest.mark.slow
 def test_importing_does_not_load_gwpy_at_server_start() -> None:
     code = (
         "import sys, recordings, server.app, server.cli; server.cli.build_parser(); "
