@@ -129,14 +129,7 @@ def import_archive(
     start_ns, end_ns = _gps_arg(gps_start, "gps_start"), _gps_arg(gps_end, "gps_end")
     report = progress or (lambda _f: None)
 
-    by_channel: dict[str, list[Segment]] = {c: [] for c in cmap.values()}
-    formats: list[str] = []
-    for k, (p, name) in enumerate(zip(paths, names, strict=True)):
-        fmt = source_format(p)
-        formats.append(fmt)
-        for seg in read_source(p, name, list(cmap.values())):
-            by_channel[seg.channel].append(seg)
-        report(0.7 * (k + 1) / len(paths))
+    by_channel, formats = _read_all(paths, names, list(cmap.values()), report)
     joined = {c: join(segs) for c, segs in by_channel.items()}
     starts = [s.start_ns for segs in joined.values() for s in segs]
     if not starts:
@@ -166,11 +159,44 @@ def import_archive(
         (gps_text(grid_ns(a[1])), gps_text(grid_ns(b[0]))) for a, b in itertools.pairwise(spans)
     )
     first, last = gps_text(grid_ns(spans[0][0])), gps_text(grid_ns(spans[-1][1]))
+    metadata = _provenance(names, formats, cmap, rates, first, last, gaps, excitation)
+    samples = _write(out, suspension, fs, metadata, cmap, runs, spans, grid_ns, report)
+    return ImportResult(out, samples, first, last, gaps, dict(cmap), rates, metadata)
+
+
+def _read_all(
+    paths: Sequence[Path],
+    names: Sequence[str],
+    channels: list[str],
+    report: Callable[[float], None],
+) -> tuple[dict[str, list[Segment]], list[str]]:
+    """Read every source: each channel's segments, and each file's format."""
+    by_channel: dict[str, list[Segment]] = {c: [] for c in channels}
+    formats: list[str] = []
+    for k, (p, name) in enumerate(zip(paths, names, strict=True)):
+        formats.append(source_format(p))
+        for seg in read_source(p, name, channels):
+            by_channel[seg.channel].append(seg)
+        report(0.7 * (k + 1) / len(paths))
+    return by_channel, formats
+
+
+def _provenance(
+    names: Sequence[str],
+    formats: Sequence[str],
+    cmap: Mapping[str, str],
+    rates: Mapping[str, tuple[float, ...]],
+    first: str,
+    last: str,
+    gaps: Sequence[tuple[str, str]],
+    excitation: str | None,
+) -> dict[str, str]:
+    """Return the ``modescope.session`` entries of an import (JSON for lists and maps)."""
     metadata = {
         "description": f"imported from {len(names)} file(s), GPS {first} to {last}",
-        "source_files": json.dumps(names),
+        "source_files": json.dumps(list(names)),
         "source_formats": ",".join(dict.fromkeys(formats)),
-        "source_channels": json.dumps(cmap),
+        "source_channels": json.dumps(dict(cmap)),
         "source_sample_rates_hz": json.dumps({k: list(v) for k, v in rates.items()}),
         "source_gps_start": first,
         "source_gps_end": last,
@@ -183,8 +209,7 @@ def import_archive(
         metadata["excitation"] = excitation
     if "gwf" in formats or "hdf5" in formats:
         metadata["importer"] = f"modescope import ({_frames.backend_versions()})"
-    samples = _write(out, suspension, fs, metadata, cmap, runs, spans, grid_ns, report)
-    return ImportResult(out, samples, first, last, gaps, dict(cmap), rates, metadata)
+    return metadata
 
 
 def _write(
