@@ -23,6 +23,17 @@ from .importers import (
 __all__ = ["register_import"]
 
 
+class _Bar(ProgressBar):
+    """The progress bar, which on failure ends its line without claiming 100 %."""
+
+    def abort(self) -> None:
+        """End the bar's line where it stands (if it was shown)."""
+        if self._shown:
+            self.stream.write("\n")
+            self.stream.flush()
+            self._shown = False
+
+
 def register_import(subparsers: Any) -> None:
     """Add ``import`` to the ``modescope`` subparsers."""
     p = subparsers.add_parser(
@@ -86,7 +97,7 @@ def _utc(gps_text: str) -> str:
 def _import(args: argparse.Namespace) -> int:
     channels = read_channel_map(args.channels) if args.channels else None
     sources = _expand(args.sources)
-    bar = ProgressBar("import")
+    bar = _Bar("import")
     try:
         result = import_archive(
             sources,
@@ -100,8 +111,10 @@ def _import(args: argparse.Namespace) -> int:
             excitation=args.excitation,
             progress=bar,
         )
-    finally:
-        bar.close()
+    except BaseException:
+        bar.abort()
+        raise
+    bar.close()
     rates = ", ".join(
         f"{sig} {'/'.join(f'{r:g}' for r in rs)} Hz" for sig, rs in result.source_rates_hz.items()
     )
@@ -112,5 +125,5 @@ def _import(args: argparse.Namespace) -> int:
     )
     print(f"  from {len(sources)} file(s); source rates: {rates}")
     for a, b in result.gaps:
-        print(f"  gap   GPS {a} to {b} (no data in every channel; kept as a gap)")
+        print(f"  gap   GPS {a} to {b} (not every channel has data there; kept as a gap)")
     return 0
