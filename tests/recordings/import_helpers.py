@@ -38,6 +38,7 @@ def write_source(
     *,
     rates: Mapping[str, float] = RATES,
     cmap: Mapping[str, str] = CMAP,
+    dtype: type = np.float64,
 ) -> Path:
     """Write the signals over GPS ``[start_s, stop_s)`` as GWF or HDF5 (by suffix) with gwpy."""
     from gwpy.timeseries import TimeSeries, TimeSeriesDict
@@ -46,7 +47,8 @@ def write_source(
     for sig, ch in cmap.items():
         fs = rates[sig]
         t = start_s + np.arange(round((stop_s - start_s) * fs)) / fs
-        d[ch] = TimeSeries(signal(sig, t), t0=start_s, sample_rate=fs, name=ch, channel=ch)
+        x = signal(sig, t).astype(dtype)
+        d[ch] = TimeSeries(x, t0=start_s, sample_rate=fs, name=ch, channel=ch)
     if path.suffix == ".gwf":
         d.write(str(path), format="gwf", backend="lalframe")
     else:

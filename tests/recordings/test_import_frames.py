@@ -175,6 +175,18 @@ def test_gps_window_crops_on_the_grid(tmp_path: Path) -> None:
     np.testing.assert_array_equal(data, data_all[:, k : k + 149])
 
 
+def test_single_precision_frames(tmp_path: Path) -> None:
+    """Archives often store REAL4 channels; they import as float64 of the same values."""
+    a = write_source(tmp_path / "a.gwf", T0, T0 + 8, dtype=np.float32)
+    out = tmp_path / "f32.mcap"
+    import_archive([a], out, suspension="WE", sample_rate_hz=FS)
+    t_ns, data, _ = _read(out)
+    gps_s = T0 + EDGE / FS + np.arange(t_ns.size) / FS
+    for i, sig in enumerate(SIGNALS):
+        # float32 rounding (6e-8 relative) on top of the filter's 1e-3
+        assert np.abs(data[i] - slow(sig, gps_s)).max() < 1.5e-3
+
+
 @pytest.mark.slow
 def test_importing_does_not_load_gwpy_at_server_start() -> None:
     code = (
