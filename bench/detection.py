@@ -197,8 +197,10 @@ def main() -> int:
         doc = identify(tmp, args.experiment_s, plant, args.model_cache)
         if args.only in (None, "ip"):
             # IP-x: -0.684 % per K, so 4.4 K is -3 %, spread over 30 minutes from t = 900 s
-            coef = plant.modes[1].frequency_hz
-            warm = plant.rebuilt(ip_temperature_k=1.0).modes[1].frequency_hz
+            ix = next(m.index for m in plant.modes if m.name == "IP-x")
+            iz = next(m.index for m in plant.modes if m.name == "IP-z")
+            coef = plant.modes[ix].frequency_hz
+            warm = plant.rebuilt(ip_temperature_k=1.0).modes[ix].frequency_hz
             dk = 0.03 / abs(1 - warm / coef)
             sc = scenario_named("temperature_drift", start_s=T_ON, ramp_s=1800.0, temperature_k=dk)
             r = replay(tmp, doc, sc, 7200.0, 11, args.excitation_rms, **play)
@@ -218,7 +220,7 @@ def main() -> int:
                     "IP-x -3 % over 30 min fires within 60 min of onset",
                     ok,
                     f"first firing after onset: {first or 'none'} s; "
-                    f"IP-z (drifts {100 * (1 - plant.rebuilt(ip_temperature_k=dk).modes[0].frequency_hz / plant.modes[0].frequency_hz):.1f} %) too; "
+                    f"IP-z (drifts {100 * (1 - plant.rebuilt(ip_temperature_k=dk).modes[iz].frequency_hz / plant.modes[iz].frequency_hz):.1f} %) too; "
                     f"{len(others)} alarms of non-IP modes",
                 )
             )
