@@ -15,7 +15,7 @@ STDLIB = set(sys.stdlib_module_names)
 ALLOWED: dict[str, set[str]] = {
     # threadpoolctl: n4sid scopes BLAS to one thread (small matrices; measured 2-6x faster)
     "observer": {"numpy", "scipy", "threadpoolctl", "observer"},
-    "recordings": {"numpy", "scipy", "mcap", "zstandard", "orjson", "observer", "recordings"},
+    "recordings": {"numpy", "scipy", "mcap", "zstandard", "lz4", "orjson", "observer", "recordings"},
     "server": {
         "numpy",
         "scipy",
