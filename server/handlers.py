@@ -16,8 +16,8 @@ from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 import observer
+import recordings
 
-from .services import backend
 from .services.errors import ServiceError
 
 __all__ = ["install_error_handlers", "status_for"]
@@ -31,7 +31,7 @@ def status_for(exc: BaseException) -> int:
         return exc.status
     if isinstance(exc, observer.ObserverError):
         return 422
-    if backend.RECORDING_ERRORS and isinstance(exc, backend.RECORDING_ERRORS):
+    if isinstance(exc, recordings.RecordingError):
         return 422
     return 500
 
@@ -80,9 +80,7 @@ def install_error_handlers(app: FastAPI) -> None:
 
     app.add_exception_handler(ServiceError, known)
     app.add_exception_handler(observer.ObserverError, known)
-    for err in backend.RECORDING_ERRORS:
-        if issubclass(err, Exception):
-            app.add_exception_handler(err, known)
+    app.add_exception_handler(recordings.RecordingError, known)
     app.add_exception_handler(RequestValidationError, validation)
     app.add_exception_handler(StarletteHTTPException, http)
     app.add_exception_handler(Exception, unexpected)

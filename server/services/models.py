@@ -7,12 +7,10 @@ atomically; a failed upload raises before anything is written, so nothing stored
 from __future__ import annotations
 
 import builtins
-import io
 import json
 import math
 import threading
 import uuid
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -22,7 +20,6 @@ import numpy as np
 import observer
 from observer import StateSpaceModel
 
-from . import backend
 from .errors import InvalidInputError, LimitError, NotFoundError, UnsupportedMediaError
 from .storage import atomic_write_bytes
 
@@ -32,7 +29,9 @@ __all__ = [
     "StoredModel",
     "frequency_grid",
     "model_response",
+    "parse_document",
     "parse_upload",
+    "validated_summary",
 ]
 
 #: Upper bound on the frequencies of one ``/api/models/{id}/response`` answer.
@@ -66,26 +65,11 @@ def _finite_json(value: Any) -> Any:
     return value
 
 
-def _load_npz(data: bytes) -> dict[str, Any]:
-    try:
-        with np.load(io.BytesIO(data), allow_pickle=False) as z:
-            doc: dict[str, Any] = {}
-            for key in z.files:
-                arr = z[key]
-                doc[key] = arr.item() if arr.ndim == 0 else arr.tolist()
-            return doc
-    except ValueError as exc:
-        # numpy says "Object arrays cannot be loaded when allow_pickle=False"
-        raise InvalidInputError(
-            f"the .npz file holds something other than plain numeric arrays ({exc}); "
-            "save it with numpy.savez and numeric arrays only"
-        ) from None
-    except (OSError, zipfile.BadZipFile, EOFError) as exc:
-        raise InvalidInputError(f"the .npz file cannot be read: {exc}") from None
-
-
 def parse_upload(data: bytes, filename: str) -> tuple[StateSpaceModel, dict[str, Any]]:
-    """Turn uploaded bytes into a model; also return any document fields it carried.
+    """Turn uploaded bytes into a model; also return the fields a JSON document carried.
+
+    Every format goes through :func:`observer.load_model_file` (one reader, one set of
+    required keys: CONTRACT section 2).
 
     Raises
     ------
@@ -104,46 +88,36 @@ def parse_upload(data: bytes, filename: str) -> tuple[StateSpaceModel, dict[str,
             doc = json.loads(data)
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise InvalidInputError(f"{filename} is not valid JSON: {exc}") from None
-        return parse_document(doc), doc
-    if backend.has(observer, "load_model_file"):
-        model: StateSpaceModel = observer.load_model_file(data, filename)  # type: ignore[attr-defined,unused-ignore]
-        return model, {}
-    if name.endswith(".npz"):
-        doc = _load_npz(data)
-        return parse_document(doc), doc
-    if name.endswith(".mat"):
-        return _load_mat(data), {}
-    raise UnsupportedMediaError(
-        f"{filename!r} is not a model file: upload a .json document, a MATLAB .mat or an .npz"
-    )
-
-
-def _load_mat(data: bytes) -> StateSpaceModel:
-    import scipy.io
-
-    try:
-        mat = scipy.io.loadmat(io.BytesIO(data))  # type: ignore[arg-type,unused-ignore]
-    except (ValueError, OSError, TypeError, NotImplementedError) as exc:
-        raise InvalidInputError(f"the .mat file cannot be read: {exc}") from None
-    missing = [k for k in ("A", "B", "C", "D", "K", "Ts") if k not in mat]
-    if missing:
-        raise InvalidInputError(f"the .mat file lacks the variables {', '.join(missing)}")
-    ts = float(np.asarray(mat["Ts"]).ravel()[0])
-    doc: dict[str, Any] = {k: np.asarray(mat[k], dtype=float).tolist() for k in "ABCDK"}
-    doc["sample_rate_hz"] = 1.0 / ts if ts > 0 else float("nan")
-    if "NoiseVariance" in mat:
-        doc["noise_covariance"] = np.asarray(mat["NoiseVariance"], dtype=float).tolist()
-    else:
-        p = np.asarray(mat["C"]).shape[0]
-        doc["noise_covariance"] = np.eye(p).tolist()
-    return parse_document(doc)
+        return parse_document(doc), doc if isinstance(doc, dict) else {}
+    return observer.load_model_file(data, filename), {}
 
 
 def parse_document(doc: Any) -> StateSpaceModel:
     """Validate a model document (a dict) and return the model."""
     if not isinstance(doc, dict):
         raise InvalidInputError(f"a model document must be a JSON object, got {type(doc).__name__}")
-    return backend.model_from_document(doc)
+    return observer.model_from_document(doc)
+
+
+def validated_summary(model: StateSpaceModel) -> dict[str, Any]:
+    """Return :func:`observer.summarize_model`, refusing a model no observer can run.
+
+    Raises
+    ------
+    observer.DimensionError
+        On an unstable model (a pole on or outside the unit circle).
+    observer.NotObservableError
+        When the outputs do not see every state.
+    """
+    rho = observer.spectral_radius(model)
+    if not rho < 1.0:
+        raise observer.DimensionError(
+            f"the model is unstable: its largest pole has magnitude {rho:.6g} (must be below 1)"
+        )
+    summary = observer.summarize_model(model)
+    if not summary["observable"]:
+        raise observer.NotObservableError("the model is not observable from its outputs")
+    return summary
 
 
 class ModelStore:
@@ -175,10 +149,12 @@ class ModelStore:
                 "the model has no Kalman gain K and noise_covariance; give them, or "
                 "process_noise and measurement_noise"
             )
-        summary = backend.model_summary(model)
+        summary = validated_summary(model)
         extra = extra or {}
-        suspension = str(extra.get("suspension") or suspension or "")
-        doc = backend.model_to_document(model, suspension=suspension)
+        suspension = str(
+            extra.get("suspension") or suspension or model.metadata.get("suspension") or ""
+        )
+        doc = observer.model_to_document(model, suspension=suspension)
         if extra.get("name"):
             doc["name"] = str(extra["name"])
         mid = model_id or uuid.uuid4().hex[:12]
@@ -213,7 +189,7 @@ class ModelStore:
         stored = json.loads(path.read_bytes())
         doc = stored["document"]
         try:
-            model = backend.model_from_document(doc)
+            model = observer.model_from_document(doc)
         except (observer.ObserverError, ValueError) as exc:
             raise InvalidInputError(f"stored model {model_id} is damaged: {exc}") from None
         entry = StoredModel(model_id, doc, stored["summary"], model)

@@ -238,3 +238,68 @@ def test_model_response_default_grid_and_bad_queries(client: TestClient) -> None
     r = client.get("/api/models/nope/response")
     assert r.status_code == 404
     assert "nope" in r.json()["detail"]
+
+
+# One reader for every upload format (observer.load_model_file): the server's own .mat and
+# .npz readers, deleted with this test, wanted K and D in a .mat (the contract and the
+# JSON document do not), and put an identity noise covariance where NoiseVariance was
+# missing (a made-up 1 count^2 that set the alarms' health statistics).
+_MAT_NAMES = {"noise_covariance": "NoiseVariance", "inputs": "InputName", "outputs": "OutputName"}
+
+
+def _upload_as(client: TestClient, fmt: str, doc: dict[str, object]) -> object:
+    if fmt == "json":
+        return client.post("/api/models", json=doc)
+    arrays = {
+        k: np.asarray(v)
+        for k, v in doc.items()
+        if k not in ("format", "sample_rate_hz") and v is not None
+    }
+    buf = io.BytesIO()
+    if fmt == "npz":
+        np.savez(buf, sample_rate_hz=np.asarray(doc["sample_rate_hz"]), **arrays)
+    else:
+        mat = {_MAT_NAMES.get(k, k): v for k, v in arrays.items()}
+        for key in ("inputs", "outputs"):  # cell arrays of names, as idss exports them
+            if key in doc:
+                mat[_MAT_NAMES[key]] = np.asarray(doc[key], dtype=object)
+        scipy.io.savemat(buf, {**mat, "Ts": 1.0 / float(doc["sample_rate_hz"])})
+    return _multipart(client, f"m.{fmt}", buf.getvalue())
+
+
+def _without(*keys: str, **extra: object) -> dict[str, object]:
+    doc: dict[str, object] = {k: v for k, v in model_document().items() if k not in keys}
+    return {**doc, **extra}
+
+
+@pytest.mark.parametrize("fmt", ["json", "npz", "mat"])
+def test_every_format_requires_the_same_keys(client: TestClient, fmt: str) -> None:
+    want = _upload_as(client, "json", model_document()).json()
+    # accepted alike: no D (zero), or the Riccati pair instead of K (the old .mat reader
+    # refused both)
+    q = {
+        "process_noise": (1e-3 * np.eye(4)).tolist(),
+        "measurement_noise": (1e-2 * np.eye(2)).tolist(),
+    }
+    for doc in (_without("D"), _without("K", "noise_covariance", **q)):
+        r = _upload_as(client, fmt, doc)
+        assert r.status_code == 201, (fmt, r.text)
+        got = r.json()
+        assert got["inputs"] == ["xCorr"]
+        assert got["outputs"] == ["xLvdt", "zLvdt"]
+        assert (got["name"], got["suspension"]) == ("test plant", "WE")
+        np.testing.assert_allclose(
+            [m["frequency_hz"] for m in got["modes"]],
+            [m["frequency_hz"] for m in want["modes"]],
+            rtol=1e-9,
+        )
+    # refused alike, naming what is missing: K without its noise covariance (the old .mat
+    # reader made one up), or no C
+    r = _upload_as(client, fmt, _without("noise_covariance"))
+    assert r.status_code == 422, (fmt, r.text)
+    assert "noise_covariance" in r.json()["detail"]
+    assert "only K" in r.json()["detail"]
+    r = _upload_as(client, fmt, _without("C", "outputs"))
+    assert r.status_code == 422, (fmt, r.text)
+    assert "lacks" in r.json()["detail"]
+    assert "C" in r.json()["detail"]
