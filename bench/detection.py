@@ -57,9 +57,9 @@ def identify(tmp: Path, experiment_s: float, cache: Path | None = None) -> dict[
     paths = [str(p) for p in demo.experiments.values()]
     ins, outs = default_signals(open_source(Path(paths[0])).signals)
     t = time.perf_counter()
-    res = identify_recordings(paths, ins, outs, 30)
+    res = identify_recordings(paths, ins, outs, order=30)
     print(f"identified the model from 3 x {experiment_s:.0f} s in {time.perf_counter() - t:.1f} s")
-    doc: dict[str, Any] = res["document"]
+    doc: dict[str, Any] = res.document
     if cache is not None:
         cache.write_text(json.dumps(doc))
     return doc

@@ -1,6 +1,6 @@
 """modescope recordings: the MCAP layout of the contract, reader, writer, plant simulator."""
 
-from .cli import register_commands
+from .cli import ProgressBar, mapping_option, parse_mapping, register_commands
 from .errors import (
     CorruptRecordingError,
     InvalidMessageError,
@@ -36,6 +36,7 @@ __all__ = [
     "NotARecordingError",
     "Plant",
     "PlantMode",
+    "ProgressBar",
     "Recording",
     "RecordingError",
     "RecordingWarning",
@@ -49,7 +50,9 @@ __all__ = [
     "TruncatedRecordingError",
     "UnknownSignalError",
     "UnsupportedRecordingError",
+    "mapping_option",
     "open_recording",
+    "parse_mapping",
     "register_commands",
     "simulate_ambient",
     "simulate_experiment",

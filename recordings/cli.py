@@ -1,8 +1,9 @@
-"""The ``simulate``, ``info`` and ``identify`` subcommands of ``modescope``.
+"""The ``simulate`` and ``info`` subcommands of ``modescope``.
 
 Registered into the ``modescope`` parser by :func:`register_commands`; every handler
 returns an exit status and reports errors as one line naming the file and the problem,
-never a traceback.
+never a traceback. ``identify`` is the server's (:mod:`server.cli`): the one
+identification service the server's jobs use too.
 """
 
 from __future__ import annotations
@@ -17,10 +18,6 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import IO, Any
 
-import numpy as np
-
-import observer
-
 from .errors import RecordingError
 from .reader import Recording, open_recording
 from .simulate import (
@@ -34,7 +31,7 @@ from .simulate import (
     write_simulation,
 )
 
-__all__ = ["ProgressBar", "register_commands"]
+__all__ = ["ProgressBar", "mapping_option", "parse_mapping", "register_commands"]
 
 Handler = Callable[[argparse.Namespace], int]
 
@@ -85,7 +82,7 @@ def _guarded(command: str, fn: Handler) -> Handler:
     def run(args: argparse.Namespace) -> int:
         try:
             return fn(args)
-        except (RecordingError, observer.ObserverError) as exc:
+        except RecordingError as exc:
             return _fail(command, str(exc))
         except OSError as exc:
             name = exc.filename if exc.filename is not None else ""
@@ -99,7 +96,7 @@ def _guarded(command: str, fn: Handler) -> Handler:
 
 
 def register_commands(subparsers: Any) -> None:
-    """Add ``simulate``, ``info`` and ``identify`` to the ``modescope`` subparsers."""
+    """Add ``simulate`` and ``info`` to the ``modescope`` subparsers."""
     p = subparsers.add_parser(
         "simulate",
         help="write simulated recordings (the demo set, an experiment or an ambient session)",
@@ -124,31 +121,16 @@ def register_commands(subparsers: Any) -> None:
         description="Print each recording's summary; check every record; exit 1 on damage.",
     )
     p.add_argument("recordings", nargs="+", metavar="REC.mcap")
-    _mapping_option(p)
+    mapping_option(p)
     p.add_argument("--json", action="store_true", help="print JSON instead of text")
     p.set_defaults(handler=_guarded("info", _info))
 
-    p = subparsers.add_parser(
-        "identify",
-        help="identify a state-space model (N4SID) from recordings",
-        description=(
-            "Identify one model from one or more recordings (identified together, as "
-            "segments) and write the model document (CONTRACT section 2)."
-        ),
-    )
-    p.add_argument("recordings", nargs="+", metavar="REC.mcap")
-    _mapping_option(p)
-    p.add_argument("--inputs", required=True, help="comma-separated, e.g. xCorr")
-    p.add_argument("--outputs", required=True, help="comma-separated, e.g. xLvdt,zLvdt,tyLvdt")
-    p.add_argument("--order", type=int, default=None, help="model order (default: chosen)")
-    p.add_argument("--weighting", choices=["N4SID", "MOESP", "CVA"], default="N4SID")
-    p.add_argument("--horizon", type=int, default=None)
-    p.add_argument("--name", default=None, help="model name")
-    p.add_argument("-o", "--output", required=True, help="model document to write (.json)")
-    p.set_defaults(handler=_guarded("identify", _identify))
 
+def mapping_option(p: argparse.ArgumentParser) -> None:
+    """Add the repeatable ``--map SIGNAL=TOPIC.FIELD`` option (foreign recordings).
 
-def _mapping_option(p: argparse.ArgumentParser) -> None:
+    :func:`parse_mapping` reads it back; ``server.cli`` uses both for ``identify``.
+    """
     p.add_argument(
         "--map",
         action="append",
@@ -158,7 +140,8 @@ def _mapping_option(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _mapping(args: argparse.Namespace) -> dict[str, str] | None:
+def parse_mapping(args: argparse.Namespace) -> dict[str, str] | None:
+    """Return the ``--map`` options as ``{signal: topic.field}`` (None when none is given)."""
     out: dict[str, str] = {}
     for item in args.map:
         name, sep, target = item.partition("=")
@@ -234,7 +217,7 @@ def _info(args: argparse.Namespace) -> int:
     reports = []
     for name in args.recordings:
         path = Path(name)
-        mapping = _mapping(args)
+        mapping = parse_mapping(args)
         try:
             rec = open_recording(path, mapping=mapping)
             damage = rec.check()
@@ -280,77 +263,3 @@ def _print_info(s: dict[str, Any]) -> None:
         print(f"  salvage       {s['salvageable_messages']} complete messages before the damage")
     else:
         print("  check         every record sound")
-
-
-# --------------------------------------------------------------------------- identify
-def _names(text: str, what: str) -> list[str]:
-    names = [n.strip() for n in text.split(",") if n.strip()]
-    if not names:
-        raise RecordingError(f"--{what} names no signal")
-    return names
-
-
-def _identify(args: argparse.Namespace) -> int:
-    n4sid = getattr(observer, "n4sid", None)
-    to_doc = getattr(observer, "model_to_document", None)
-    mode_table = getattr(observer, "mode_table", None)
-    if n4sid is None or to_doc is None:
-        return _fail("identify", "this installation's observer has no n4sid/model_to_document")
-    inputs = _names(args.inputs, "inputs")
-    outputs = _names(args.outputs, "outputs")
-    out = Path(args.output)
-    us: list[np.ndarray[Any, Any]] = []
-    ys: list[np.ndarray[Any, Any]] = []
-    fs: float | None = None
-    suspensions: list[str] = []
-    bar = ProgressBar("reading")
-    for k, name in enumerate(args.recordings):
-        rec = open_recording(name, mapping=_mapping(args))
-        missing = [s for s in inputs + outputs if s not in rec.signals]
-        if missing:
-            raise RecordingError(
-                f"{name}: no signal {', '.join(missing)} (signals: {', '.join(rec.signals)})"
-            )
-        if fs is None:
-            fs = rec.sample_rate_hz
-        elif abs(rec.sample_rate_hz - fs) > 1e-9 * fs:
-            raise RecordingError(
-                f"{name}: sampled at {rec.sample_rate_hz:g} Hz, the first recording at {fs:g} Hz"
-            )
-        _, data = rec.read(inputs + outputs)
-        if np.isnan(data).any():
-            raise RecordingError(
-                f"{name}: the signals do not share timestamps (NaN after aligning)"
-            )
-        us.append(data[: len(inputs)])
-        ys.append(data[len(inputs) :])
-        suspensions.extend(s for s in rec.suspensions if s not in suspensions)
-        bar((k + 1) / len(args.recordings))
-    bar.close()
-    if fs is None:
-        return _fail("identify", "no recording given")
-    bar = ProgressBar("identify")
-    result = n4sid(
-        us if len(us) > 1 else us[0],
-        ys if len(ys) > 1 else ys[0],
-        dt_s=1.0 / fs,
-        order=args.order,
-        horizon=args.horizon,
-        weighting=args.weighting,
-        input_names=inputs,
-        output_names=outputs,
-        progress=bar,
-    )
-    bar.close()
-    model = result.model
-    suspension = suspensions[0] if len(suspensions) == 1 else ",".join(suspensions) or "unknown"
-    name = args.name or f"{suspension} {', '.join(inputs)} -> {', '.join(outputs)}"
-    doc = to_doc(model, suspension=suspension, name=name)
-    out.write_text(json.dumps(doc, indent=1) + "\n")
-    print(f"order {result.order}: {result.order_reason}")
-    if mode_table is not None:
-        print(f"{'mode':>4} {'frequency_hz':>13} {'damping_ratio':>14}")
-        for m in mode_table(model):
-            print(f"{m.index:>4} {m.frequency_hz:>13.5f} {m.damping_ratio:>14.5f}")
-    print(f"wrote {out}")
-    return 0

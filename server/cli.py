@@ -1,12 +1,15 @@
 """The ``modescope`` command line.
 
-``simulate``, ``info`` and ``identify`` come from :mod:`recordings`; ``serve`` is the
-server's. This module is the only place that knows all of them.
+``simulate`` and ``info`` come from :mod:`recordings`; ``serve`` and ``identify`` are the
+server's (``identify`` runs the identification service the server's jobs run,
+:func:`server.services.identify.identify_recordings`). This module is the only place that
+knows all of them.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -14,7 +17,7 @@ import recordings
 
 from .settings import Settings, is_loopback
 
-__all__ = ["build_parser", "main", "serve"]
+__all__ = ["build_parser", "identify", "main", "serve"]
 
 
 def serve(args: argparse.Namespace) -> int:
@@ -57,10 +60,72 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data-dir", default=None, help="where models, recordings, alarms live")
     p.add_argument("--no-demo", action="store_true", help="do not generate the demo")
     p.set_defaults(handler=serve)
-    register = getattr(recordings, "register_commands", None)
-    if register is not None:
-        register(sub)
+    recordings.register_commands(sub)
+    p = sub.add_parser(
+        "identify",
+        help="identify a state-space model (N4SID) from recordings",
+        description=(
+            "Identify one model from one or more recordings (identified together, as "
+            "segments) and write the model document (CONTRACT section 2). The same "
+            "service as POST /api/identifications: the same recordings give the same model."
+        ),
+    )
+    p.add_argument("recordings", nargs="+", metavar="REC.mcap")
+    recordings.mapping_option(p)
+    p.add_argument("--inputs", required=True, help="comma-separated, e.g. xCorr")
+    p.add_argument("--outputs", required=True, help="comma-separated, e.g. xLvdt,zLvdt,tyLvdt")
+    p.add_argument("--order", type=int, default=None, help="model order (default: chosen)")
+    p.add_argument("--weighting", choices=["N4SID", "MOESP", "CVA"], default="N4SID")
+    p.add_argument("--horizon", type=int, default=None)
+    p.add_argument("--name", default=None, help="model name")
+    p.add_argument("-o", "--output", required=True, help="model document to write (.json)")
+    p.set_defaults(handler=identify)
     return parser
+
+
+def _names(text: str) -> list[str]:
+    return [n.strip() for n in text.split(",") if n.strip()]
+
+
+def identify(args: argparse.Namespace) -> int:
+    """Run ``modescope identify``: errors are one line on stderr, never a traceback."""
+    from .services.identify import USER_ERRORS, identify_recordings, user_error
+
+    bar = recordings.ProgressBar("identify")
+    try:
+        found = identify_recordings(
+            args.recordings,
+            _names(args.inputs),
+            _names(args.outputs),
+            mapping=recordings.parse_mapping(args),
+            order=args.order,
+            horizon=args.horizon,
+            weighting=args.weighting,
+            name=args.name,
+            progress=bar,
+        )
+        out = Path(args.output)
+        out.write_text(json.dumps(found.document, indent=1) + "\n")
+    except KeyboardInterrupt:
+        print("modescope identify: error: interrupted", file=sys.stderr)
+        return 130
+    except OSError as exc:
+        where = f"{exc.filename}: " if exc.filename is not None else ""
+        print(f"modescope identify: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 1
+    except Exception as exc:  # never a traceback for a user
+        print(f"modescope identify: error: {user_error(exc)}", file=sys.stderr)
+        return 1 if isinstance(exc, USER_ERRORS) else 70
+    finally:
+        bar.close()
+    for note in found.notes:
+        print(f"modescope identify: note: {note}", file=sys.stderr)
+    print(f"order {found.order}: {found.order_reason}")
+    print(f"{'mode':>4} {'frequency_hz':>13} {'damping_ratio':>14}")
+    for m in found.modes:
+        print(f"{m['index']:>4} {m['frequency_hz']:>13.5f} {m['damping_ratio']:>14.5f}")
+    print(f"wrote {out}")
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -21,6 +21,8 @@ import logging
 from pathlib import Path
 from typing import Any
 
+from .identify import Identified, default_signals, identify_recordings
+from .models import parse_document
 from .storage import atomic_write_bytes
 from .worker import run_in_subprocess
 
@@ -37,12 +39,9 @@ DEMO_STEP_STOP_S = 2400.0
 def _write_demo(out_dir: str, parts: str = "all") -> dict[str, Any]:  # pragma: no cover
     import recordings
 
-    from . import backend
-
-    write_demo = backend.api(recordings, "write_demo")
     # 900 s excitations identify the demo's model as well as the paper's 1800 s for the
     # tracked modes (bench/detection.py uses the same) and halve the first start
-    demo = write_demo(
+    demo = recordings.write_demo(
         out_dir,
         seed=0,
         experiment_s=900.0,
@@ -65,10 +64,10 @@ def _write_demo(out_dir: str, parts: str = "all") -> dict[str, Any]:  # pragma: 
 
 def _identify(
     paths: list[str], inputs: list[str], outputs: list[str]
-) -> dict[str, Any]:  # pragma: no cover
-    from .identify import identify_recordings
-
-    return identify_recordings(paths, inputs, outputs, 30)
+) -> Identified:  # pragma: no cover
+    return identify_recordings(
+        paths, inputs, outputs, order=30, name="WE demo: N4SID from the three excitations"
+    )
 
 
 class DemoRunner:
@@ -165,8 +164,6 @@ class DemoRunner:
             exp = [ids[k] for k in files["experiments"]]
             paths = [str(self.hub.recordings.path(r)) for r in exp]
             summ = self.hub.recordings.get(exp[0])
-            from .identify import default_signals
-
             ins, outs = default_signals(summ["signals"])
             result = await run_in_subprocess(_identify, paths, ins, outs)
             self._set("simulating the ambient session", 0.9)
@@ -177,12 +174,9 @@ class DemoRunner:
                 with contextlib.suppress(asyncio.CancelledError, Exception):
                     await ambient
         ids["ambient"] = self._register("ambient", amb["ambient"])
-        from .models import parse_document
-
-        doc = result["document"]
-        doc["name"] = "WE demo: N4SID from the three excitations"
+        doc = result.document
         entry = self.hub.models.add(
-            parse_document(doc), suspension=result["suspension"], extra={**doc, **result["extra"]}
+            parse_document(doc), suspension=result.suspension, extra={**doc, **result.extra()}
         )
         return {"ambient_id": ids["ambient"], "model_id": entry.id, "recordings": ids}
 

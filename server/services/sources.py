@@ -19,7 +19,6 @@ from numpy.typing import NDArray
 
 import recordings
 
-from . import backend
 from .errors import InvalidInputError
 
 __all__ = ["ArraySource", "McapSource", "SignalSource", "open_source", "save_arrays"]
@@ -133,11 +132,10 @@ def _load_arrays(path: Path) -> ArraySource:
 class McapSource:
     """A recording opened with :func:`recordings.open_recording`."""
 
-    def __init__(self, path: Path) -> None:
-        open_recording = backend.api(recordings, "open_recording")
+    def __init__(self, path: Path, *, mapping: Mapping[str, str] | None = None) -> None:
         try:
-            self._rec = open_recording(path)
-        except backend.RECORDING_ERRORS as exc:
+            self._rec = recordings.open_recording(path, mapping=mapping)
+        except recordings.RecordingError as exc:
             raise InvalidInputError(f"{path.name} is not a readable recording: {exc}") from None
         sus = list(self._rec.suspensions)
         self.suspension: str = str(sus[0]) if sus else ""
@@ -156,8 +154,14 @@ class McapSource:
         return t, data
 
 
-def open_source(path: Path) -> SignalSource:
-    """Open a stored recording by its file type."""
+def open_source(path: Path, *, mapping: Mapping[str, str] | None = None) -> SignalSource:
+    """Open a stored recording by its file type.
+
+    ``mapping`` (signal name -> ``topic.field``) reads an MCAP file written by another
+    tool (CONTRACT section 1); the server's own ``.npz`` arrays take none.
+    """
     if path.suffix == ".npz":
+        if mapping:
+            raise InvalidInputError(f"{path.name}: a signal mapping applies to MCAP files only")
         return _load_arrays(path)
-    return McapSource(path)
+    return McapSource(path, mapping=mapping)

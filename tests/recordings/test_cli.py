@@ -69,7 +69,10 @@ def test_errors_are_one_line_without_traceback(
     rc = main(["identify", str(rec), "--inputs", "xCorr", "--outputs", "fooLvdt", "-o", "m.json"])
     assert rc == 1
     err = capsys.readouterr().err
-    assert "r.mcap: no signal fooLvdt" in err or "n4sid" in err
+    assert err == (
+        "modescope identify: error: r.mcap: no signal fooLvdt "
+        "(signals: xCorr, zCorr, tyCorr, xLvdt, zLvdt, tyLvdt)\n"
+    )
 
 
 @pytest.mark.slow  # a fresh interpreter importing the server stack: seconds on a busy machine
