@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
+from typing import Any
 
 from fastapi import FastAPI
 from fastapi.responses import FileResponse, HTMLResponse
@@ -69,7 +70,29 @@ def create_app(settings: Settings | None = None, *, clock: Clock | None = None) 
     for mod in (health, models, recordings, identifications, sessions, ws):
         app.include_router(mod.router)
     _mount_frontend(app)
+    _document_limits(app, settings)
     return app
+
+
+def _document_limits(app: FastAPI, settings: Settings) -> None:
+    """Write this server's configured limits into its OpenAPI document.
+
+    The identification service refuses an ``order`` above ``max_model_order`` (a setting,
+    so not in the pydantic model); the document says so, so it stays the API.
+    """
+    build = app.openapi
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is not None:
+            return app.openapi_schema
+        schema = build()  # FastAPI keeps this very dict as app.openapi_schema
+        order = schema["components"]["schemas"]["IdentificationRequest"]["properties"]["order"]
+        for branch in order["anyOf"]:
+            if branch.get("type") == "integer":
+                branch["maximum"] = settings.max_model_order
+        return schema
+
+    app.openapi = openapi  # type: ignore[method-assign]
 
 
 def _mount_frontend(app: FastAPI) -> None:

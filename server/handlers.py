@@ -8,12 +8,14 @@ and answers 500 with a sentence, never a traceback.
 from __future__ import annotations
 
 import logging
+import re
 from typing import Any
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import compile_path
 
 import observer
 import recordings
@@ -34,6 +36,29 @@ def status_for(exc: BaseException) -> int:
     if isinstance(exc, recordings.RecordingError):
         return 422
     return 500
+
+
+def _allowed(request: Request) -> set[str]:
+    """Return the methods the OpenAPI document gives the request's path (``Allow``).
+
+    Starlette's 405 names one route's methods, and the frontend's mount at ``/`` answers
+    what no route takes (404 for ``GET /api/identifications``, 405 ``GET, HEAD`` for
+    ``PUT /api/health``); but a path such as ``/api/models/{id}`` is served by several
+    routes, one per method, and RFC 9110 (15.5.6) wants them all.
+    """
+    app = request.app
+    table: list[tuple[re.Pattern[str], set[str]]] | None = getattr(app.state, "allow", None)
+    if table is None:
+        table = [
+            (compile_path(path)[0], {m.upper() for m in ops})
+            for path, ops in app.openapi()["paths"].items()
+        ]
+        app.state.allow = table
+    methods: set[str] = set()
+    for regex, ops in table:
+        if regex.match(request.url.path):
+            methods |= ops
+    return methods
 
 
 def _sentence(exc: RequestValidationError) -> tuple[int, str]:
@@ -63,10 +88,17 @@ def install_error_handlers(app: FastAPI) -> None:
         status, text = _sentence(exc)
         return JSONResponse({"detail": text}, status_code=status)
 
-    async def http(_: Request, exc: Exception) -> JSONResponse:
+    async def http(request: Request, exc: Exception) -> JSONResponse:
         assert isinstance(exc, StarletteHTTPException)
         detail: Any = exc.detail
-        return JSONResponse({"detail": str(detail)}, status_code=exc.status_code)
+        headers = dict(exc.headers or {})
+        status = exc.status_code
+        allowed = _allowed(request) if status in (404, 405) else set()
+        if allowed and request.method not in allowed:
+            # an API path asked with a method it does not take
+            status, detail = 405, f"{request.url.path} takes {', '.join(sorted(allowed))}"
+            headers["Allow"] = ", ".join(sorted(allowed))
+        return JSONResponse({"detail": str(detail)}, status_code=status, headers=headers)
 
     async def unexpected(_: Request, exc: Exception) -> JSONResponse:
         status = status_for(exc)

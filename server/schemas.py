@@ -13,9 +13,11 @@ from pydantic import BaseModel, ConfigDict, Field
 from .messages import AlarmInfo, TrendPoint
 
 __all__ = [
+    "MODEL_DOCUMENT_SCHEMA",
     "AckRequest",
     "AlarmInfo",
     "ControlRequest",
+    "ErrorBody",
     "Health",
     "IdentificationRequest",
     "IdentificationStatus",
@@ -27,7 +29,96 @@ __all__ = [
     "SessionState",
     "ShelveRequest",
     "Trends",
+    "errors",
 ]
+
+
+class ErrorBody(BaseModel):
+    """Every error answer: one sentence a user can act on (``server.handlers``)."""
+
+    detail: str = Field(description="What is wrong, in words a user can act on.")
+
+
+_ERROR_TEXT = {
+    400: "The body is not valid JSON, or a multipart form lacks its field.",
+    401: "A change without 'Authorization: Bearer <token>' (MODESCOPE_TOKEN is set).",
+    404: "No such id.",
+    409: "Clashes with the current state, or a configured limit is reached.",
+    413: "The upload is above MODESCOPE_MAX_UPLOAD_BYTES.",
+    415: "A content type or file type the endpoint does not take.",
+    422: "Well-formed input that fails validation; the sentence names the culprit.",
+}
+
+
+def errors(*codes: int) -> dict[int | str, dict[str, Any]]:
+    """OpenAPI ``responses`` of a route: each status with :class:`ErrorBody`.
+
+    Give 422 wherever the route has parameters or a body, or FastAPI documents its own
+    422 body (a list of errors), which is not what :mod:`server.handlers` answers.
+    """
+    return {c: {"model": ErrorBody, "description": _ERROR_TEXT[c]} for c in codes}
+
+
+_MATRIX: dict[str, Any] = {
+    "type": "array",
+    "items": {"type": "array", "items": {"type": "number"}},
+}
+
+#: The JSON body of ``POST /api/models`` (CONTRACT section 2), as the observer reads it
+#: (``observer.model_from_document``); shapes that do not fit one another, non-finite
+#: entries, an unstable or unobservable model answer 422 naming the matrix.
+MODEL_DOCUMENT_SCHEMA: dict[str, Any] = {
+    "type": "object",
+    "description": "A model document, CONTRACT section 2 (modescope.model/1): discrete "
+    "time, predictor form x[k+1] = A x + B u + K e, y = C x + D u + e, cov(e) = "
+    "noise_covariance; or process_noise and measurement_noise instead of K and "
+    "noise_covariance (the server then solves the Riccati equation).",
+    "required": ["sample_rate_hz", "A", "B", "C"],
+    # null is absent, as the observer reads it; one of the two pairs must be given
+    "anyOf": [
+        {
+            "required": [a, b],
+            "properties": {a: _MATRIX, b: _MATRIX},
+        }
+        for a, b in (("K", "noise_covariance"), ("process_noise", "measurement_noise"))
+    ],
+    "properties": {
+        "format": {"type": "string", "enum": ["modescope.model/1"]},
+        "name": {"type": ["string", "null"]},
+        "suspension": {"type": ["string", "null"]},
+        "sample_rate_hz": {"type": "number", "exclusiveMinimum": 0},
+        **{
+            k: {
+                "type": ["array", "null"],
+                "items": {"type": "string", "minLength": 1},
+                "uniqueItems": True,
+                "description": text,
+            }
+            for k, text in (
+                ("inputs", "One name per column of B."),
+                ("outputs", "One name per row of C."),
+            )
+        },
+        **{
+            k: {"anyOf": [_MATRIX, {"type": "null"}], "description": text}
+            for k, text in (
+                ("D", "(p, m) feedthrough; zero when omitted."),
+                ("K", "(n, p) predictor (Kalman) gain."),
+                ("noise_covariance", "(p, p) innovation covariance."),
+                ("process_noise", "(n, n) process noise covariance."),
+                ("measurement_noise", "(p, p) measurement noise covariance."),
+            )
+        },
+        **{
+            k: {**_MATRIX, "description": text}
+            for k, text in (
+                ("A", "(n, n) state matrix; n at most the server's max_model_order."),
+                ("B", "(n, m) input matrix."),
+                ("C", "(p, n) output matrix."),
+            )
+        },
+    },
+}
 
 
 class _Open(BaseModel):

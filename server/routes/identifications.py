@@ -5,7 +5,7 @@ from __future__ import annotations
 from fastapi import APIRouter, Depends, Request
 
 from ..auth import require_token
-from ..schemas import IdentificationRequest, IdentificationStatus
+from ..schemas import IdentificationRequest, IdentificationStatus, errors
 from ..services.hub import Hub
 
 router = APIRouter(prefix="/api/identifications", tags=["identifications"])
@@ -16,7 +16,7 @@ router = APIRouter(prefix="/api/identifications", tags=["identifications"])
     status_code=202,
     summary="Identify a model from recordings",
     dependencies=[Depends(require_token)],
-    responses={401: {}, 404: {}, 422: {}},
+    responses=errors(400, 401, 404, 422),
 )
 async def start_identification(
     body: IdentificationRequest, request: Request
@@ -29,7 +29,7 @@ async def start_identification(
     return IdentificationStatus(**job.view())
 
 
-@router.get("/{job_id}", summary="Identification progress", responses={404: {}})
+@router.get("/{job_id}", summary="Identification progress", responses=errors(404, 422))
 async def get_identification(job_id: str, request: Request) -> IdentificationStatus:
     """Return state, progress (0..1), the stored model's id when done, or the error."""
     hub: Hub = request.app.state.hub
@@ -40,7 +40,7 @@ async def get_identification(job_id: str, request: Request) -> IdentificationSta
     "/{job_id}",
     summary="Cancel an identification",
     dependencies=[Depends(require_token)],
-    responses={401: {}, 404: {}, 409: {}},
+    responses=errors(401, 404, 409, 422),
 )
 async def cancel_identification(job_id: str, request: Request) -> IdentificationStatus:
     """Stop a queued or running job (its worker process is terminated)."""

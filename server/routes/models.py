@@ -11,7 +11,7 @@ from starlette.datastructures import UploadFile
 
 from ..auth import require_token
 from ..messages import ComplexMatrix
-from ..schemas import ModelDetail, ModelSummary
+from ..schemas import MODEL_DOCUMENT_SCHEMA, ModelDetail, ModelSummary, errors
 from ..services.errors import BadRequestError, PayloadTooLargeError, UnsupportedMediaError
 from ..services.hub import Hub
 from ..services.models import (
@@ -29,12 +29,7 @@ _UPLOAD_BODY: dict[str, Any] = {
     "requestBody": {
         "required": True,
         "content": {
-            "application/json": {
-                "schema": {
-                    "type": "object",
-                    "description": "A model document, CONTRACT section 2 (modescope.model/1).",
-                }
-            },
+            "application/json": {"schema": MODEL_DOCUMENT_SCHEMA},
             "multipart/form-data": {
                 "schema": {
                     "type": "object",
@@ -73,7 +68,7 @@ async def _read_limited(request: Request, limit: int) -> bytes:
     summary="Upload a model",
     dependencies=[Depends(require_token)],
     openapi_extra=_UPLOAD_BODY,
-    responses={400: {}, 401: {}, 409: {}, 413: {}, 415: {}, 422: {}},
+    responses=errors(400, 401, 409, 413, 415, 422),
 )
 async def upload_model(request: Request) -> ModelSummary:
     """Validate (shapes, finite values, stability, observability) and store a model."""
@@ -118,7 +113,7 @@ async def list_models(request: Request) -> list[ModelSummary]:
     return [ModelSummary(**s) for s in hub.models.list()]
 
 
-@router.get("/{model_id}", summary="Fetch a model", responses={404: {}})
+@router.get("/{model_id}", summary="Fetch a model", responses=errors(404, 422))
 async def get_model(model_id: str, request: Request) -> ModelDetail:
     """Return the model document and its summary."""
     hub: Hub = request.app.state.hub
@@ -159,7 +154,7 @@ class ModelResponse(BaseModel):
 @router.get(
     "/{model_id}/response",
     summary="A model's frequency responses",
-    responses={404: {}, 422: {}},
+    responses=errors(404, 422),
 )
 async def get_model_response(
     model_id: str,
@@ -191,7 +186,7 @@ async def get_model_response(
     status_code=204,
     summary="Delete a model",
     dependencies=[Depends(require_token)],
-    responses={401: {}, 404: {}},
+    responses=errors(401, 404, 422),
 )
 async def delete_model(model_id: str, request: Request) -> Response:
     """Remove a model from the store."""

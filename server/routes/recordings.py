@@ -9,7 +9,7 @@ from fastapi import APIRouter, Depends, Request
 from starlette.datastructures import UploadFile
 
 from ..auth import require_token
-from ..schemas import RecordingSummary
+from ..schemas import RecordingSummary, errors
 from ..services.errors import BadRequestError, PayloadTooLargeError, UnsupportedMediaError
 from ..services.hub import Hub
 
@@ -56,7 +56,7 @@ def _chunks(upload: UploadFile) -> AsyncIterator[bytes]:
     summary="Upload an MCAP recording",
     dependencies=[Depends(require_token)],
     openapi_extra=_UPLOAD_BODY,
-    responses={400: {}, 401: {}, 413: {}, 415: {}, 422: {}},
+    responses=errors(400, 401, 413, 415, 422),
 )
 async def upload_recording(request: Request) -> RecordingSummary:
     """Validate with the recordings reader and store the file."""
@@ -79,7 +79,7 @@ async def list_recordings(request: Request) -> list[RecordingSummary]:
     return [RecordingSummary(**s) for s in hub.recordings.list()]
 
 
-@router.get("/{recording_id}", summary="One recording's summary", responses={404: {}})
+@router.get("/{recording_id}", summary="One recording's summary", responses=errors(404, 422))
 async def get_recording(recording_id: str, request: Request) -> RecordingSummary:
     """Return the summary of one recording."""
     hub: Hub = request.app.state.hub

@@ -15,6 +15,7 @@ from ..schemas import (
     SessionState,
     ShelveRequest,
     Trends,
+    errors,
 )
 from ..services.hub import Hub
 from ..services.sessions import trend_points
@@ -32,7 +33,7 @@ def _hub(request: Request) -> Hub:
     status_code=201,
     summary="Start a replay",
     dependencies=[Depends(require_token)],
-    responses={401: {}, 404: {}, 409: {}, 422: {}},
+    responses=errors(400, 401, 404, 409, 422),
 )
 async def create_session(body: SessionRequest, request: Request) -> SessionState:
     """Replay ``recording`` through ``models`` at ``speed`` (1 = real time, 0 = fastest)."""
@@ -48,7 +49,7 @@ async def list_sessions(request: Request) -> list[SessionState]:
     return [SessionState(**s.state_dict()) for s in _hub(request).sessions.sessions.values()]
 
 
-@router.get("/{session_id}", summary="Session state", responses={404: {}})
+@router.get("/{session_id}", summary="Session state", responses=errors(404, 422))
 async def get_session(session_id: str, request: Request) -> SessionState:
     """Return the state, position, duration and speed of a session."""
     return SessionState(**_hub(request).sessions.get(session_id).state_dict())
@@ -58,7 +59,7 @@ async def get_session(session_id: str, request: Request) -> SessionState:
     "/{session_id}/control",
     summary="Play, pause, seek or change speed",
     dependencies=[Depends(require_token)],
-    responses={401: {}, 404: {}, 409: {}, 422: {}},
+    responses=errors(400, 401, 404, 409, 422),
 )
 async def control_session(session_id: str, body: ControlRequest, request: Request) -> SessionState:
     """Apply one action of the replay state machine."""
@@ -72,7 +73,7 @@ async def control_session(session_id: str, body: ControlRequest, request: Reques
     status_code=204,
     summary="Stop a session",
     dependencies=[Depends(require_token)],
-    responses={401: {}, 404: {}},
+    responses=errors(401, 404, 422),
 )
 async def delete_session(session_id: str, request: Request) -> Response:
     """Stop the session and its worker."""
@@ -80,7 +81,7 @@ async def delete_session(session_id: str, request: Request) -> Response:
     return Response(status_code=204)
 
 
-@router.get("/{session_id}/alarms", summary="All alarms so far", responses={404: {}})
+@router.get("/{session_id}/alarms", summary="All alarms so far", responses=errors(404, 422))
 async def list_alarms(session_id: str, request: Request) -> list[AlarmInfo]:
     """Every alarm of the session, oldest first (persisted across restarts)."""
     return _hub(request).alarm_list(session_id)
@@ -90,7 +91,7 @@ async def list_alarms(session_id: str, request: Request) -> list[AlarmInfo]:
     "/{session_id}/alarms/{alarm_id}/ack",
     summary="Acknowledge an alarm",
     dependencies=[Depends(require_token)],
-    responses={401: {}, 404: {}},
+    responses=errors(400, 401, 404, 422),
 )
 async def ack_alarm(
     session_id: str,
@@ -109,7 +110,7 @@ async def ack_alarm(
     "/{session_id}/alarms/{alarm_id}/shelve",
     summary="Shelve an alarm",
     dependencies=[Depends(require_token)],
-    responses={401: {}, 404: {}, 422: {}},
+    responses=errors(400, 401, 404, 422),
 )
 async def shelve_alarm(
     session_id: str, alarm_id: str, body: ShelveRequest, request: Request
@@ -123,7 +124,7 @@ async def shelve_alarm(
     return a
 
 
-@router.get("/{session_id}/trends", summary="Trend history", responses={404: {}})
+@router.get("/{session_id}/trends", summary="Trend history", responses=errors(404, 422))
 async def get_trends(
     session_id: str,
     request: Request,
