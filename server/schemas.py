@@ -1,7 +1,8 @@
 """REST request and response bodies (CONTRACT section 3), as pydantic models.
 
 They give the OpenAPI schema its shapes; summaries allow extra keys so the numerics can
-add fields without a server change.
+add fields without a server change. Request bodies are strict: the JSON types are the
+schema's (``"speed": false`` is refused, not read as 0), and unknown keys are refused.
 """
 
 from __future__ import annotations
@@ -178,7 +179,7 @@ class RecordingSummary(_Open):
 class IdentificationRequest(BaseModel):
     """``POST /api/identifications``."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
     recordings: list[str] = Field(min_length=1)
     inputs: list[str] | None = Field(None, description="Default: every coil signal present.")
@@ -200,7 +201,7 @@ class IdentificationStatus(_Open):
 class SessionRequest(BaseModel):
     """``POST /api/sessions``."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
     recording: str
     models: list[str] = Field(default_factory=list)
@@ -230,7 +231,7 @@ class SessionState(_Open):
 class ControlRequest(BaseModel):
     """``POST /api/sessions/{id}/control``."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
     action: Literal["play", "pause", "seek", "speed"]
     position_s: float | None = Field(None, ge=0)
@@ -240,7 +241,7 @@ class ControlRequest(BaseModel):
 class AckRequest(BaseModel):
     """``POST /api/sessions/{id}/alarms/{alarm}/ack`` (body optional)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
     author: str = "operator"
     reason: str = ""
@@ -249,7 +250,7 @@ class AckRequest(BaseModel):
 class ShelveRequest(BaseModel):
     """``POST /api/sessions/{id}/alarms/{alarm}/shelve``."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
     author: str = Field(min_length=1)
     reason: str = Field(min_length=1)

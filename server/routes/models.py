@@ -159,15 +159,21 @@ class ModelResponse(BaseModel):
 async def get_model_response(
     model_id: str,
     request: Request,
+    # the bounds are documented here and enforced, with their sentences, by frequency_grid
     f_min_hz: float | None = Query(
-        None, description="Lowest frequency, Hz (default max(1e-3, f_max_hz / 2000))."
+        None,
+        description="Lowest frequency, Hz (default max(1e-3, f_max_hz / 2000)), below f_max_hz.",
+        json_schema_extra={"exclusiveMinimum": 0},
     ),
     f_max_hz: float | None = Query(
-        None, description="Highest frequency, Hz, at most Nyquist (default 0.45 x sample rate)."
+        None,
+        description="Highest frequency, Hz, at most Nyquist (default 0.45 x sample rate).",
+        json_schema_extra={"exclusiveMinimum": 0},
     ),
     n: int = Query(
         DEFAULT_RESPONSE_POINTS,
         description=f"Number of log-spaced frequencies, 2 to {MAX_RESPONSE_POINTS}.",
+        json_schema_extra={"minimum": 2, "maximum": MAX_RESPONSE_POINTS},
     ),
 ) -> ModelResponse:
     """Return the model's own Bode matrix and Fig. 6 (input to each estimated modal state).

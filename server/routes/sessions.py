@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
 from fastapi import APIRouter, Body, Depends, Query, Request, Response
+from pydantic import StringConstraints
 
 from ..auth import require_token
 from ..messages import AlarmInfo
@@ -21,6 +22,9 @@ from ..services.hub import Hub
 from ..services.sessions import trend_points
 
 router = APIRouter(prefix="/api/sessions", tags=["sessions"])
+
+#: A trend series name as the session's trend store writes it (server.services.sessions).
+SeriesName = Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9_-]+/([0-9]+/)?[a-z_]+$")]
 
 
 def _hub(request: Request) -> Hub:
@@ -129,7 +133,11 @@ async def get_trends(
     session_id: str,
     request: Request,
     resolution: Literal["1s", "1m"] = "1m",
-    series: list[str] | None = Query(None),  # noqa: B008
+    series: list[SeriesName] | None = Query(  # noqa: B008
+        None,
+        description="Only these series: <model>/<mode>/amplitude, <model>/<mode>/frequency_hz, "
+        "<model>/<mode>/damping_ratio or <model>/nis (default: every series).",
+    ),
     max_points: int = Query(3600, ge=1, le=100_000),
 ) -> Trends:
     """Min/mean/max per bin of every series (``<model>/<mode>/frequency_hz``, ...)."""

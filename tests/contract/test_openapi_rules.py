@@ -108,3 +108,22 @@ def test_unknown_paths_stay_404(client: TestClient) -> None:
     # what no API path serves falls to the dashboard's static files, which take GET
     r = client.delete("/api/models/a/b")
     assert (r.status_code, r.headers["allow"]) == (405, "GET, HEAD")
+
+
+def test_request_bodies_take_the_json_types_of_the_schema(client: TestClient) -> None:
+    # lax parsing read false as a speed of 0 (schemathesis: schema-violating, accepted)
+    r = client.post("/api/sessions/s1/control", json={"action": "speed", "speed": False})
+    assert r.status_code == 422
+    assert "speed" in r.json()["detail"]
+    r = client.post("/api/sessions", json={"recording": "r", "loop": "yes"})
+    assert r.status_code == 422
+    # an int is a number: past validation, the unknown ids answer
+    r = client.post("/api/sessions/s1/control", json={"action": "speed", "speed": 2})
+    assert r.status_code == 404
+
+
+def test_trend_series_names_follow_the_trend_store(client: TestClient) -> None:
+    url = "/api/sessions/s1/trends"
+    assert client.get(url, params={"series": "-0.06"}).status_code == 422
+    for name in ("abc123/0/frequency_hz", "abc123/12/damping_ratio", "abc123/nis"):
+        assert client.get(url, params={"series": name}).status_code == 404, name

@@ -18,15 +18,48 @@ import subprocess
 import sys
 from pathlib import Path
 
+import httpx
+import numpy as np
 import pytest
 from conftest import TOKEN, LiveServer
+from srv_helpers import model_document, simulate_plant
+
+from recordings import RecordingWriter
 
 HERE = Path(__file__).resolve().parent
-EXAMPLES = int(os.environ.get("MODESCOPE_SCHEMATHESIS_EXAMPLES", "15"))
+EXAMPLES = int(os.environ.get("MODESCOPE_SCHEMATHESIS_EXAMPLES", "10"))
+
+
+def _seed(live: LiveServer, tmp_path: Path) -> None:
+    """A stored model and a short recording, so the generated sequences reach real ones.
+
+    The stateful phase finds their ids in the list answers and follows the links from
+    there (sessions created, controlled, their alarms and trends read, deleted).
+    """
+    rec = tmp_path / "seed.mcap"
+    d = simulate_plant(120.0, seed=11)
+    n = d["xCorr"].size
+    with RecordingWriter(rec, suspension="WE", sample_rate_hz=10.0) as w:
+        w.write_block(
+            1_700_000_000_000_000_000,
+            {
+                "xCorr": d["xCorr"],
+                "zCorr": np.zeros(n),
+                "tyCorr": np.zeros(n),
+                "xLvdt": d["xLvdt"],
+                "zLvdt": d["zLvdt"],
+                "tyLvdt": np.zeros(n),
+            },
+        )
+    with httpx.Client(base_url=live.base, headers=live.auth) as c:
+        assert c.post("/api/models", json=model_document()).status_code == 201
+        files = {"file": ("seed.mcap", rec.read_bytes())}
+        assert c.post("/api/recordings", files=files).status_code == 201
 
 
 @pytest.mark.slow
 def test_schemathesis_finds_no_contract_failure(live: LiveServer, tmp_path: Path) -> None:
+    _seed(live, tmp_path)
     st = Path(sys.executable).with_name("st")
     cmd = [
         str(st),
