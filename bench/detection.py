@@ -40,7 +40,7 @@ from recordings.simulate import (
     write_simulation,
 )
 from server.services.alarms import AlarmDB, AlarmEngine, Thresholds
-from server.services.identify import default_signals, identify_recordings
+from server.services.identification import default_signals, identify_recordings
 from server.services.pipeline import Pipeline, PipelineConfig
 from server.services.sources import open_source
 from server.settings import Settings

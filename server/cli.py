@@ -2,7 +2,7 @@
 
 ``simulate`` and ``info`` come from :mod:`recordings`; ``serve`` and ``identify`` are the
 server's (``identify`` runs the identification service the server's jobs run,
-:func:`server.services.identify.identify_recordings`). This module is the only place that
+:func:`server.services.identification.identify_recordings`). This module is the only place that
 knows all of them.
 """
 
@@ -89,7 +89,7 @@ def _names(text: str) -> list[str]:
 
 def identify(args: argparse.Namespace) -> int:
     """Run ``modescope identify``: errors are one line on stderr, never a traceback."""
-    from .services.identify import USER_ERRORS, identify_recordings, user_error
+    from .services.identification import USER_ERRORS, identify_recordings, user_error
 
     bar = recordings.ProgressBar("identify")
     try:

@@ -21,7 +21,7 @@ import logging
 from pathlib import Path
 from typing import Any
 
-from .identify import Identified, default_signals, identify_recordings
+from .identification import Identified, default_signals, identify_recordings
 from .models import parse_document
 from .storage import atomic_write_bytes
 from .worker import run_in_subprocess

@@ -21,7 +21,7 @@ def test_parser_has_serve_and_the_recordings_commands() -> None:
     assert args.port == 9000
     assert args.data_dir == "/tmp/x"
     sub = next(a for a in build_parser()._actions if a.dest == "command")
-    assert "serve" in sub.choices  # type: ignore[operator]
+    assert {"serve", "simulate", "info", "identify"} <= set(sub.choices)  # type: ignore[arg-type]
 
 
 def test_settings_from_environment(monkeypatch: pytest.MonkeyPatch) -> None:

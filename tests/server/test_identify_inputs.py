@@ -26,7 +26,7 @@ from recordings import (
 )
 from server.app import create_app
 from server.cli import main
-from server.services.identify import default_signals, identify_recordings
+from server.services.identification import default_signals, identify_recordings
 from server.services.sources import open_source
 from server.settings import Settings
 
