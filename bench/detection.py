@@ -43,7 +43,7 @@ from recordings.sim import (
     write_simulation,
 )
 from server.services.alarms import AlarmDB, AlarmEngine, Thresholds
-from server.services.identify import default_signals, identify_recordings
+from server.services.identification import default_signals, identify_recordings
 from server.services.pipeline import Pipeline, PipelineConfig
 from server.services.sources import open_source
 from server.settings import Settings
@@ -66,9 +66,9 @@ def identify(
         paths.append(str(path))
     ins, outs = default_signals(open_source(Path(paths[0])).signals)
     t = time.perf_counter()
-    res = identify_recordings(paths, ins, outs, 30)
+    res = identify_recordings(paths, ins, outs, order=30)
     print(f"identified the model from 3 x {experiment_s:.0f} s in {time.perf_counter() - t:.1f} s")
-    doc: dict[str, Any] = res["document"]
+    doc: dict[str, Any] = res.document
     if cache is not None:
         cache.write_text(json.dumps(doc))
     return doc

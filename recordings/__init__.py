@@ -1,6 +1,6 @@
 """modescope recordings: the MCAP layout of the contract, reader, writer, plant simulator."""
 
-from .cli import register_commands
+from .cli import ProgressBar, mapping_option, parse_mapping, register_commands
 from .errors import (
     ArchiveError,
     ChannelMapError,
@@ -52,6 +52,7 @@ __all__ = [
     "OverlappingSourcesError",
     "Plant",
     "PlantMode",
+    "ProgressBar",
     "Recording",
     "RecordingError",
     "RecordingWarning",
@@ -67,7 +68,9 @@ __all__ = [
     "UnknownSignalError",
     "UnsupportedRecordingError",
     "import_archive",
+    "mapping_option",
     "open_recording",
+    "parse_mapping",
     "register_commands",
     "simulate_ambient",
     "simulate_experiment",

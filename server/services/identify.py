@@ -1,8 +1,9 @@
-"""Identification jobs: ``observer.n4sid`` on stored recordings, in a worker process.
+"""Identification jobs: the identification service on stored recordings, in a worker process.
 
-Each job runs in its own spawned process and reports progress through a queue; the result
-is stored as a model. Cancelling terminates the process; a crash of the process (even a
-segfault) only fails its job.
+Each job runs :func:`server.services.identification.identify_recordings` in its own
+spawned process and reports progress through a queue; the result is stored as a model.
+Cancelling terminates the process; a crash of the process (even a segfault) only fails
+its job.
 """
 
 from __future__ import annotations
@@ -13,85 +14,13 @@ import multiprocessing
 import queue as queue_mod
 import uuid
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 from .errors import ConflictError, InvalidInputError, NotFoundError
+from .identification import Identified, default_signals, identify_recordings, user_error
 from .worker import single_threaded_children
 
-__all__ = ["IdentificationManager", "Job", "default_signals", "identify_recordings"]
-
-
-def default_signals(signals: list[str]) -> tuple[list[str], list[str]]:
-    """Return the coil (``*Corr``) and LVDT (``*Lvdt``) signals of a recording."""
-    ins = [s for s in signals if s.split("/")[-1].endswith("Corr")]
-    outs = [s for s in signals if s.split("/")[-1].endswith("Lvdt")]
-    return ins, outs
-
-
-def identify_recordings(
-    paths: list[str],
-    inputs: list[str],
-    outputs: list[str],
-    order: int | None,
-    progress: Any = None,
-) -> dict[str, Any]:
-    """Identify one model from several recordings (segments); return document and extras."""
-    import numpy as np
-
-    import observer
-
-    from . import backend
-    from .sources import open_source
-
-    us, ys = [], []
-    fs = None
-    suspension = ""
-    for p in paths:
-        src = open_source(Path(p))
-        fs = fs or src.sample_rate_hz
-        if abs(src.sample_rate_hz - fs) > 1e-9 * fs:
-            raise InvalidInputError("the recordings have different sample rates")
-        suspension = suspension or src.suspension
-        # one pass over the file for inputs and outputs together (each read decodes
-        # every chunk: two reads took twice the time of the first start's identification)
-        _, uy = src.read([*inputs, *outputs], 0.0, src.duration_s + 1.0)
-        u, y = uy[: len(inputs)], uy[len(inputs) :]
-        ok = np.all(np.isfinite(u), axis=0) & np.all(np.isfinite(y), axis=0)
-        us.append(u[:, ok])
-        ys.append(y[:, ok])
-    assert fs is not None
-    # a single-excitation recording holds the other coils at exactly zero: an input that
-    # never moves cannot be identified (its columns of B and D are unobservable), so it
-    # is left out, and the job result says so
-    silent = [s for i, s in enumerate(inputs) if all(not np.any(u[i]) for u in us)]
-    notes: list[str] = []
-    if silent and len(silent) < len(inputs):
-        keep = [i for i, s in enumerate(inputs) if s not in silent]
-        us = [u[keep] for u in us]
-        inputs = [inputs[i] for i in keep]
-        notes.append(
-            f"left out the input{'s' if len(silent) > 1 else ''} {', '.join(silent)}: "
-            "all zero in every recording, so not identifiable"
-        )
-    n4sid = backend.api(observer, "n4sid")
-    res = n4sid(
-        us,
-        ys,
-        dt_s=1.0 / fs,
-        order=order,
-        input_names=inputs,
-        output_names=outputs,
-        progress=progress,
-    )
-    doc = backend.model_to_document(res.model, suspension=suspension)
-    extra = {
-        "singular_values": np.asarray(res.singular_values).tolist(),
-        "order_reason": str(res.order_reason),
-        "identified_from": [Path(p).stem for p in paths],
-        "notes": notes,
-    }
-    return {"document": doc, "extra": extra, "suspension": suspension}
+__all__ = ["IdentificationManager", "Job"]
 
 
 def _job_main(args: dict[str, Any], q: Any) -> None:  # pragma: no cover - child process
@@ -100,12 +29,9 @@ def _job_main(args: dict[str, Any], q: Any) -> None:  # pragma: no cover - child
             q.put(("progress", float(f)))
 
     try:
-        out = identify_recordings(
-            args["paths"], args["inputs"], args["outputs"], args["order"], progress
-        )
-        q.put(("done", out))
+        q.put(("done", identify_recordings(**args, progress=progress)))
     except Exception as exc:
-        q.put(("failed", f"{type(exc).__name__}: {exc}"))
+        q.put(("failed", user_error(exc)))
 
 
 @dataclass
@@ -251,16 +177,14 @@ class IdentificationManager:
                 q.close()
             self._store(job, result)
 
-    def _store(self, job: Job, result: dict[str, Any]) -> None:
+    def _store(self, job: Job, result: Identified) -> None:
         from .models import parse_document
 
-        doc = result["document"]
-        if job.request.get("name"):
-            doc["name"] = job.request["name"]
+        doc = result.document
         try:
             model = parse_document(doc)
             entry = self.hub.models.add(
-                model, suspension=result["suspension"], extra={**doc, **result["extra"]}
+                model, suspension=result.suspension, extra={**doc, **result.extra()}
             )
         except Exception as exc:
             job.state, job.error = "failed", f"the identified model was refused: {exc}"
@@ -268,10 +192,7 @@ class IdentificationManager:
         job.model = entry.id
         job.progress = 1.0
         job.state = "done"
-        job.extra = {
-            "order_reason": result["extra"].get("order_reason"),
-            "notes": result["extra"].get("notes", []),
-        }
+        job.extra = {"order_reason": result.order_reason, "notes": result.notes}
 
     async def close(self) -> None:
         """Stop every running job."""
