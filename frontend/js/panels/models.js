@@ -1,0 +1,201 @@
+// The Models panel (list, upload, identification from recordings) and Fig. 4, the HSV panel,
+// which shows the model in focus.
+
+import { api, ApiError } from "../api.js";
+import { drawHsv } from "../plots.js";
+import { mark, urgent } from "../scheduler.js";
+import { modelName, state } from "../state.js";
+import { $, el, errorText, fmt, toast, unchanged } from "../ui.js";
+
+/** The model the HSV and Fig. 6 panels (and the models list highlight) show. */
+export function focusOn(id) {
+  const changed = state.focusModel !== id;
+  state.focusModel = id;
+  mark("hsv", "modal", "models");
+  // A change of model is the operator's doing (or a new session's): show it at the next frame,
+  // not after the panels' throttling periods, so the HSV, Fig. 6 and the list never disagree.
+  if (changed) urgent("hsv", "modal", "bode");
+  if (id) loadModelResponse(id);
+}
+
+/** Fetch a model's own Bode matrix and Fig. 6 once (they never change for a stored model). */
+export async function loadModelResponse(id) {
+  if (state.modelResp.has(id) || state.respLoading.has(id)) return;
+  state.respLoading.add(id);
+  try {
+    state.modelResp.set(id, await api.modelResponse(id, { n: 120 }));
+  } catch (err) {
+    if (!(err instanceof ApiError && err.status === 404)) toast(`model response: ${errorText(err)}`);
+  } finally {
+    state.respLoading.delete(id);
+  }
+  if (state.focusModel === id || state.session?.models.includes(id)) urgent("bode", "modal");
+}
+
+export async function loadModels() {
+  let list;
+  try {
+    list = await api.listModels();
+  } catch (err) {
+    toast(`models: ${errorText(err)}`);
+    return;
+  }
+  const fresh = new Map(list.map((m) => [m.id, m]));
+  for (const id of fresh.keys()) if (!state.models.has(id)) state.use.add(id);
+  for (const id of [...state.use]) if (!fresh.has(id)) state.use.delete(id);
+  state.models = fresh;
+  if (!state.focusModel || !fresh.has(state.focusModel)) focusOn(list[0]?.id ?? null);
+  mark("models", "hsv");
+}
+
+const tick = (x) => (x === undefined || x === null ? "–" : x ? "✓" : "✗");
+
+export function renderModels() {
+  const tb = $("#model-list tbody");
+  tb.replaceChildren();
+  if (!state.models.size) {
+    tb.append(el("tr", {}, el("td", { class: "l empty", colspan: "8", text: "no models yet: upload one or identify one" })));
+  }
+  for (const m of state.models.values()) {
+    const use = el("input", {
+      type: "checkbox",
+      checked: state.use.has(m.id),
+      title: "observe the next session with this model",
+      onclick: (ev) => ev.stopPropagation(),
+      onchange: (ev) => {
+        if (ev.target.checked) state.use.add(m.id);
+        else state.use.delete(m.id);
+      },
+    });
+    const del = el("button", {
+      title: "Delete this model",
+      "data-testid": "delete-model",
+      onclick: (ev) => {
+        ev.stopPropagation();
+        deleteModel(m.id);
+      },
+      text: "×",
+    });
+    tb.append(
+      el(
+        "tr",
+        { "data-model": m.id, class: m.id === state.focusModel ? "selected" : "", onclick: () => focusOn(m.id) },
+        el("td", {}, use),
+        el("td", { class: "l name", title: `${m.name} (${m.id})`, text: m.name }),
+        el("td", { class: "l", text: m.suspension || "–" }),
+        el("td", { text: m.order ?? "–" }),
+        el("td", { title: m.modes.map((d) => `${fmt(d.frequency_hz, 3)} Hz ζ=${fmt(d.damping_ratio, 2)}`).join("\n"), text: String(m.modes.length) }),
+        el("td", { text: tick(m.observable) }),
+        el("td", { text: tick(m.stable) }),
+        el("td", {}, del),
+      ),
+    );
+  }
+}
+
+async function deleteModel(id) {
+  try {
+    await api.deleteModel(id);
+  } catch (err) {
+    toast(`delete: ${errorText(err)}`);
+  }
+  await loadModels();
+}
+
+export async function uploadFiles(files) {
+  const msg = $("#upload-msg");
+  for (const file of files) {
+    msg.className = "msg";
+    msg.textContent = `uploading ${file.name}…`;
+    try {
+      const m = await api.uploadModelFile(file);
+      msg.className = "msg ok";
+      msg.textContent = `${file.name}: model ${m.name} accepted, order ${m.order}, ${m.modes.length} modes`;
+      focusOn(m.id);
+      await loadModels();
+    } catch (err) {
+      msg.className = "msg error";
+      msg.dataset.status = err instanceof ApiError ? String(err.status) : "";
+      // The server's words, verbatim.
+      msg.textContent = errorText(err);
+    }
+  }
+}
+
+export async function startIdentification() {
+  const recs = [...$("#ident-recordings").selectedOptions].map((o) => o.value);
+  const msg = $("#ident-msg");
+  const say = (cls, text) => {
+    msg.className = cls;
+    msg.textContent = text;
+  };
+  if (!recs.length) {
+    say("msg error", "Select one or more recordings.");
+    return;
+  }
+  const orderText = $("#ident-order").value.trim();
+  const order = orderText ? Number(orderText) : null;
+  const names = recs.map((id) => state.recordings.find((r) => r.id === id)?.name || id);
+  const name = `N4SID ${order ? `order ${order}` : "auto order"} · ${names.join(" + ")}`;
+  let job;
+  try {
+    job = await api.startIdentification(recs, order, name);
+  } catch (err) {
+    say("msg error", errorText(err));
+    return;
+  }
+  say("msg", `${job.state}…`);
+  const btn = $("#ident-btn");
+  btn.disabled = true;
+  const poll = async () => {
+    let s;
+    try {
+      s = await api.getIdentification(job.id);
+    } catch (err) {
+      say("msg error", errorText(err));
+      btn.disabled = false;
+      return;
+    }
+    $("#ident-progress").value = s.progress;
+    if (s.state === "done") {
+      btn.disabled = false;
+      await loadModels();
+      focusOn(s.model);
+      const m = state.models.get(s.model);
+      say("msg ok", m ? `done: ${m.name}, order ${m.order} (${m.order_reason || "chosen"})` : `done: model ${s.model}`);
+      return;
+    }
+    if (s.state === "failed" || s.state === "cancelled") {
+      say("msg error", s.error || s.state);
+      btn.disabled = false;
+      return;
+    }
+    msg.textContent = `${s.state} ${Math.round(100 * s.progress)} %`;
+    window.setTimeout(poll, 500);
+  };
+  poll();
+}
+
+/** Fig. 4: the identification's singular values (order chosen) or the Hankel singular values. */
+export function renderHsv() {
+  const plot = $("#hsv-plot");
+  const id = state.focusModel;
+  const m = id ? state.models.get(id) : null;
+  const live = id ? state.hsv.get(id) : null;
+  if (unchanged(plot, `${id}|${Boolean(m)}|${live?.values?.length ?? 0}|${m?.order}`)) return;
+  if (!m && !live) {
+    drawHsv(plot, [], null);
+    $("#hsv-title").textContent = "";
+    return;
+  }
+  if (m && m.singular_values && m.singular_values.length > m.order) {
+    drawHsv(plot, m.singular_values, m.order, "index (subspace singular values)");
+    $("#hsv-title").textContent = `${modelName(state, id)} · identification singular values, order ${m.order} chosen`;
+    return;
+  }
+  const values = live?.values?.length ? live.values : m?.hsv || [];
+  const order = m?.order ?? values.length;
+  // Hankel singular values of the model: all kept; the order line marks n.
+  drawHsv(plot, values, order < values.length ? order : null, "index");
+  $("#hsv-title").textContent = `${modelName(state, id)} · order ${order}`;
+}

@@ -1,0 +1,305 @@
+// The session bar: the source list (recordings to replay, running sessions to join), start,
+// stop, play / pause, seek, speed, the clock and the connection; the keyboard shortcuts.
+
+import { api, connectSession } from "../api.js";
+import { mergeSession } from "../frames.js";
+import { mark, markAll } from "../scheduler.js";
+import { modelName, resetStream, state } from "../state.js";
+import { $, el, errorText, fmtClock, fmtDuration, toast } from "../ui.js";
+import { refreshAlarms } from "./alarms.js";
+import { clearTable } from "./modes.js";
+import { focusOn, loadModelResponse } from "./models.js";
+
+/** Receives the session's decoded frames (main.js), set by wireSession. */
+let onFrame = null;
+
+export async function loadRecordings() {
+  try {
+    state.recordings = await api.listRecordings();
+  } catch (err) {
+    toast(`recordings: ${errorText(err)}`);
+    return;
+  }
+  // Running sessions (live suspensions, the demo's looping replay) can be joined.
+  let sessions = [];
+  try {
+    sessions = await api.listSessions();
+  } catch {
+    sessions = [];
+  }
+  state.live = sessions.filter((x) => !["finished", "failed"].includes(x.state));
+  showDemoFailure(sessions.find((x) => x.id === "demo" && x.state === "failed"));
+  fillSources();
+  const ident = $("#ident-recordings");
+  const chosen = new Set([...ident.selectedOptions].map((o) => o.value));
+  ident.replaceChildren(...state.recordings.map((r) => el("option", { value: r.id, text: r.name, selected: chosen.has(r.id) })));
+  ident.size = Math.min(6, Math.max(3, state.recordings.length)); // every demo recording in view
+}
+
+/** The demo's replay is what a first look expects to join: say so when it has failed. */
+function showDemoFailure(demoFailed) {
+  const pill = $("#demo-state");
+  if (demoFailed && !state.demoWasBusy) {
+    pill.hidden = false;
+    pill.className = "pill error";
+    pill.textContent = `demo replay failed: ${demoFailed.detail || "no reason given"}`;
+    pill.title = demoFailed.detail || "the server gave no reason";
+  } else if (pill.classList.contains("error")) {
+    pill.hidden = true;
+    pill.className = "pill warn";
+  }
+}
+
+/** Full names, the suspension and the length: an operator picks a recording by what it is. */
+function fillSources() {
+  const sel = $("#source-select");
+  const prev = sel.value;
+  sel.replaceChildren();
+  if (!state.recordings.length && !state.live.length) sel.append(el("option", { value: "", text: "no recordings yet" }));
+  const liveGroup = el("optgroup", { label: "running sessions (join)" });
+  for (const x of state.live) {
+    const isLive = x.kind === "live" || x.state === "live";
+    const rec = state.recordings.find((r) => r.id === x.recording);
+    const speed = x.speed ? ` · ${x.speed}×` : "";
+    const text = isLive ? `● live ${x.suspension || x.id.replace(/^live-/, "")}` : `▶ ${x.id === "demo" ? "demo" : "running"} replay: ${rec ? rec.name : x.recording || x.id}${speed}`;
+    liveGroup.append(el("option", { value: `live:${x.id}`, text, title: rec?.description || text }));
+  }
+  if (state.live.length) sel.append(liveGroup);
+  const recGroup = el("optgroup", { label: "recordings (replay)" });
+  for (const r of state.recordings) {
+    const dur = r.duration_s ? ` · ${fmtDuration(r.duration_s)}` : "";
+    const text = `${r.name}${r.suspension ? ` · ${r.suspension}` : ""}${dur}`;
+    recGroup.append(el("option", { value: r.id, text, title: r.description ? `${text}: ${r.description}` : text }));
+  }
+  if (state.recordings.length) sel.append(recGroup);
+  if (prev && state.recordings.some((r) => r.id === prev)) sel.value = prev;
+  else {
+    // Prefer an ambient (monitoring) recording: that is what a replay is for.
+    const ambient = state.recordings.find((r) => /ambient|drift|monitor/i.test(`${r.name} ${r.excitation} ${r.id}`));
+    if (ambient) sel.value = ambient.id;
+  }
+  sourceTitle();
+}
+
+function sourceTitle() {
+  const sel = $("#source-select");
+  sel.title = sel.selectedOptions[0]?.title || "A recording to replay, or a running session to join";
+}
+
+function setConn(s) {
+  // Frames sent before this tab (re)connected are not replayed: read the alarm list again.
+  if (s === "open" && state.connState !== "open") refreshAlarms();
+  state.connState = s;
+  const c = $("#conn");
+  c.className = `pill conn-${s}`;
+  c.textContent = { idle: "offline", connecting: "connecting…", open: "connected", closed: "disconnected" }[s] || s;
+}
+
+/** Forget the session's stream and the rows on the page. */
+export function resetSessionData() {
+  resetStream(state);
+  markAll();
+  clearTable();
+}
+
+/** Show a session (started or joined) and stream it. */
+function show(s) {
+  state.session = s;
+  for (const id of s.models) loadModelResponse(id);
+  $("#models-in-session").textContent = s.models.map((id) => modelName(state, id)).join(", ");
+  if (s.models.length && (!s.joined || !s.models.includes(state.focusModel))) focusOn(s.models[0]);
+  renderSession();
+  state.conn = connectSession(s.id, { onFrame, onState: setConn });
+  refreshAlarms();
+}
+
+/** Join a running session (live, or another tab's or the demo's replay) without owning it. */
+export async function joinLive(id) {
+  await stopSession();
+  resetSessionData();
+  try {
+    show({ ...(await api.getSession(id)), joined: true });
+  } catch (err) {
+    toast(`Could not join the session: ${errorText(err)}`);
+  }
+}
+
+async function startSession() {
+  const recording = $("#source-select").value;
+  if (!recording) {
+    toast("Pick a recording first.");
+    return;
+  }
+  if (recording.startsWith("live:")) {
+    joinLive(recording.slice(5));
+    return;
+  }
+  const rec = state.recordings.find((r) => r.id === recording);
+  const models = [...state.use].filter((id) => {
+    const m = state.models.get(id);
+    return m && (!rec || !rec.suspension || !m.suspension || m.suspension === rec.suspension);
+  });
+  await stopSession();
+  resetSessionData();
+  let s;
+  try {
+    s = await api.startSession({ recording, models, speed: Number($("#speed-select").value) });
+  } catch (err) {
+    toast(`Could not start the session: ${errorText(err)}`);
+    return;
+  }
+  show({ ...s, models: s.models.length ? s.models : models, joined: false });
+}
+
+export async function stopSession() {
+  if (state.conn) {
+    state.conn.close();
+    state.conn = null;
+  }
+  const s = state.session;
+  state.session = null;
+  if (s && !s.joined) {
+    try {
+      await api.stopSession(s.id);
+    } catch {
+      /* already gone */
+    }
+  }
+  setConn("idle");
+  renderSession();
+}
+
+async function control(action, extra = {}) {
+  if (!state.session) return;
+  try {
+    mergeSession(state, await api.control(state.session.id, action, extra));
+    renderSession();
+  } catch (err) {
+    toast(`${action}: ${errorText(err)}`);
+  }
+}
+
+function togglePlay() {
+  if (!state.session || state.session.kind === "live") return;
+  if (state.session.state === "playing") control("pause");
+  else if (state.session.state === "finished") control("seek", { position_s: 0 }).then(() => control("play"));
+  else control("play");
+}
+
+function seekTo(pos) {
+  if (!state.session || state.session.kind === "live") return;
+  const dur = state.session.duration_s ?? pos;
+  const p = Math.max(0, Math.min(dur, pos));
+  state.session.position_s = p;
+  // The live window restarts by itself when time goes back (pushPoint); forward, it just jumps.
+  renderSession();
+  control("seek", { position_s: p });
+}
+
+/** The dropped-frames pill: a warning while frames are being lost (the last 10 s). */
+function renderDropped() {
+  const d = $("#dropped");
+  const dropped = Math.max(state.dropped, state.gaps);
+  const now = performance.now();
+  if (dropped > state.droppedSeen) {
+    state.droppedSeen = dropped;
+    state.droppedAt = now;
+  }
+  const recent = state.droppedAt !== null && now - state.droppedAt < 10000;
+  d.textContent = `dropped ${dropped}`;
+  d.classList.toggle("warn", recent);
+  d.title = dropped
+    ? `${dropped} frames the server dropped because this tab read too slowly${recent ? " (still dropping)" : ""}: the table shows the newest values, the live trend has gaps`
+    : "Frames the server dropped for this tab";
+}
+
+export function renderSession() {
+  const s = state.session;
+  const active = Boolean(s);
+  const live = active && (s.kind === "live" || s.state === "live");
+  $("#stop-btn").disabled = !active;
+  $("#play-btn").disabled = !active || live;
+  const seek = $("#seek");
+  seek.disabled = !active || !s.duration_s || live;
+  const st = $("#session-state");
+  const demoPill = $("#demo-state");
+  if (demoPill.classList.contains("error")) demoPill.hidden = active;
+  const detail = $("#session-detail");
+  const why = active && s.state === "failed" ? s.detail || "the server gave no reason" : "";
+  detail.hidden = !why;
+  detail.textContent = why ? `failed: ${why}` : "";
+  detail.title = why;
+  if (!active) {
+    st.textContent = "no session";
+    st.className = "pill";
+    $("#clock").textContent = "--:--:-- / --:--:--";
+    $("#play-btn").textContent = "▶";
+    return;
+  }
+  st.textContent = `${s.state}${s.speed !== null ? ` · ${s.speed === 0 ? "max" : `${s.speed}×`}` : ""}`;
+  st.className = `pill state-${s.state}`;
+  // The speed box shows the session's speed (a joined session may run at any speed).
+  const sp = $("#speed-select");
+  if (s.speed !== null && Number(sp.value) !== s.speed && document.activeElement !== sp) {
+    if (![...sp.options].some((o) => Number(o.value) === s.speed)) sp.append(el("option", { value: String(s.speed), text: `${s.speed}×` }));
+    sp.value = String(s.speed);
+  }
+  $("#play-btn").textContent = s.state === "playing" ? "❚❚" : "▶";
+  $("#play-btn").setAttribute("aria-label", s.state === "playing" ? "pause" : "play");
+  if (s.duration_s) seek.max = String(s.duration_s);
+  if (!state.seeking && s.position_s !== null) seek.value = String(s.position_s);
+  const pos = state.seeking ? Number(seek.value) : s.position_s;
+  $("#clock").textContent = live ? `live ${fmtClock(pos)}` : `${fmtClock(pos)} / ${fmtClock(s.duration_s)}`;
+  $("#clock").dataset.position = String(pos ?? "");
+  renderDropped();
+}
+
+/** Space plays or pauses, the arrows seek (shift: 10x), unless the operator is typing. */
+function onKey(ev) {
+  const t = ev.target;
+  const typing = t instanceof HTMLElement && (t.isContentEditable || ["INPUT", "SELECT", "TEXTAREA"].includes(t.tagName)) && t.id !== "seek";
+  if (typing || $("#alarm-dialog").open) return;
+  if (ev.key === " " || ev.code === "Space") {
+    ev.preventDefault();
+    togglePlay();
+  } else if ((ev.key === "ArrowLeft" || ev.key === "ArrowRight") && state.session) {
+    ev.preventDefault();
+    const step = ev.shiftKey ? 600 : 60;
+    seekTo((state.session.position_s ?? 0) + (ev.key === "ArrowLeft" ? -step : step));
+  }
+}
+
+/** Wire the bar; `frames` receives the session's decoded frames. */
+export function wireSession(frames) {
+  onFrame = frames;
+  setConn("idle");
+  $("#start-btn").addEventListener("click", startSession);
+  $("#stop-btn").addEventListener("click", () => {
+    stopSession();
+    resetSessionData();
+  });
+  $("#play-btn").addEventListener("click", togglePlay);
+  $("#speed-select").addEventListener("change", (ev) => {
+    if (state.session) control("speed", { speed: Number(ev.target.value) });
+  });
+  const seek = $("#seek");
+  seek.addEventListener("input", () => {
+    state.seeking = true;
+    renderSession();
+  });
+  seek.addEventListener("change", () => {
+    state.seeking = false;
+    seekTo(Number(seek.value));
+  });
+  $("#source-select").addEventListener("change", () => {
+    sourceTitle();
+    const rec = state.recordings.find((r) => r.id === $("#source-select").value);
+    if (!rec || !rec.suspension) return;
+    for (const m of state.models.values()) {
+      if (!m.suspension || m.suspension === rec.suspension) state.use.add(m.id);
+      else state.use.delete(m.id);
+    }
+    mark("models");
+  });
+  document.addEventListener("keydown", onKey);
+}
