@@ -3,6 +3,8 @@
 
 /* global Plotly */
 
+import { decadeRange, logThin, logTicks, spanDecades } from "./ticks.js";
+
 export const COLORS = {
   fg: "#d7dde4",
   dim: "#8b96a3",
@@ -21,10 +23,12 @@ export const color = (i) => PALETTE[i % PALETTE.length];
 
 const CONFIG = { displaylogo: false, responsive: true, modeBarButtonsToRemove: ["lasso2d", "select2d"] };
 
-// Plot text follows the page's root font size, which grows on a wall display.
+// Plot text follows the page's root font size, which grows on a wall display, and is never
+// below the page's smallest text (13 px, issue 15).
+const MIN_TEXT_PX = 13;
 function fontPx(scale = 0.8) {
   const root = parseFloat(window.getComputedStyle(document.documentElement).fontSize) || 14;
-  return Math.round(root * scale);
+  return Math.max(MIN_TEXT_PX, Math.round(root * scale));
 }
 
 function baseLayout(extra = {}) {
@@ -246,7 +250,7 @@ export function drawBode(el, inputs, outputs, cells, quantity) {
       const meas = quantity === "coherence" ? cell.coherence : cell.measured;
       if (meas) {
         // Welch bins are linear in frequency: on a log axis they pile up in the top decade and
-        // hide the model. Dots are thinned to ~MEASURED_DOTS log-spaced bins; coherence is a line.
+        // hide the model. Dots are thinned to log-spaced bins (ticks.logThin); coherence is a line.
         const mf = cell.measured_freq_hz || cell.freq_hz;
         const keep = quantity === "coherence" ? null : logThin(mf);
         const x = keep ? keep.map((i) => mf[i]) : mf;
@@ -258,15 +262,14 @@ export function drawBode(el, inputs, outputs, cells, quantity) {
         const [lx, ly] = quantity === "phase_deg" ? breakWraps(cell.freq_hz, cell.model) : [cell.freq_hz, cell.model];
         traces.push({ type: "scatter", mode: "lines", x: lx, y: ly, xaxis: xa, yaxis: ya, line: { color: COLORS.accent, width: 1.8 }, name: `model ${inp}→${out}`, hovertemplate: "%{x:.3g} Hz: %{y:.4g}<extra>model</extra>" });
       }
-      layout[k === 1 ? "xaxis" : `xaxis${k}`] = axis({ type: "log", dtick: 1, automargin: false, title: i === nr - 1 ? { text: `${out} · f / Hz`, standoff: 2 } : undefined, exponentformat: "power" });
+      layout[k === 1 ? "xaxis" : `xaxis${k}`] = axis({ type: "log", ...logTicks(), automargin: false, title: i === nr - 1 ? { text: `${out} · f / Hz`, standoff: 2 } : undefined });
       const span = ylog ? spanDecades([...(cell.model || []), ...(cell.measured || [])]) : 0;
       const empty = !cells.has(`${inp}|${out}`);
       layout[k === 1 ? "yaxis" : `yaxis${k}`] = axis({
         showticklabels: !empty,
         type: ylog ? "log" : "linear",
-        dtick: ylog ? (span > 1.5 ? 1 : "D2") : quantity === "phase_deg" ? 90 : undefined,
+        ...(ylog ? logTicks(span <= 1.5) : { dtick: quantity === "phase_deg" ? 90 : undefined }),
         automargin: false,
-        exponentformat: "power",
         range: quantity === "coherence" ? [0, 1.02] : quantity === "phase_deg" ? [-190, 190] : undefined,
         title: j === 0 ? { text: `${inp}`, standoff: 2 } : undefined,
       });
@@ -277,50 +280,7 @@ export function drawBode(el, inputs, outputs, cells, quantity) {
   Plotly.react(el, traces, layout, CONFIG);
 }
 
-const MEASURED_DOTS = 240;
-const thinCache = new WeakMap();
-
-/** Indices of `freq` keeping one point per log-spaced bin (at most MEASURED_DOTS of them). */
-function logThin(freq) {
-  if (!Array.isArray(freq) || freq.length <= MEASURED_DOTS) return null;
-  const hit = thinCache.get(freq);
-  if (hit) return hit;
-  const pos = freq.filter((f) => f > 0);
-  const lo = Math.log10(Math.min(...pos));
-  const hi = Math.log10(Math.max(...pos));
-  const width = (hi - lo) / MEASURED_DOTS || 1;
-  const keep = [];
-  let last = -1;
-  freq.forEach((f, i) => {
-    if (!(f > 0)) return;
-    const bin = Math.floor((Math.log10(f) - lo) / width);
-    if (bin !== last) {
-      keep.push(i);
-      last = bin;
-    }
-  });
-  thinCache.set(freq, keep);
-  return keep;
-}
-
 // ------------------------------------------------------------------ Hankel singular values
-
-/**
- * A log axis range (in decades) reaching out to whole decades, so a short range still shows a
- * power of ten to read its "2" and "5" labels against.
- */
-function decadeRange(values) {
-  const v = values.filter((x) => x > 0);
-  if (!v.length) return undefined;
-  const lo = Math.log10(Math.min(...v));
-  const hi = Math.log10(Math.max(...v));
-  return hi - lo > 2 ? [lo - 0.15, hi + 0.15] : [Math.floor(lo - 0.05), Math.ceil(hi + 0.05)];
-}
-
-function spanDecades(values) {
-  const v = values.filter((x) => x > 0);
-  return v.length ? Math.log10(Math.max(...v) / Math.min(...v)) : 0;
-}
 
 /** Log-scale singular values with the chosen order marked (paper Fig. 4). */
 export function drawHsv(el, values, order, label) {
@@ -346,7 +306,7 @@ export function drawHsv(el, values, order, label) {
     traces,
     baseLayout({
       xaxis: axis({ title: { text: label || "index" }, rangemode: "tozero" }),
-      yaxis: axis({ type: "log", exponentformat: "power", dtick: spanDecades(values) > 2 ? 1 : "D2", range: decadeRange(values), title: { text: "singular value" } }),
+      yaxis: axis({ type: "log", ...logTicks(spanDecades(values) <= 2), range: decadeRange(values), title: { text: "singular value" } }),
       shapes,
       annotations,
     }),
@@ -394,10 +354,10 @@ export function drawModal(el, resp, modeLabels, selected = null) {
         hovertemplate: `${modeLabels[s] ?? s}: %{y:.3g} at %{x:.3g} Hz<extra>${inp}</extra>`,
       });
     });
-    layout[k === 1 ? "xaxis" : `xaxis${k}`] = axis({ type: "log", dtick: 1, automargin: false, exponentformat: "power", title: { text: `${inp} · f / Hz`, standoff: 2 } });
+    layout[k === 1 ? "xaxis" : `xaxis${k}`] = axis({ type: "log", ...logTicks(), automargin: false, title: { text: `${inp} · f / Hz`, standoff: 2 } });
     // Decade ticks only: the "2" and "5" in between crowded three narrow panels.
     const all = resp.magnitude.flatMap((rows) => rows[j]);
-    layout[k === 1 ? "yaxis" : `yaxis${k}`] = axis({ type: "log", automargin: false, exponentformat: "power", dtick: spanDecades(all) > 2 ? 1 : "D2", range: decadeRange(all), title: j === 0 ? { text: "|H|" } : undefined });
+    layout[k === 1 ? "yaxis" : `yaxis${k}`] = axis({ type: "log", automargin: false, ...logTicks(spanDecades(all) <= 2), range: decadeRange(all), title: j === 0 ? { text: "|H|" } : undefined });
   });
   Plotly.react(el, traces, layout, CONFIG);
 }

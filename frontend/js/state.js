@@ -100,5 +100,24 @@ export const keyOf = (model, index) => `${model}:${index}`;
 /** A model's name as the operator knows it (its id until the list has loaded). */
 export const modelName = (state, id) => state.models.get(id)?.name || id;
 
+export const SEV_RANK = { NO_ALARM: 0, MINOR: 1, MAJOR: 2, INVALID: 3 };
+
+/** Whether an alarm is active: not resolved, or fired and nobody acknowledged it. */
+export function isActive(a) {
+  return a.state !== "resolved" || (a.fired_s !== null && !a.acknowledged);
+}
+
+/** The worst active alarm of a model's mode (ownOnly: not the model-wide ones). */
+export function worstAlarm(state, model, index, { ownOnly = false } = {}) {
+  let worst = null;
+  for (const a of state.alarms.values()) {
+    if (a.model !== model || !isActive(a)) continue;
+    const modelWide = a.mode === null;
+    if ((modelWide && ownOnly) || (!modelWide && a.mode !== index)) continue;
+    if (!worst || SEV_RANK[a.severity] > SEV_RANK[worst.severity] || (a.state === "firing" && worst.state !== "firing")) worst = a;
+  }
+  return worst;
+}
+
 /** The dashboard's state (tests build their own with createState()). */
 export const state = createState();

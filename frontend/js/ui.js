@@ -65,8 +65,6 @@ export function errorText(err) {
   return err instanceof ApiError ? err.detail : String(err && err.message ? err.message : err);
 }
 
-export const SEV_RANK = { NO_ALARM: 0, MINOR: 1, MAJOR: 2, INVALID: 3 };
-
 export function sevBadge(severity, { pending = false, unacked = false } = {}) {
   const cls = ["sev", `sev-${severity}`];
   if (pending) cls.push("pending");
@@ -92,4 +90,35 @@ export function unchanged(plot, what) {
   if (plot.dataset.drawn === key) return true;
   plot.dataset.drawn = key;
   return false;
+}
+
+/**
+ * Make `nodes` the children of `parent`, in this order, without moving the child that holds
+ * the focus (moving a node blurs what it holds): a list updated in place keeps the operator's
+ * focus through every update, even when it is re-sorted around the focused row.
+ */
+export function reconcile(parent, nodes) {
+  const want = new Set(nodes);
+  for (const c of [...parent.children]) if (!want.has(c)) c.remove();
+  const kids = parent.children;
+  if (kids.length === nodes.length && nodes.every((n, i) => kids[i] === n)) return;
+  const active = document.activeElement;
+  const k = active && active !== document.body ? nodes.findIndex((n) => n.parentNode === parent && n.contains(active)) : -1;
+  if (k < 0) {
+    parent.append(...nodes);
+    return;
+  }
+  const fixed = nodes[k];
+  for (let i = 0; i < k; i++) parent.insertBefore(nodes[i], fixed);
+  for (let i = k + 1; i < nodes.length; i++) parent.append(nodes[i]);
+}
+
+/** Enter on the element itself (not on a control inside it) runs `act`: rows that act on click. */
+export function onEnter(act) {
+  return (ev) => {
+    if (ev.key === "Enter" && ev.target === ev.currentTarget) {
+      ev.preventDefault();
+      act();
+    }
+  };
 }

@@ -9,7 +9,7 @@ import httpx
 import numpy as np
 from scipy.linalg import expm, solve_discrete_are
 
-__all__ = ["Page", "Server", "model_document", "write_ambient_recording"]
+__all__ = ["Page", "Server", "model_document", "upload_recording", "write_ambient_recording"]
 
 
 class Server:
@@ -143,3 +143,13 @@ def write_ambient_recording(
             | {"xLvdt": y[0], "zLvdt": y[1], "tyLvdt": y[2]},
         )
     return path
+
+
+def upload_recording(server: Server, path: Path) -> str:
+    """Upload an MCAP file (``POST /api/recordings``); return its id."""
+    with path.open("rb") as f:
+        r = server.http.post(
+            "/api/recordings", files={"file": (path.name, f, "application/octet-stream")}
+        )
+    assert r.status_code == 201, r.text
+    return str(r.json()["id"])

@@ -188,7 +188,9 @@ def test_trends_grow_pause_holds_and_seek_moves_the_clock(
     )
     assert sorted(peaks) == pytest.approx(list(FREQS_HZ), rel=0.05)
 
-    # Pause (space bar): the trend and the clock stop.
+    # Pause (space bar, away from any control: Start still has the focus and would take the
+    # key): the trend and the clock stop.
+    p.evaluate("() => document.activeElement.blur()")
     p.locator("body").press("Space")
     p.wait_for_selector("[data-testid=session-state]:text('paused')")
     time.sleep(0.5)  # let frames in flight land

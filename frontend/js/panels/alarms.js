@@ -3,25 +3,10 @@
 
 import { api, ApiError } from "../api.js";
 import { applyAlarm } from "../frames.js";
-import { modelName, state } from "../state.js";
-import { $, SEV_RANK, el, errorText, fmt, fmtClock, sevBadge, toast } from "../ui.js";
-
-/** Whether an alarm is active: not resolved, or fired and nobody acknowledged it. */
-export function isActive(a) {
-  return a.state !== "resolved" || (a.fired_s !== null && !a.acknowledged);
-}
-
-/** The worst active alarm of a model's mode (ownOnly: not the model-wide ones). */
-export function worstAlarm(model, index, { ownOnly = false } = {}) {
-  let worst = null;
-  for (const a of state.alarms.values()) {
-    if (a.model !== model || !isActive(a)) continue;
-    const modelWide = a.mode === null;
-    if ((modelWide && ownOnly) || (!modelWide && a.mode !== index)) continue;
-    if (!worst || SEV_RANK[a.severity] > SEV_RANK[worst.severity] || (a.state === "firing" && worst.state !== "firing")) worst = a;
-  }
-  return worst;
-}
+import { SEV_RANK, isActive, keyOf, modelName, state } from "../state.js";
+import { $, el, errorText, fmt, fmtClock, onEnter, reconcile, sevBadge, toast } from "../ui.js";
+import { selectMode } from "./modes.js";
+import { focusOn } from "./models.js";
 
 let audioCtx = null;
 /** Carries out a reducer change (main.js's `apply`), set by wireAlarms. */
@@ -103,29 +88,77 @@ function alarmText(a, { model = alarmModels().size > 1, message = false } = {}) 
   return `${mode}${KIND_TEXT[a.kind]}${val}${ref} · since ${passText(a)}${fmtClock(a.since_s)}${who}${message && a.message ? `\n${a.message}` : ""}`;
 }
 
+/** alarm id -> its item in the active list {li, badge, badgeKey, pill, what, shelf, ack}, kept across updates. */
+const items = new Map();
+/** alarm id -> its row in the history table. */
+const historyRows = new Map();
+const noneItem = el("li", { class: "none" });
+
+/** An alarm opens its mode (its row and trend), or its model when it is the model's own. */
+function openAlarm(id) {
+  const a = state.alarms.get(id);
+  if (!a) return;
+  const key = a.mode === null ? null : keyOf(a.model, a.mode);
+  if (key && state.modeRows.has(key)) selectMode(key);
+  else focusOn(a.model);
+}
+
+function makeItem(id) {
+  const open = () => openAlarm(id);
+  const it = {
+    li: el("li", { "data-alarm": id, tabindex: "0", onkeydown: onEnter(open), onclick: (ev) => ev.target.closest("button") || open() }),
+    badge: el("span"),
+    badgeKey: "",
+    pill: el("span", { class: "pill" }),
+    what: el("span", { class: "what" }),
+    shelf: el("span", { class: "pill" }),
+    ack: el("button", { "data-testid": "ack", title: "Acknowledge", onclick: () => openAlarmDialog(state.alarms.get(id), "ack") }),
+    shelve: el("button", { "data-testid": "shelve", title: "Shelve with a reason", onclick: () => openAlarmDialog(state.alarms.get(id), "shelve"), text: "Shelve" }),
+  };
+  it.li.append(it.badge, it.pill, it.what, it.shelf, it.ack, it.shelve);
+  return it;
+}
+
+/** The alarm's item in the active list, updated in place (its buttons keep the focus). */
 function activeItem(a) {
+  let it = items.get(a.id);
+  if (!it) {
+    it = makeItem(a.id);
+    items.set(a.id, it);
+  }
   const shelved = a.shelved_until_s !== null && a.shelved_until_s > (state.session?.position_s ?? 0);
-  const li = el(
-    "li",
-    { class: `alarm ${a.acknowledged ? "acked" : ""}`, "data-alarm": a.id, "data-model": a.model, "data-state": a.state, "data-severity": a.severity },
-    sevBadge(a.severity, { pending: a.state === "pending", unacked: a.state === "firing" && !a.acknowledged && !shelved }),
-    el("span", { class: "pill", text: a.state }),
-    el("span", { class: "what", title: alarmText(a, { model: true, message: true }), text: alarmText(a) }),
-  );
-  if (shelved) li.append(el("span", { class: "pill", title: a.shelve_reason, text: `shelved to ${fmtClock(a.shelved_until_s)}` }));
-  li.append(
-    el("button", { "data-testid": "ack", disabled: a.acknowledged, title: "Acknowledge", onclick: () => openAlarmDialog(a, "ack"), text: a.acknowledged ? "acked" : "Ack" }),
-    el("button", { "data-testid": "shelve", title: "Shelve with a reason", onclick: () => openAlarmDialog(a, "shelve"), text: "Shelve" }),
-  );
-  return li;
+  it.li.className = `alarm ${a.acknowledged ? "acked" : ""}`;
+  Object.assign(it.li.dataset, { model: a.model, state: a.state, severity: a.severity });
+  const badge = { pending: a.state === "pending", unacked: a.state === "firing" && !a.acknowledged && !shelved };
+  const badgeKey = `${a.severity}|${badge.pending}|${badge.unacked}`;
+  if (badgeKey !== it.badgeKey) {
+    const fresh = sevBadge(a.severity, badge);
+    it.badge.replaceWith(fresh);
+    it.badge = fresh;
+    it.badgeKey = badgeKey;
+  }
+  it.pill.textContent = a.state;
+  it.what.textContent = alarmText(a);
+  it.what.title = alarmText(a, { model: true, message: true });
+  it.shelf.hidden = !shelved;
+  it.shelf.title = a.shelve_reason;
+  it.shelf.textContent = shelved ? `shelved to ${fmtClock(a.shelved_until_s)}` : "";
+  it.ack.disabled = a.acknowledged;
+  it.ack.textContent = a.acknowledged ? "acked" : "Ack";
+  it.li.setAttribute("aria-label", `${a.severity} ${a.state}: ${alarmText(a, { model: true })}`);
+  return it.li;
 }
 
 function historyRow(a) {
+  let tr = historyRows.get(a.id);
+  if (!tr) {
+    tr = el("tr", { "data-alarm": a.id });
+    historyRows.set(a.id, tr);
+  }
   const utc = a.since_utc ? `, ${a.since_utc.replace("T", " ").replace("Z", " UTC")}` : "";
   const unit = ALARM_UNIT[a.kind];
-  return el(
-    "tr",
-    { "data-pass": a.pass_number },
+  tr.dataset.pass = String(a.pass_number);
+  tr.replaceChildren(
     el("td", { class: "clock", title: `${fmt(a.since_s, 6)} s of session time of pass ${a.pass_number}${utc}`, text: `${passText(a)}${fmtClock(a.since_s)}` }),
     el("td", { class: "l name col-model", title: modelName(state, a.model), text: modelName(state, a.model) }),
     el("td", { text: a.mode ?? "–" }),
@@ -136,20 +169,27 @@ function historyRow(a) {
     el("td", { title: `${fmt(a.reference, 6)}${unit}`, text: fmt(a.reference) }),
     el("td", { text: a.acknowledged ? "✓" : "" }),
   );
+  return tr;
+}
+
+/** Forget the rows of the lists (a new session: its alarms are others). */
+function prune(map, keep) {
+  for (const id of map.keys()) if (!keep.has(id)) map.delete(id);
 }
 
 export function renderAlarms() {
   const all = [...state.alarms.values()];
   const active = all.filter(isActive).sort((a, b) => SEV_RANK[b.severity] - SEV_RANK[a.severity] || byRecency(a, b));
-  const ul = $("#alarm-active");
-  ul.replaceChildren();
-  if (!active.length) ul.append(el("li", { class: "none", text: state.session ? "no active alarms" : "no session" }));
-  for (const a of active) ul.append(activeItem(a));
+  prune(items, new Set(active.map((a) => a.id)));
+  noneItem.textContent = state.session ? "no active alarms" : "no session";
+  reconcile($("#alarm-active"), active.length ? active.map(activeItem) : [noneItem]);
   const firing = active.filter((a) => a.state === "firing").length;
   $("#alarm-count").textContent = all.length ? `${firing} firing · ${active.length} active · ${all.length} total` : "";
   // One model alarming: its name is in the modes panel, not repeated on every row.
   $("#alarm-history").classList.toggle("one-model", alarmModels().size <= 1);
-  $("#alarm-history tbody").replaceChildren(...all.sort(byRecency).slice(0, 200).map(historyRow));
+  const shown = all.sort(byRecency).slice(0, 200);
+  prune(historyRows, new Set(shown.map((a) => a.id)));
+  reconcile($("#alarm-history tbody"), shown.map(historyRow));
   updateTitle();
 }
 

@@ -4,10 +4,12 @@
 import { color, drawBode, drawMessage, drawModal } from "../plots.js";
 import { urgent } from "../scheduler.js";
 import { keyOf, modelName, state } from "../state.js";
-import { $, el, fmt, sortNames, unchanged } from "../ui.js";
+import { $, el, fmt, reconcile, sortNames, unchanged } from "../ui.js";
 import { selectMode } from "./modes.js";
 
 const INPUT_ORDER = ["xCorr", "zCorr", "tyCorr"];
+/** "model:index" -> Fig. 6's legend chip of that mode. */
+const chips = new Map();
 const OUTPUT_ORDER = ["xLvdt", "zLvdt", "tyLvdt"];
 
 /**
@@ -128,22 +130,24 @@ export function renderModal() {
   }
   const { magnitude, labels, indices, selectedTrace } = modalTraces(b, own, highlight);
   drawModal(plot, { freq_hz: b.modal_freq_hz, inputs: b.inputs, magnitude }, labels, selectedTrace);
-  // A compact legend that doubles as a mode picker: 15 modes in Plotly's legend took half the panel.
-  legend.replaceChildren(
-    ...labels.map((text, k) =>
-      el(
-        "button",
-        {
-          class: `chip${k === selectedTrace ? " on" : ""}`,
-          "data-mode": indices[k],
-          title: k === selectedTrace ? `${text} (selected)` : `show ${text} in bold`,
-          onclick: () => pickModalMode(id, indices[k]),
-        },
-        el("span", { class: "swatch", style: `background:${color(k)}` }),
-        text,
-      ),
-    ),
-  );
+  // A compact legend that doubles as a mode picker: 15 modes in Plotly's legend took half the
+  // panel. Its chips are kept across redraws, so the one the operator pressed keeps the focus.
+  for (const k of chips.keys()) if (!k.startsWith(`${id}:`)) chips.delete(k);
+  const nodes = labels.map((text, k) => {
+    const key = `${id}:${indices[k]}`;
+    let chip = chips.get(key);
+    if (!chip) {
+      chip = el("button", { "data-mode": indices[k], onclick: () => pickModalMode(id, indices[k]) }, el("span", { class: "swatch" }), el("span"));
+      chips.set(key, chip);
+    }
+    chip.className = `chip${k === selectedTrace ? " on" : ""}`;
+    chip.title = k === selectedTrace ? `${text} (selected)` : `show ${text} in bold`;
+    chip.setAttribute("aria-pressed", String(k === selectedTrace));
+    chip.firstChild.style.background = color(k);
+    chip.lastChild.textContent = text;
+    return chip;
+  });
+  reconcile(legend, nodes);
   $("#modal-title").textContent = `${modelName(state, id)} · |H| from each actuator to each estimated mode`;
 }
 

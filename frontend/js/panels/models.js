@@ -5,7 +5,7 @@ import { api, ApiError } from "../api.js";
 import { drawHsv } from "../plots.js";
 import { mark, urgent } from "../scheduler.js";
 import { modelName, state } from "../state.js";
-import { $, el, errorText, fmt, toast, unchanged } from "../ui.js";
+import { $, el, errorText, fmt, onEnter, reconcile, toast, unchanged } from "../ui.js";
 
 /** The model the HSV and Fig. 6 panels (and the models list highlight) show. */
 export function focusOn(id) {
@@ -50,47 +50,65 @@ export async function loadModels() {
 
 const tick = (x) => (x === undefined || x === null ? "–" : x ? "✓" : "✗");
 
+/** model id -> its row {tr, use, cells}, kept across updates (the list is read every 5 s). */
+const rows = new Map();
+const emptyRow = el("tr", {}, el("td", { class: "l empty", colspan: "8", text: "no models yet: upload one or identify one" }));
+
+function makeRow(id) {
+  const show = () => focusOn(id);
+  const use = el("input", {
+    type: "checkbox",
+    onclick: (ev) => ev.stopPropagation(),
+    onchange: (ev) => {
+      if (ev.target.checked) state.use.add(id);
+      else state.use.delete(id);
+    },
+  });
+  const del = el("button", {
+    title: "Delete this model",
+    "data-testid": "delete-model",
+    onclick: (ev) => {
+      ev.stopPropagation();
+      deleteModel(id);
+    },
+    text: "×",
+  });
+  const cells = {};
+  const tr = el("tr", { "data-model": id, tabindex: "0", onclick: show, onkeydown: onEnter(show) }, el("td", {}, use));
+  for (const [name, cls] of [["name", "l name"], ["suspension", "l"], ["order", ""], ["modes", ""], ["observable", ""], ["stable", ""]]) {
+    cells[name] = el("td", { class: cls });
+    tr.append(cells[name]);
+  }
+  tr.append(el("td", {}, del));
+  return { tr, use, del, cells };
+}
+
 export function renderModels() {
-  const tb = $("#model-list tbody");
-  tb.replaceChildren();
-  if (!state.models.size) {
-    tb.append(el("tr", {}, el("td", { class: "l empty", colspan: "8", text: "no models yet: upload one or identify one" })));
-  }
+  for (const id of rows.keys()) if (!state.models.has(id)) rows.delete(id);
+  const trs = [];
   for (const m of state.models.values()) {
-    const use = el("input", {
-      type: "checkbox",
-      checked: state.use.has(m.id),
-      title: "observe the next session with this model",
-      onclick: (ev) => ev.stopPropagation(),
-      onchange: (ev) => {
-        if (ev.target.checked) state.use.add(m.id);
-        else state.use.delete(m.id);
-      },
-    });
-    const del = el("button", {
-      title: "Delete this model",
-      "data-testid": "delete-model",
-      onclick: (ev) => {
-        ev.stopPropagation();
-        deleteModel(m.id);
-      },
-      text: "×",
-    });
-    tb.append(
-      el(
-        "tr",
-        { "data-model": m.id, class: m.id === state.focusModel ? "selected" : "", onclick: () => focusOn(m.id) },
-        el("td", {}, use),
-        el("td", { class: "l name", title: `${m.name} (${m.id})`, text: m.name }),
-        el("td", { class: "l", text: m.suspension || "–" }),
-        el("td", { text: m.order ?? "–" }),
-        el("td", { title: m.modes.map((d) => `${fmt(d.frequency_hz, 3)} Hz ζ=${fmt(d.damping_ratio, 2)}`).join("\n"), text: String(m.modes.length) }),
-        el("td", { text: tick(m.observable) }),
-        el("td", { text: tick(m.stable) }),
-        el("td", {}, del),
-      ),
-    );
+    let row = rows.get(m.id);
+    if (!row) {
+      row = makeRow(m.id);
+      rows.set(m.id, row);
+    }
+    const c = row.cells;
+    row.tr.classList.toggle("selected", m.id === state.focusModel);
+    row.use.checked = state.use.has(m.id);
+    row.use.title = "observe the next session with this model";
+    row.use.setAttribute("aria-label", `observe the next session with ${m.name}`);
+    row.del.setAttribute("aria-label", `delete ${m.name}`);
+    c.name.textContent = m.name;
+    c.name.title = `${m.name} (${m.id})`;
+    c.suspension.textContent = m.suspension || "–";
+    c.order.textContent = String(m.order ?? "–");
+    c.modes.textContent = String(m.modes.length);
+    c.modes.title = m.modes.map((d) => `${fmt(d.frequency_hz, 3)} Hz ζ=${fmt(d.damping_ratio, 2)}`).join("\n");
+    c.observable.textContent = tick(m.observable);
+    c.stable.textContent = tick(m.stable);
+    trs.push(row.tr);
   }
+  reconcile($("#model-list tbody"), trs.length ? trs : [emptyRow]);
 }
 
 async function deleteModel(id) {

@@ -2,9 +2,8 @@
 // and damping, amplitude sparkline, severity), updated in place; a click selects its trend.
 
 import { mark, urgent } from "../scheduler.js";
-import { keyOf, modelName, state } from "../state.js";
-import { $, el, fmt, sevBadge, warmupLeft } from "../ui.js";
-import { worstAlarm } from "./alarms.js";
+import { keyOf, modelName, state, worstAlarm } from "../state.js";
+import { $, el, fmt, onEnter, sevBadge, warmupLeft } from "../ui.js";
 import { focusOn } from "./models.js";
 import { seedFromHistory } from "./trend.js";
 
@@ -27,7 +26,8 @@ function sparkPath(values) {
 
 function makeRow(key, r) {
   const cells = {};
-  const tr = el("tr", { "data-key": key, "data-model": r.model, "data-mode": r.index, onclick: () => selectMode(key) });
+  const select = () => selectMode(key);
+  const tr = el("tr", { "data-key": key, "data-model": r.model, "data-mode": r.index, tabindex: "0", onclick: select, onkeydown: onEnter(select) });
   for (const [name, cls] of [["model", "l name col-model"], ["index", ""], ["fref", ""], ["f", ""], ["df", ""], ["zref", ""], ["z", ""], ["amp", ""], ["sev", "l"]]) {
     cells[name] = el("td", { class: cls });
     tr.append(cells[name]);
@@ -50,7 +50,7 @@ function makeRow(key, r) {
 function updateSeverity(row, r) {
   const c = row.cells;
   // An untracked row says so; the model's own alarms (observer health) show on its other rows.
-  const a = worstAlarm(r.model, r.index, { ownOnly: r.tracked === false || r.warming_up });
+  const a = worstAlarm(state, r.model, r.index, { ownOnly: r.tracked === false || r.warming_up });
   const leftText = warmupLeft(r.warmup_left_s, state.session?.speed ?? null);
   const left = leftText ? ` (${leftText})` : "";
   const sevKey = a ? `${a.severity}|${a.state}|${a.acknowledged}` : r.tracked === false ? "UNTRACKED" : r.warming_up ? `WARMING${left}` : "NO_ALARM";
@@ -64,7 +64,8 @@ function updateSeverity(row, r) {
           ? el("span", { class: "sev sev-warming", "data-testid": "warming", text: `warming up${left}` })
           : sevBadge(sev, { pending: a?.state === "pending", unacked: a?.state === "firing" && !a.acknowledged }),
     );
-    row.tr.className = a && a.state !== "pending" ? `row-${sev}` : "";
+    row.tr.classList.remove("row-MINOR", "row-MAJOR", "row-INVALID");
+    if (a && a.state !== "pending") row.tr.classList.add(`row-${sev}`);
     row.tr.dataset.severity = sev;
     c.df.className = a && a.kind === "frequency" ? `delta-${sev}` : "";
   }

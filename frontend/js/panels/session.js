@@ -254,11 +254,16 @@ export function renderSession() {
   renderDropped();
 }
 
-/** Space plays or pauses, the arrows seek (shift: 10x), unless the operator is typing. */
+/** What takes keys itself: a key pressed there is the control's, not a shortcut. */
+const CONTROLS = "button, input, select, textarea, a[href], summary, [tabindex], [contenteditable]";
+
+/**
+ * Space plays or pauses, the arrows seek (shift: 10x), only when the focus is on no control:
+ * Space on a focused button presses that button, the arrows on the slider move the slider.
+ */
 function onKey(ev) {
   const t = ev.target;
-  const typing = t instanceof HTMLElement && (t.isContentEditable || ["INPUT", "SELECT", "TEXTAREA"].includes(t.tagName)) && t.id !== "seek";
-  if (typing || $("#alarm-dialog").open) return;
+  if ((t instanceof Element && t !== document.body && t.closest(CONTROLS)) || $("#alarm-dialog").open) return;
   if (ev.key === " " || ev.code === "Space") {
     ev.preventDefault();
     togglePlay();
