@@ -94,6 +94,18 @@ def _points(page: Page) -> int:
     return int(page.page.get_attribute("[data-testid=trend-plot]", "data-points") or 0)
 
 
+def _settled_points(page: Page, quiet_s: float = 1.5, timeout_s: float = 20.0) -> int:
+    """The trend's point count once it has not changed for ``quiet_s``."""
+    last, since = _points(page), time.monotonic()
+    while time.monotonic() - since < quiet_s:
+        assert time.monotonic() - since < timeout_s, "the trend never settled"
+        time.sleep(0.1)
+        now = _points(page)
+        if now != last:
+            last, since = now, time.monotonic()
+    return last
+
+
 def _position(page: Page) -> float:
     return float(page.page.get_attribute("[data-testid=clock]", "data-position") or "nan")
 
@@ -193,8 +205,9 @@ def test_trends_grow_pause_holds_and_seek_moves_the_clock(
     p.evaluate("() => document.activeElement.blur()")
     p.locator("body").press("Space")
     p.wait_for_selector("[data-testid=session-state]:text('paused')")
-    time.sleep(0.5)  # let frames in flight land
-    held_points, held_pos = _points(tab), _position(tab)
+    # Frames in flight land and the throttled trend draws them (up to 8x its drawing cost
+    # apart on a loaded machine), then nothing moves.
+    held_points, held_pos = _settled_points(tab), _position(tab)
     time.sleep(2.0)
     assert _points(tab) == held_points
     assert _position(tab) == held_pos
