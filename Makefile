@@ -25,9 +25,13 @@ browser:
 	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq chromium >/dev/null; }
 
 # The TypeScript MCAP reader that checks our files independently.
-node-deps:
-	@if [ -f tests/node/package.json ]; then cd tests/node && \
-	  { [ -d node_modules ] || npm ci --no-audit --no-fund --silent || npm install --no-audit --no-fund --silent; }; fi
+# Reinstalled whenever the lockfile changes (a tree installed before a new package was
+# added would otherwise keep its old node_modules).
+node-deps: tests/node/node_modules/.lock-stamp
+
+tests/node/node_modules/.lock-stamp: tests/node/package-lock.json tests/node/package.json
+	cd tests/node && npm ci --no-audit --no-fund --silent
+	@touch $@
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff format --check .
