@@ -10,7 +10,6 @@ test_dashboard_models.py, whose first test reads the page with no model yet.)
 
 from __future__ import annotations
 
-import os
 import re
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -191,10 +190,7 @@ def test_space_on_a_focused_button_presses_it_and_does_not_pause(
 
 def _axe(page: Any) -> list[dict[str, Any]]:
     if not AXE.is_file():
-        problem = "tests/node/node_modules/axe-core is missing: run `make node-deps`"
-        if os.environ.get("CI") == "true":
-            pytest.fail(problem)
-        pytest.skip(problem)
+        pytest.fail("tests/node/node_modules/axe-core is missing: run `make node-deps`")
     page.add_script_tag(path=str(AXE))
     result = page.evaluate("async () => await axe.run(document, { resultTypes: ['violations'] })")
     return [
