@@ -69,6 +69,11 @@ def from_mat(data: bytes) -> dict[str, Any]:
             if arr.dtype.kind not in "fiub":
                 raise ModelDocumentError(f"{src} in the .mat file is not a numeric matrix")
             doc[dst] = np.atleast_2d(arr.astype(np.float64))
+    if "K" in doc and "noise_covariance" not in doc and "C" in doc:
+        # CONTRACT section 2 makes NoiseVariance optional in a .mat: an idss object whose
+        # NoiseVariance was never set has MATLAB's default, the identity (idss reference
+        # page, "NoiseVariance"), so the file means exactly that.
+        doc["noise_covariance"] = np.eye(doc["C"].shape[0])
     for src, dst in (("InputName", "inputs"), ("OutputName", "outputs")):
         if src in mat:
             names = _mat_names(mat[src])

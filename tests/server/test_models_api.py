@@ -242,8 +242,7 @@ def test_model_response_default_grid_and_bad_queries(client: TestClient) -> None
 
 # One reader for every upload format (observer.load_model_file): the server's own .mat and
 # .npz readers, deleted with this test, wanted K and D in a .mat (the contract and the
-# JSON document do not), and put an identity noise covariance where NoiseVariance was
-# missing (a made-up 1 count^2 that set the alarms' health statistics).
+# JSON document do not); a .mat without NoiseVariance is what idss means by it (the identity).
 _MAT_NAMES = {"noise_covariance": "NoiseVariance", "inputs": "InputName", "outputs": "OutputName"}
 
 
@@ -293,12 +292,19 @@ def test_every_format_requires_the_same_keys(client: TestClient, fmt: str) -> No
             [m["frequency_hz"] for m in want["modes"]],
             rtol=1e-9,
         )
-    # refused alike, naming what is missing: K without its noise covariance (the old .mat
-    # reader made one up), or no C
+    # K without its noise covariance: a JSON or .npz document is refused, naming the key;
+    # a .mat file means MATLAB's idss default NoiseVariance, the identity (CONTRACT
+    # section 2 makes NoiseVariance optional there)
     r = _upload_as(client, fmt, _without("noise_covariance"))
-    assert r.status_code == 422, (fmt, r.text)
-    assert "noise_covariance" in r.json()["detail"]
-    assert "only K" in r.json()["detail"]
+    if fmt == "mat":
+        assert r.status_code == 201, r.text
+        stored = client.get(f"/api/models/{r.json()['id']}").json()["document"]
+        np.testing.assert_array_equal(stored["noise_covariance"], np.eye(2))
+    else:
+        assert r.status_code == 422, (fmt, r.text)
+        assert "noise_covariance" in r.json()["detail"]
+        assert "only K" in r.json()["detail"]
+    # refused alike, naming what is missing: no C
     r = _upload_as(client, fmt, _without("C", "outputs"))
     assert r.status_code == 422, (fmt, r.text)
     assert "lacks" in r.json()["detail"]
