@@ -34,6 +34,8 @@ ALLOWED: dict[str, set[str]] = {
 }
 # python-control is allowed in exactly one interop module of observer
 EXTRA = {ROOT / "observer" / "interop.py": {"control"}}
+# lz4 (MCAP lz4 chunks) is decompressed in exactly one module of recordings
+EXTRA[ROOT / "recordings" / "_mcap.py"] = {"lz4"}
 
 
 def _imports(path: Path) -> list[tuple[int, str, int]]:
