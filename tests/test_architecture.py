@@ -46,6 +46,8 @@ EXTRA = {
     ROOT / "observer" / "interop.py": {"control"},
     # gwpy (and the h5py under it) in the one module that reads frame files
     ROOT / "recordings" / "importers" / "_frames.py": {"gwpy", "h5py"},
+    # lz4 (MCAP lz4 chunks) is decompressed in exactly one module of recordings
+    ROOT / "recordings" / "_mcap.py": {"lz4"},
 }
 
 
