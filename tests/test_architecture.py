@@ -20,7 +20,6 @@ ALLOWED: dict[str, set[str]] = {
         "scipy",
         "mcap",
         "zstandard",
-        "lz4",
         "orjson",
         "observer",
         "recordings",
