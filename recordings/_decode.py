@@ -15,12 +15,11 @@ from typing import Any
 
 import numpy as np
 import orjson
-from numpy.typing import NDArray
+
+from observer import FloatArray, IntArray
 
 from .errors import InvalidMessageError, RecordingError, SchemaMismatchError
 
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.int64]
 FieldKey = tuple[str, ...]
 ChannelData = tuple[IntArray, dict[FieldKey, FloatArray]]
 

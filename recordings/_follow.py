@@ -7,8 +7,10 @@ from pathlib import Path
 
 import numpy as np
 
+from observer import FloatArray, IntArray
+
 from . import _mcap, _signals
-from ._decode import FloatArray, IntArray, Signal, stream_blocks
+from ._decode import Signal, stream_blocks
 from ._files import map_growing
 from ._layout import Layout, scan
 from ._source import ChunkSource

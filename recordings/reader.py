@@ -19,8 +19,10 @@ from typing import Any, Literal
 import numpy as np
 import orjson
 
+from observer import FloatArray, IntArray
+
 from . import _audit, _decode, _follow, _layout, _mcap, _records, _signals
-from ._decode import FloatArray, IntArray, Signal
+from ._decode import Signal
 from ._files import map_file
 from ._source import ChunkSource
 from ._timing import TimingIssue, TimingReport, timing_report

@@ -15,7 +15,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+
+from observer import FloatArray
 
 from ..errors import RecordingError
 from .loops import DampingLoops, closed_loop_modes, closed_loop_system, damping_loops
@@ -25,8 +26,6 @@ from .sessions import DEMO_T0_NS, Simulation, plant_truth
 from .timedomain import band_noise, ground_motion, mm, n_samples, run_modal
 
 __all__ = ["simulate_ambient"]
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True, eq=False)

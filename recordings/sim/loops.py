@@ -23,16 +23,15 @@ from typing import Any
 import numpy as np
 import scipy.linalg as la
 import scipy.signal as sig
-from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
+
+from observer import FloatArray
 
 from ..errors import RecordingError
 from .plant import Plant
 
 __all__ = ["DampingLoops", "closed_loop_modes", "damping_loops"]
 
-FloatArray = NDArray[np.float64]
-ComplexArray = NDArray[np.complex128]
 
 _DOFS = ("x", "z", "ty")
 

@@ -28,13 +28,14 @@ from typing import Final
 
 import numpy as np
 import scipy.linalg as la
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
+
+from observer import FloatArray
 
 from ..errors import RecordingError
 
 __all__ = ["G_MS2", "N_STAGES", "Mechanics", "PlantParameters", "build_mechanics", "chain_matrices"]
 
-FloatArray = NDArray[np.float64]
 
 G_MS2: Final = 9.81
 N_STAGES: Final = 5

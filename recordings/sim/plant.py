@@ -16,7 +16,7 @@ import numpy as np
 import scipy.linalg as la
 from numpy.typing import ArrayLike, NDArray
 
-from observer import StateSpaceModel
+from observer import FloatArray, StateSpaceModel
 
 from ..errors import RecordingError
 from .family import FREQUENCY_SPREAD, family_parameters
@@ -24,7 +24,6 @@ from .mechanics import N_STAGES, PlantParameters, build_mechanics, modes_and_dam
 
 __all__ = ["INPUT_NAMES", "OUTPUT_NAMES", "Plant", "PlantMode", "superattenuator_plant"]
 
-FloatArray = NDArray[np.float64]
 
 INPUT_NAMES: Final = ("xCorr", "zCorr", "tyCorr")
 OUTPUT_NAMES: Final = ("xLvdt", "zLvdt", "tyLvdt")

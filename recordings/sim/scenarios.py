@@ -16,7 +16,8 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
-from numpy.typing import NDArray
+
+from observer import FloatArray
 
 from ..errors import RecordingError
 from .plant import OUTPUT_NAMES, Plant
@@ -33,8 +34,6 @@ __all__ = [
     "TemperatureDrift",
     "scenario_named",
 ]
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True, eq=False)

@@ -15,7 +15,8 @@ from typing import Any, Final
 import numpy as np
 import scipy.linalg as la
 import scipy.signal as sig
-from numpy.typing import NDArray
+
+from observer import FloatArray
 
 from ..errors import RecordingError
 from .plant import INPUT_NAMES, OUTPUT_NAMES, Plant
@@ -29,7 +30,6 @@ __all__ = [
     "simulate_experiment",
 ]
 
-FloatArray = NDArray[np.float64]
 
 DEMO_T0_NS: Final = 1_767_261_600_000_000_000  # 2026-01-01T10:00:00Z
 

@@ -10,15 +10,14 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg as la
 import scipy.signal as sig
-from numpy.typing import NDArray
+
+from observer import ComplexArray, FloatArray
 
 from ..errors import RecordingError
 from .plant import Plant
 
 __all__ = ["band_noise", "ground_motion", "mm", "n_samples", "run_modal"]
 
-FloatArray = NDArray[np.float64]
-ComplexArray = NDArray[np.complex128]
 
 _EIG_CACHE: dict[int, tuple[FloatArray, ComplexArray, ComplexArray, ComplexArray]] = {}
 

@@ -15,10 +15,10 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from numpy.typing import NDArray
 
 import observer
 import recordings
+from observer import FloatArray
 
 from .errors import InvalidInputError, ServiceError
 from .sources import SignalSource, open_source
@@ -32,7 +32,6 @@ __all__ = [
     "user_error",
 ]
 
-FloatArray = NDArray[np.float64]
 Weighting = Literal["N4SID", "MOESP", "CVA"]
 #: The errors that are the input's fault: their message is the whole answer.
 USER_ERRORS: tuple[type[Exception], ...] = (
