@@ -4,6 +4,15 @@ Imports numpy and scipy only (python-control in :mod:`observer.interop` alone).
 """
 
 from .document import load_model_file, model_from_document, model_to_document, summarize_model
+from .drift import (
+    cusum_arl,
+    cusum_threshold,
+    cusum_update,
+    nis_bounds,
+    rate_threshold,
+    whiteness,
+    whiteness_bound,
+)
 from .errors import (
     DimensionError,
     IdentificationError,
@@ -29,7 +38,13 @@ from .kalman import (
     observer_system,
     steady_state_kalman,
 )
-from .modal import continuous_pole, modal_form, mode_table
+from .modal import (
+    MAX_RESONANCE_DAMPING,
+    continuous_pole,
+    modal_form,
+    modal_h2_norms,
+    mode_table,
+)
 from .subspace import IdentificationResult, n4sid
 from .tracking import (
     Calibration,
@@ -43,6 +58,7 @@ from .tracking import (
 from .types import ModalModel, Mode, StateSpaceModel
 
 __all__ = [
+    "MAX_RESONANCE_DAMPING",
     "Calibration",
     "DimensionError",
     "IdentificationError",
@@ -64,6 +80,9 @@ __all__ = [
     "calibrate",
     "continuous_pole",
     "controllability_gramian",
+    "cusum_arl",
+    "cusum_threshold",
+    "cusum_update",
     "damping_uncertainty",
     "drift_score",
     "frequency_uncertainty",
@@ -71,17 +90,22 @@ __all__ = [
     "hankel_singular_values",
     "load_model_file",
     "modal_form",
+    "modal_h2_norms",
     "mode_table",
     "model_from_document",
     "model_to_document",
     "n4sid",
+    "nis_bounds",
     "observability",
     "observability_gramian",
     "observer_system",
+    "rate_threshold",
     "spectral_radius",
     "steady_state_kalman",
     "summarize_model",
     "to_control",
     "track_modes",
     "transfer_function_estimate",
+    "whiteness",
+    "whiteness_bound",
 ]

@@ -15,9 +15,9 @@ import numpy as np
 import scipy.linalg as la
 
 from .errors import NumericalError
-from .types import ModalModel, Mode, StateSpaceModel
+from .types import FloatArray, ModalModel, Mode, StateSpaceModel
 
-__all__ = ["continuous_pole", "modal_form", "mode_table"]
+__all__ = ["MAX_RESONANCE_DAMPING", "continuous_pole", "modal_form", "modal_h2_norms", "mode_table"]
 
 Scaling = Literal["balanced", "unit_output", "none"]
 
@@ -222,3 +222,37 @@ def mode_table(model: StateSpaceModel) -> tuple[Mode, ...]:
         As :func:`modal_form`.
     """
     return modal_form(model).modes
+
+
+#: Above this damping ratio a pole pair is not a resonance one can track: identified
+#: models carry a few pairs at 0.4 to 1 (noise dynamics, not modes of the suspension).
+MAX_RESONANCE_DAMPING = 0.3
+
+
+def modal_h2_norms(modal: ModalModel) -> FloatArray:
+    """H2 norm of each mode's share of the input-output response.
+
+    Parameters
+    ----------
+    modal : ModalModel
+        A model in real modal form (:func:`modal_form`).
+
+    Returns
+    -------
+    (n_modes,) array
+        ``||C_i (zI - A_i)^-1 B_i||_2`` for each mode ``i`` of ``modal.modes`` (its one or
+        two states), from the discrete Lyapunov equation ``P = A_i P A_i^T + B_i B_i^T``
+        as ``sqrt(trace(C_i P C_i^T))`` (Zhou, Doyle & Glover 1996, *Robust and Optimal
+        Control*, sec. 4.4, p. 53; ``D`` belongs to no mode and is left out). Output units
+        per unit input, per root sample. NaN for a mode on or outside the unit circle.
+    """
+    m = modal.model
+    out = np.full(len(modal.modes), np.nan)
+    for i, mode in enumerate(modal.modes):
+        st = list(mode.states)
+        Ai, Bi, Ci = m.A[np.ix_(st, st)], m.B[st], m.C[:, st]
+        if not np.all(np.abs(la.eigvals(Ai)) < 1.0):
+            continue
+        P = la.solve_discrete_lyapunov(Ai, Bi @ Bi.T)
+        out[i] = np.sqrt(max(0.0, float(np.trace(Ci @ P @ Ci.T))))
+    return out
