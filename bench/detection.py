@@ -40,6 +40,7 @@ from recordings.simulate import (
     write_simulation,
 )
 from server.services.alarms import AlarmDB, AlarmEngine, Thresholds
+from server.services.events import TrackEvent
 from server.services.identify import default_signals, identify_recordings
 from server.services.pipeline import Pipeline, PipelineConfig
 from server.services.sources import open_source
@@ -97,28 +98,26 @@ def replay(
     fired: list[dict[str, Any]] = []
     tracks: dict[int, list[tuple[float, float, float, float, float]]] = {}
     for ev in pipe.advance(duration_s, fast=True):
-        if ev["kind"] != "track":
+        if not isinstance(ev, TrackEvent):
             continue
-        mode = int(ev["mode"])
+        mode = ev.mode
         ref = refs[mode]
-        t = float(ev["t"])
-        f = float(ev["frequency_hz"])
-        fit_sigma = float(ev.get("fit_frequency_sigma_hz", math.nan))
-        tracks.setdefault(mode, []).append(
-            (t, f, float(ev["frequency_sigma_hz"]), ev["window_s"], fit_sigma)
-        )
+        t = ev.t
+        f = ev.frequency_hz
+        fit_sigma = ev.fit_frequency_sigma_hz
+        tracks.setdefault(mode, []).append((t, f, ev.frequency_sigma_hz, ev.window_s, fit_sigma))
         for kind, value, refv, sig, fit in (
             (
                 "frequency",
                 f,
                 ref["frequency_hz"],
-                ev["frequency_sigma_hz"],
+                ev.frequency_sigma_hz,
                 fit_sigma,
             ),
-            ("damping", ev["damping_ratio"], ref["damping_ratio"], ev["damping_sigma"], math.nan),
+            ("damping", ev.damping_ratio, ref["damping_ratio"], ev.damping_sigma, math.nan),
         ):
             for a in eng.observe_mode(
-                t, "m", mode, kind, float(value), refv, float(sig), ev["window_s"], fit
+                t, "m", mode, kind, float(value), refv, float(sig), ev.window_s, fit
             ):  # type: ignore[arg-type]
                 if a.state == "firing":
                     fired.append(  # noqa: PERF401

@@ -3,7 +3,8 @@
 A :class:`Pipeline` is plain synchronous code with no asyncio and no I/O besides reading
 its recording, so it runs unchanged in a worker process (:mod:`server.services.worker`)
 or, in tests, in a thread. ``advance(target_s)`` processes every whole block up to
-``target_s`` and returns plain-dict events (picklable) for the session to publish.
+``target_s`` and returns frozen, picklable events (:mod:`server.services.events`) for the
+session to publish.
 """
 
 from __future__ import annotations
@@ -15,15 +16,27 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import scipy.linalg
 import scipy.signal
 from numpy.typing import NDArray
 
-import observer
-from observer import StateSpaceModel, track_modes
+from observer import (
+    MAX_RESONANCE_DAMPING,
+    KalmanObserver,
+    ModalModel,
+    Mode,
+    StateSpaceModel,
+    bode_matrix,
+    hankel_singular_values,
+    modal_form,
+    modal_h2_norms,
+    model_from_document,
+    track_modes,
+    transfer_function_estimate,
+    whiteness,
+)
 
-from . import backend
 from .errors import InvalidInputError
+from .events import BlockEvent, BodeEvent, Event, NoDataEvent, TrackEvent
 from .sources import SignalSource, open_source
 
 __all__ = ["ModelRuntime", "Pipeline", "PipelineConfig", "Ring"]
@@ -130,14 +143,13 @@ class ModelRuntime:
 
     model_id: str
     model: StateSpaceModel
-    stream: backend.KalmanStream
+    stream: KalmanObserver
     Tinv: FloatArray
-    refs: tuple[backend.ModeRef, ...]
+    refs: tuple[Mode, ...]
     in_idx: list[int]
     out_idx: list[int]
     innovations: Ring
     last_track_s: dict[int, float] = field(default_factory=dict)
-    estimates: dict[int, dict[str, Any]] = field(default_factory=dict)
     #: refs position -> why the mode is not tracked (a pole its neighbour would take)
     not_tracked: dict[int, str] = field(default_factory=dict)
 
@@ -150,13 +162,11 @@ _TRACK_BAND = 1.15
 SHADOW_RATIO = 0.01
 
 
-def shadowed_modes(
-    model: StateSpaceModel, Tinv: FloatArray, T: FloatArray, refs: Sequence[backend.ModeRef]
-) -> dict[int, str]:
+def shadowed_modes(modal: ModalModel, refs: Sequence[Mode]) -> dict[int, str]:
     """Resonances a neighbour outshines in the model's own response to its inputs.
 
-    Each mode's share of the input-to-output response is the H2 norm of its modal block,
-    ``C_i (zI - A_i)^-1 B_i`` (the discrete Lyapunov equation of the block). A pole pair
+    Each mode's share of the input-to-output response is the H2 norm of its modal block
+    (:func:`observer.modal_h2_norms`). A pole pair
     whose share is below :data:`SHADOW_RATIO` of a neighbour's within the tracker's
     competition band (``f / 1.15^2 .. f 1.15^2``) is noise dynamics or a mode the actuators
     do not reach: the demo model's 0.0407 Hz pair between IP-z and IP-x (0.3 % of their
@@ -164,18 +174,10 @@ def shadowed_modes(
     windows and raised 2 false alarms in 4 h. It is not tracked, nor does it compete for
     the neighbours' poles. Returns refs position -> the reason shown on its row.
     """
-    if model.n_inputs == 0 or not np.any(model.B):
+    if modal.model.n_inputs == 0 or not np.any(modal.model.B):
         return {}
-    Am, Bm, Cm = Tinv @ model.A @ T, Tinv @ model.B, model.C @ T
-    h2 = []
-    for r in refs:
-        st = list(r.states)
-        Ai, Bi, Ci = Am[np.ix_(st, st)], Bm[st], Cm[:, st]
-        try:
-            P = scipy.linalg.solve_discrete_lyapunov(Ai, Bi @ Bi.T)
-            h2.append(float(np.sqrt(max(0.0, float(np.trace(Ci @ P @ Ci.T))))))
-        except (np.linalg.LinAlgError, ValueError):
-            h2.append(math.nan)
+    norms = modal_h2_norms(modal)
+    h2 = [float(norms[r.index]) for r in refs]
     out = {}
     band2 = _TRACK_BAND**2
     for k, r in enumerate(refs):
@@ -214,7 +216,7 @@ class Pipeline:
         self.fs = float(fs)
         self.models: list[ModelRuntime] = []
         names: list[str] = []
-        parsed = [(mid, backend.model_from_document(doc)) for mid, doc in cfg.models]
+        parsed = [(mid, model_from_document(doc)) for mid, doc in cfg.models]
         for _, m in parsed:
             for s in (*m.input_names, *m.output_names):
                 if s not in names:
@@ -231,26 +233,28 @@ class Pipeline:
                 raise InvalidInputError(
                     f"model {mid} runs at {m.sample_rate_hz:g} Hz, the data at {self.fs:g} Hz"
                 )
-            T, refs = backend.modal_transform(m)
-            Tinv = np.asarray(np.linalg.inv(T), dtype=np.float64)
+            modal = modal_form(m)
+            Tinv = np.asarray(np.linalg.inv(modal.T), dtype=np.float64)
             # resonances only: over-damped pairs and poles near Nyquist are not modes
             # one can track (identification leaves a few such in a 30-state model)
             res = tuple(
                 r
-                for r in refs
-                if len(r.states) == 2 and r.damping_ratio < 0.3 and r.frequency_hz < 0.2 * self.fs
+                for r in modal.modes
+                if len(r.states) == 2
+                and r.damping_ratio < MAX_RESONANCE_DAMPING
+                and r.frequency_hz < 0.2 * self.fs
             )
             self.models.append(
                 ModelRuntime(
                     model_id=mid,
                     model=m,
-                    stream=backend.kalman_stream(m),
+                    stream=KalmanObserver(m),
                     Tinv=Tinv,
                     refs=res,
                     in_idx=[names.index(s) for s in m.input_names],
                     out_idx=[names.index(s) for s in m.output_names],
                     innovations=Ring(m.n_outputs, int(cfg.health_window_s * self.fs)),
-                    not_tracked=shadowed_modes(m, Tinv, np.asarray(T, dtype=np.float64), res),
+                    not_tracked=shadowed_modes(modal, res),
                 )
             )
         keep = cfg.tracking_window_s + 10.0
@@ -284,11 +288,12 @@ class Pipeline:
         m = rt.model
         f_hi = 0.45 * self.fs
         freq = np.logspace(math.log10(max(1e-3, f_hi / 2000)), math.log10(f_hi), 120)
-        H = _bode(m, freq)
-        Hm = _bode_modal(m, rt.Tinv, freq)
+        H = _lists(bode_matrix(m, freq))
+        # the paper's Fig. 6: from each input to each estimated modal state
+        Hm = _lists(bode_matrix(m, freq, modal_states=True))
         return {
             "model": rt.model_id,
-            "hsv": backend.hankel_singular_values(m).tolist(),
+            "hsv": hankel_singular_values(m).tolist(),
             "freq_hz": freq.tolist(),
             "inputs": list(m.input_names),
             "outputs": list(m.output_names),
@@ -331,9 +336,9 @@ class Pipeline:
         self._live.append(block)
         self._live_n += block.shape[1]
 
-    def advance(self, target_s: float, *, fast: bool = False) -> list[dict[str, Any]]:
+    def advance(self, target_s: float, *, fast: bool = False) -> list[Event]:
         """Process whole blocks up to ``target_s`` (or every fed sample when live)."""
-        events: list[dict[str, Any]] = []
+        events: list[Event] = []
         block_s = self.cfg.fast_block_s if fast else self.cfg.block_s
         nb = max(1, round(block_s * self.fs))
         if self.source is None:
@@ -353,47 +358,44 @@ class Pipeline:
             _, data = self.source.read(self.signals, self.position_s, stop)
             if data.shape[1] == 0:
                 self.position_s = round(stop * self.fs) / self.fs
-                events.append({"kind": "no_data", "t": stop})
+                events.append(NoDataEvent(t=stop))
                 continue
             events.extend(self._block(data))
             self.position_s = round(stop * self.fs) / self.fs  # no drift from adding
         return events
 
     # ------------------------------------------------------------------ numerics
-    def _block(self, data: FloatArray) -> list[dict[str, Any]]:
+    def _block(self, data: FloatArray) -> list[Event]:
         n = data.shape[1]
         t_end = self.position_s + n / self.fs if self.source is not None else self.position_s
         if self.source is None:
             t_end = self.position_s + n / self.fs
             self.position_s = t_end
         bad = ~np.isfinite(data)
-        events: list[dict[str, Any]] = []
+        events: list[Event] = []
         if bad.mean() > 0.5:
-            return [{"kind": "no_data", "t": t_end}]
+            return [NoDataEvent(t=t_end)]
         if bad.any():
             data = np.where(bad, 0.0, data)
         self.stage2.push(self.stage1.push(data))
         for rt in self.models:
             u = data[rt.in_idx]
             y = data[rt.out_idx]
-            X, E, nis = rt.stream.update(u, y)
-            rt.innovations.push(E)
-            Z = rt.Tinv @ X
-            amp = [float(np.sqrt(np.mean(Z[r.states[0]] ** 2))) for r in rt.refs]
-            vel = [float(np.sqrt(np.mean(Z[r.states[1]] ** 2))) for r in rt.refs]
+            out = rt.stream.update(u, y)
+            rt.innovations.push(out.innovations)
+            Z = rt.Tinv @ out.states
             events.append(
-                {
-                    "kind": "block",
-                    "t": t_end,
-                    "model": rt.model_id,
-                    "amplitude": amp,
-                    "velocity": vel,
-                    "nis": float(np.mean(nis)),
-                    "n": int(n),
-                    "p": rt.model.n_outputs,
-                    "whiteness": _whiteness(rt.innovations.last(rt.innovations.count)),
-                    "whiteness_n": rt.innovations.count,
-                }
+                BlockEvent(
+                    t=t_end,
+                    model=rt.model_id,
+                    amplitude=tuple(float(np.sqrt(np.mean(Z[r.states[0]] ** 2))) for r in rt.refs),
+                    velocity=tuple(float(np.sqrt(np.mean(Z[r.states[1]] ** 2))) for r in rt.refs),
+                    nis=float(np.mean(out.nis)),
+                    n=int(n),
+                    p=rt.model.n_outputs,
+                    whiteness=whiteness(rt.innovations.last(rt.innovations.count)),
+                    whiteness_n=rt.innovations.count,
+                )
             )
             events.extend(self._track(rt, t_end))
         if t_end - self._last_bode_s >= self.cfg.bode_every_s:
@@ -407,7 +409,7 @@ class Pipeline:
             min(c.tracking_window_s, max(c.tracking_min_window_s, c.tracking_periods / f_hz))
         )
 
-    def _track(self, rt: ModelRuntime, t: float) -> list[dict[str, Any]]:
+    def _track(self, rt: ModelRuntime, t: float) -> list[Event]:
         due: list[int] = []
         for k, r in enumerate(rt.refs):
             if k in rt.not_tracked:
@@ -424,7 +426,7 @@ class Pipeline:
         f_ref = np.array([rt.refs[k].frequency_hz for k in comp])
         z_ref = np.array([rt.refs[k].damping_ratio for k in comp])
         shapes = np.array([rt.refs[k].shape for k in comp], dtype=np.complex128)
-        out = []
+        out: list[Event] = []
         for k in due:
             r = rt.refs[k]
             stage = self.stage2 if r.frequency_hz * 8 < self.stage2.fs else self.stage1
@@ -439,21 +441,24 @@ class Pipeline:
             # the drives are known: the tracker fits the mode's response to them (ARX)
             U = W[[self.signals.index(s) for s in rt.model.input_names]] if rt.in_idx else None
             est = track_modes(Y, stage.fs, f_ref, z_ref, shapes=shapes, only=[pos[k]], u=U)[0]
-            d: dict[str, Any] = {
-                "frequency_hz": est.frequency_hz,
-                "frequency_sigma_hz": est.frequency_sigma_hz,
-                "fit_frequency_sigma_hz": est.fit_frequency_sigma_hz,
-                "damping_ratio": est.damping_ratio,
-                "damping_sigma": est.damping_sigma,
-                "window_s": est.duration_s,
-                "method": est.method,
-            }
-            rt.estimates[k] = d
-            out.append({"kind": "track", "t": t, "model": rt.model_id, "mode": r.index, **d})
+            out.append(
+                TrackEvent(
+                    t=t,
+                    model=rt.model_id,
+                    mode=r.index,
+                    frequency_hz=float(est.frequency_hz),
+                    frequency_sigma_hz=float(est.frequency_sigma_hz),
+                    fit_frequency_sigma_hz=float(est.fit_frequency_sigma_hz),
+                    damping_ratio=float(est.damping_ratio),
+                    damping_sigma=float(est.damping_sigma),
+                    window_s=float(est.duration_s),
+                    method=str(est.method),
+                )
+            )
         return out
 
-    def _measured_bode(self, t: float) -> list[dict[str, Any]]:
-        out: list[dict[str, Any]] = []
+    def _measured_bode(self, t: float) -> list[Event]:
+        out: list[Event] = []
         st = self.stage1
         if st.ring.count < 60 * st.fs:
             return out
@@ -464,17 +469,19 @@ class Pipeline:
             if not np.any(np.std(u, axis=1) > 0):
                 continue
             nper = int(min(u.shape[1], max(256, 2 ** int(math.log2(max(2, u.shape[1] // 8))))))
-            f, H, coh = _h1(u, y, st.fs, nper)
+            est = transfer_function_estimate(u, y, st.fs, nperseg=nper)
+            # the wire keeps one coherence per input-output cell: each output's multiple
+            # coherence with all inputs (the ordinary coherence for one input)
+            coh = np.broadcast_to(est.coherence[:, None, :], est.H.shape)
             out.append(
-                {
-                    "kind": "bode",
-                    "t": t,
-                    "model": rt.model_id,
-                    "freq_hz": f.tolist(),
-                    "H": _lists(H),
-                    "H_model": _bode(rt.model, f),
-                    "coherence": np.round(coh, 4).tolist(),
-                }
+                BodeEvent(
+                    t=t,
+                    model=rt.model_id,
+                    freq_hz=est.freq_hz.tolist(),
+                    H=_lists(est.H),
+                    H_model=_lists(bode_matrix(rt.model, est.freq_hz)),
+                    coherence=np.round(coh, 4).tolist(),
+                )
             )
         return out
 
@@ -487,59 +494,3 @@ def _lists(H: NDArray[np.complex128], digits: int = 5) -> list[Any]:
         scale = 10.0 ** (digits - 1 - np.floor(np.log10(mag)))
         out.append((np.round(part * scale) / scale).tolist())
     return out
-
-
-def _whiteness(E: FloatArray, lags: int = 20) -> float:
-    """Largest normalised autocorrelation of the innovations over lags 1..``lags``."""
-    n = E.shape[1]
-    if n < 4 * lags:
-        return math.nan
-    X = E - E.mean(axis=1, keepdims=True)
-    var = np.sum(X * X, axis=1)
-    ok = var > 0
-    if not ok.any():
-        return math.nan
-    X = X[ok]
-    var = var[ok]
-    r = [np.max(np.abs(np.sum(X[:, k:] * X[:, :-k], axis=1) / var)) for k in range(1, lags + 1)]
-    return float(max(r))
-
-
-def _bode(m: StateSpaceModel, freq_hz: FloatArray) -> list[Any]:
-    if backend.has(observer, "bode_matrix"):
-        H = np.asarray(observer.bode_matrix(m, freq_hz))  # type: ignore[attr-defined,unused-ignore]
-    else:
-        z = np.exp(2j * np.pi * freq_hz * m.dt_s)
-        n = m.n_states
-        H = np.empty((m.n_outputs, m.n_inputs, freq_hz.size), dtype=np.complex128)
-        for k, zk in enumerate(z):
-            H[:, :, k] = m.C @ np.linalg.solve(zk * np.eye(n) - m.A, m.B) + m.D
-    return _lists(H)
-
-
-def _bode_modal(m: StateSpaceModel, Tinv: FloatArray, freq_hz: FloatArray) -> list[Any]:
-    A = Tinv @ m.A @ np.linalg.inv(Tinv)
-    B = Tinv @ m.B
-    z = np.exp(2j * np.pi * freq_hz * m.dt_s)
-    n = m.n_states
-    H = np.empty((n, m.n_inputs, freq_hz.size), dtype=np.complex128)
-    for k, zk in enumerate(z):
-        H[:, :, k] = np.linalg.solve(zk * np.eye(n) - A, B)
-    return _lists(H)
-
-
-def _h1(
-    u: FloatArray, y: FloatArray, fs: float, nperseg: int
-) -> tuple[FloatArray, NDArray[np.complex128], FloatArray]:
-    """Welch H1 estimate ``Syu / Suu`` per input-output pair, and coherence.
-
-    All auto- and cross-spectra in three broadcast calls (one per kind) rather than one
-    Welch pass per pair: this was most of a fast replay's time.
-    """
-    f, Suu = scipy.signal.welch(u, fs=fs, nperseg=nperseg)  # (m, F)
-    _, Syy = scipy.signal.welch(y, fs=fs, nperseg=nperseg)  # (p, F)
-    _, Suy = scipy.signal.csd(u[None, :, :], y[:, None, :], fs=fs, nperseg=nperseg)  # (p, m, F)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        H = Suy / Suu[None, :, :]
-        C = np.abs(Suy) ** 2 / (Suu[None, :, :] * Syy[:, None, :])
-    return f, H, np.nan_to_num(C)

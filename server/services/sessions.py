@@ -31,6 +31,8 @@ from typing import Any, Literal
 
 from pydantic import BaseModel
 
+from observer import nis_bounds, whiteness_bound
+
 from ..messages import (
     AlarmMessage,
     BodeMessage,
@@ -47,6 +49,7 @@ from ..messages import (
 from .alarms import AlarmDB, AlarmEngine, Thresholds
 from .clock import Clock
 from .errors import ConflictError, InvalidInputError, LimitError, NotFoundError
+from .events import BlockEvent, BodeEvent, Event, NoDataEvent, TrackEvent
 from .fanout import Fanout
 from .pipeline import PipelineConfig
 from .trends import Bin, TrendStore
@@ -476,7 +479,7 @@ class Session:
         self.publish(self.status_message())
 
     # ------------------------------------------------------------------ events
-    def _handle(self, events: list[dict[str, Any]]) -> None:
+    def _handle(self, events: list[Event]) -> None:
         # one worker call's blocks arrive at once: their frames are coalesced to the newest
         self._batching = self._frame_interval_s > 0
         try:
@@ -490,20 +493,19 @@ class Session:
             if self._held:
                 self._flush_due()
 
-    def _handle_events(self, events: list[dict[str, Any]]) -> None:
+    def _handle_events(self, events: list[Event]) -> None:
         changed = []
         for ev in events:
-            kind = ev["kind"]
-            t = float(ev["t"])
-            if kind == "block":
-                changed += self._on_block(t, ev)
-                changed += self.alarms.observe_data(t, True)
-            elif kind == "track":
-                changed += self._on_track(t, ev)
-            elif kind == "bode":
-                self._on_bode(t, ev)
-            elif kind == "no_data":
-                changed += self.alarms.observe_data(t, False)
+            match ev:
+                case BlockEvent():
+                    changed += self._on_block(ev.t, ev)
+                    changed += self.alarms.observe_data(ev.t, True)
+                case TrackEvent():
+                    changed += self._on_track(ev.t, ev)
+                case BodeEvent():
+                    self._on_bode(ev.t, ev)
+                case NoDataEvent():
+                    changed += self.alarms.observe_data(ev.t, False)
         # the newest rows go first, as they did uncoalesced: behind 50 clients' trend frames
         # they reached them ~70 ms later (bench/server.py p95 latency 83 -> 154 ms)
         self._end_batch()
@@ -520,8 +522,8 @@ class Session:
                     )
                 )
 
-    def _on_block(self, t: float, ev: dict[str, Any]) -> list[Any]:
-        mid = ev["model"]
+    def _on_block(self, t: float, ev: BlockEvent) -> list[Any]:
+        mid = ev.model
         refs = self._refs.get(mid, [])
         st = self._mode_state.setdefault(mid, {})
         samples = []
@@ -529,8 +531,8 @@ class Session:
         # the first estimate comes once the shorter of a window and the least window is full
         warm_s = min(c.tracking_window_s, c.tracking_min_window_s)
         for k, r in enumerate(refs):
-            amp = ev["amplitude"][k]
-            vel = ev["velocity"][k]
+            amp = ev.amplitude[k]
+            vel = ev.velocity[k]
             self.trends.add(f"{mid}/{r['index']}/amplitude", t, amp)
             e = st.get(r["index"], {})
             tracked, why = self.alarms.tracking_status(mid, r["index"])
@@ -573,40 +575,33 @@ class Session:
         msg = ModesMessage(t=t, model=mid, modes=samples)
         self.latest_modes[mid] = msg
         self.publish(msg)
-        p = int(ev["p"])
-        nis = float(ev["nis"])
-        n = int(ev["n"])
+        p, nis = ev.p, ev.nis
         self.trends.add(f"{mid}/nis", t, nis)
-        wn = int(ev.get("whiteness_n") or 0)
-        wb = 3.0 / math.sqrt(wn) if wn > 0 else None
-        # mean of n chi-square(p) samples: 95 % band p +- 1.96 sqrt(2p / n) (normal approx.)
-        half = 1.96 * math.sqrt(2.0 * p / max(1, n))
-        white = ev.get("whiteness")
         health = HealthMessage(
             t=t,
             model=mid,
             nis=nis,
             nis_expected=float(p),
-            nis_bounds=[max(0.0, p - half), p + half],
-            whiteness=white,
-            whiteness_bound=wb,
+            nis_bounds=list(nis_bounds(p, ev.n)),
+            whiteness=ev.whiteness,
+            whiteness_bound=whiteness_bound(ev.whiteness_n),
             ok=bool(math.isfinite(nis) and nis < 4 * p),
         )
         self.latest_health[mid] = health
         self.publish(health)
         return self.alarms.observe_health(t, mid, nis / max(1, p))
 
-    def _on_track(self, t: float, ev: dict[str, Any]) -> list[Any]:
-        mid = ev["model"]
-        mode = int(ev["mode"])
+    def _on_track(self, t: float, ev: TrackEvent) -> list[Any]:
+        mid = ev.model
+        mode = ev.mode
         ref = next((r for r in self._refs.get(mid, []) if r["index"] == mode), None)
         if ref is None:
             return []
-        f = float(ev["frequency_hz"])
-        z = float(ev["damping_ratio"])
+        f = ev.frequency_hz
+        z = ev.damping_ratio
         self.trends.add(f"{mid}/{mode}/frequency_hz", t, f)
         self.trends.add(f"{mid}/{mode}/damping_ratio", t, z)
-        win = float(ev.get("window_s", math.nan))
+        win = ev.window_s
         changed = self.alarms.observe_mode(
             t,
             mid,
@@ -614,38 +609,38 @@ class Session:
             "frequency",
             f,
             ref["frequency_hz"],
-            float(ev["frequency_sigma_hz"]),
+            ev.frequency_sigma_hz,
             win,
-            fit_sigma=float(ev.get("fit_frequency_sigma_hz", math.nan)),
+            fit_sigma=ev.fit_frequency_sigma_hz,
         )
         changed += self.alarms.observe_mode(
-            t, mid, mode, "damping", z, ref["damping_ratio"], float(ev["damping_sigma"]), win
+            t, mid, mode, "damping", z, ref["damping_ratio"], ev.damping_sigma, win
         )
-        sig = float(ev["frequency_sigma_hz"])
+        sig = ev.frequency_sigma_hz
         drift = (f - ref["frequency_hz"]) / sig if sig > 0 and math.isfinite(f) else None
         self._mode_state.setdefault(mid, {})[mode] = {
             "frequency_hz": f,
             "frequency_sigma_hz": sig,
             "damping_ratio": z,
-            "damping_sigma": float(ev["damping_sigma"]),
+            "damping_sigma": ev.damping_sigma,
             "drift_sigma": drift,
         }
         return changed
 
-    def _on_bode(self, t: float, ev: dict[str, Any]) -> None:
-        static = next((m for m in self.info.get("models", []) if m["model"] == ev["model"]), None)
+    def _on_bode(self, t: float, ev: BodeEvent) -> None:
+        static = next((m for m in self.info.get("models", []) if m["model"] == ev.model), None)
         if static is None:
             return
         self.publish(
             BodeMessage(
                 t=t,
-                model=ev["model"],
-                freq_hz=ev["freq_hz"],
+                model=ev.model,
+                freq_hz=ev.freq_hz,
                 inputs=static["inputs"],
                 outputs=static["outputs"],
-                model_response=ComplexMatrix(re=ev["H_model"][0], im=ev["H_model"][1]),
-                measured_response=ComplexMatrix(re=ev["H"][0], im=ev["H"][1]),
-                coherence=ev["coherence"],
+                model_response=ComplexMatrix(re=ev.H_model[0], im=ev.H_model[1]),
+                measured_response=ComplexMatrix(re=ev.H[0], im=ev.H[1]),
+                coherence=ev.coherence,
             )
         )
 

@@ -20,6 +20,7 @@ from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any, Literal
 
+from .events import Event
 from .pipeline import Pipeline, PipelineConfig
 
 __all__ = ["WorkerDiedError", "WorkerHandle", "run_in_subprocess", "single_threaded_children"]
@@ -36,7 +37,7 @@ def _w_open(cfg: PipelineConfig, position_s: float) -> dict[str, Any]:
     return pipe.info()
 
 
-def _w_advance(sid: str, target_s: float, fast: bool) -> tuple[float, list[dict[str, Any]]]:
+def _w_advance(sid: str, target_s: float, fast: bool) -> tuple[float, list[Event]]:
     pipe = _PIPELINES[sid]
     events = pipe.advance(target_s, fast=fast)
     return pipe.position_s, events
@@ -48,7 +49,7 @@ def _w_seek(sid: str, position_s: float) -> float:
     return pipe.position_s
 
 
-def _w_feed(sid: str, signals: dict[str, list[float]]) -> tuple[float, list[dict[str, Any]]]:
+def _w_feed(sid: str, signals: dict[str, list[float]]) -> tuple[float, list[Event]]:
     pipe = _PIPELINES[sid]
     pipe.feed(signals)
     events = pipe.advance(0.0)
@@ -150,7 +151,7 @@ class WorkerHandle:
             fut = self._executor().submit(_w_open, self.cfg, self.position_s)
         self.info = await asyncio.wrap_future(fut, loop=loop)
 
-    async def advance(self, target_s: float, *, fast: bool = False) -> list[dict[str, Any]]:
+    async def advance(self, target_s: float, *, fast: bool = False) -> list[Event]:
         """Process up to ``target_s``; return the events."""
         pos, events = await self._call(_w_advance, self.cfg.session_id, target_s, fast)
         self.position_s = float(pos)
@@ -161,7 +162,7 @@ class WorkerHandle:
         self.position_s = float(await self._call(_w_seek, self.cfg.session_id, position_s))
         return self.position_s
 
-    async def feed(self, signals: dict[str, list[float]]) -> list[dict[str, Any]]:
+    async def feed(self, signals: dict[str, list[float]]) -> list[Event]:
         """Append live samples and process them."""
         pos, events = await self._call(_w_feed, self.cfg.session_id, signals)
         self.position_s = float(pos)

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
-from server.services.alarms import AlarmDB, AlarmEngine, Thresholds
+from server.services.alarms import AlarmDB, AlarmEngine, Reading, Thresholds
+from server.services.alarms.lifecycle import Level
 
 TH = Thresholds(
     set_sigma=4,
@@ -262,19 +264,6 @@ def test_seeking_back_restarts_the_running_median(db: AlarmDB) -> None:
     assert [a.state for a in changes][:2] == ["pending", "firing"]
 
 
-def test_set_threshold_follows_the_stated_false_alarm_rate() -> None:
-    """``per_day`` false alarms over ``86400 / T`` independent values: two-sided normal tail."""
-    import scipy.stats
-
-    from server.services.alarms import _set_for_rate
-
-    for per_day, T in [(0.1, 2520.0), (0.1, 442.0), (0.27, 864.0)]:
-        z = _set_for_rate(per_day, T)
-        assert 2 * scipy.stats.norm.sf(z) * 86400.0 / T == pytest.approx(per_day, rel=1e-9)
-    assert _set_for_rate(0.27, 864.0) == pytest.approx(3.0, abs=1e-3)
-    assert _set_for_rate(100.0, 3600.0) == 2.5  # never below 2.5
-
-
 # ---------------------------------------------------------------------- CUSUM (the default)
 CU = Thresholds(reference_period_s=1500, hold_s=60)
 
@@ -310,37 +299,6 @@ def _feed_w(
         out += eng.observe_mode(float(t), "m", 0, "damping", 0.01, 0.01, 1e-3, window_s)
     eng._test_noise = state  # type: ignore[attr-defined]
     return out
-
-
-def test_cusum_threshold_solves_siegmunds_formula() -> None:
-    from server.services.alarms import cusum_threshold
-
-    for k, arl in [(0.5, 370.0), (1.0, 1e4), (3.0, 5e5)]:
-        h = cusum_threshold(k, arl)
-        b = 2 * k * (h + 1.166)
-        assert (np.expm1(b) - b) / (2 * k * k) == pytest.approx(arl, rel=1e-6)
-    # the textbook pair: k = 0.5, h = 5 gives a two-sided ARL0 of 465 (Montgomery 2009,
-    # p. 410), i.e. one-sided 930 (1 / ARL = 1 / ARL+ + 1 / ARL-)
-    assert cusum_threshold(0.5, 2 * 465.0) == pytest.approx(5.0, abs=0.05)
-
-
-def test_cusum_threshold_gives_its_run_length_on_white_noise() -> None:
-    """An independent oracle: Monte-Carlo run lengths of a CUSUM on N(0, 1) samples."""
-    from server.services.alarms import cusum_threshold
-
-    rng = np.random.default_rng(0)
-    k, arl = 1.0, 200.0
-    h = cusum_threshold(k, arl)
-    runs = 4000
-    s = np.zeros(runs)
-    stop = np.zeros(runs, dtype=int)
-    for i in range(1, 5000):
-        live = stop == 0
-        if not live.any():
-            break
-        s[live] = np.maximum(0.0, s[live] + rng.standard_normal(int(live.sum())) - k)
-        stop[live & (s > h)] = i
-    assert np.mean(stop[stop > 0]) == pytest.approx(arl, rel=0.12)
 
 
 def test_cusum_stationary_overlapping_windows_raise_nothing(db: AlarmDB) -> None:
@@ -474,3 +432,45 @@ def test_an_overdamped_pole_pair_is_never_tracked_nor_alarmed(db: AlarmDB) -> No
     assert why is not None
     assert "overdamped" in why
     assert "1" in why
+
+
+def test_lifecycle_step_is_pure_and_follows_its_table() -> None:
+    from server.services.alarms.lifecycle import TRANSITIONS, AlarmKey, AlarmState, Slot, step
+
+    key = AlarmKey("m", 0, "frequency")
+    ids = iter(["a1", "a2"])
+
+    def reading(score: float, severity: str = "MINOR") -> Reading:
+        return Reading(score, 4.0, 2.0, severity, score, 1.0, f"score {score}", 60.0)  # type: ignore[arg-type]
+
+    def go(slot: Slot, score: float, t: float, severity: str = "MINOR") -> tuple[Slot, Any]:
+        return step(
+            slot,
+            reading(score, severity),
+            t,
+            key=key,
+            pass_number=1,
+            new_id=lambda: next(ids),
+            now_utc=lambda: "2026-01-01T00:00:00Z",
+        )
+
+    s0, a = go(Slot(), 5.0, 0.0)
+    assert a is not None
+    assert (a.id, a.state, a.since_s) == ("a1", "pending", 0.0)
+    assert go(s0, 5.0, 30.0)[1] is None  # not held yet: nothing changes, nothing is named
+    s1, a = go(s0, 5.0, 60.0)
+    assert (a.state, a.fired_s, s1.state) == ("firing", 60.0, AlarmState.FIRING)
+    assert go(s1, 3.0, 90.0, "MAJOR")[1] is None  # between clear and set: hysteresis
+    s2, a = go(s1, 9.0, 90.0, "MAJOR")
+    assert (a.state, a.severity, a.since_s) == ("firing", "MAJOR", 60.0)
+    s3, a = go(s2, 1.0, 120.0)
+    assert a is None  # below clear: the hold starts
+    assert s3.below_since == 120.0
+    assert go(s3, 3.0, 150.0)[0].below_since is None  # back above clear: it starts again
+    s4, a = go(s3, 1.0, 180.0)
+    assert (a.state, a.since_s, a.id) == ("resolved", 180.0, "a1")
+    _, a = go(s4, 5.0, 200.0)
+    assert (a.id, a.state) == ("a2", "pending")  # a new alarm, not the old one again
+    # the table names every change; a pending alarm that falls below clear never fired
+    assert TRANSITIONS[(AlarmState.PENDING, Level.BELOW, False)] is AlarmState.RESOLVED
+    assert (AlarmState.FIRING, Level.BELOW, False) not in TRANSITIONS

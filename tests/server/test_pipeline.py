@@ -3,29 +3,68 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import pytest
 import scipy.signal
 from srv_helpers import model_document, simulate_document, simulate_plant, three_mode_document
 
-from server.services.pipeline import Pipeline, PipelineConfig, Ring, _h1
+from observer import bode_matrix, model_from_document, transfer_function_estimate
+from server.services.events import BlockEvent, BodeEvent, NoDataEvent, TrackEvent
+from server.services.pipeline import Pipeline, PipelineConfig, Ring
 from server.services.sources import save_arrays
 
 
-def test_h1_matches_per_pair_welch_and_a_known_gain() -> None:
+def _two_input_doc() -> dict[str, Any]:
+    """The small plant driven by two inputs through different gains."""
+    doc = model_document()
+    B = np.array(doc["B"])
+    doc.update(B=np.hstack([B, 0.5 * B]).tolist(), D=np.zeros((2, 2)).tolist())
+    doc["inputs"] = ["xCorr", "zCorr"]
+    return doc
+
+
+def test_measured_bode_is_the_observers_multi_input_h1(tmp_path: Path) -> None:
+    """Correlated drives: the old per-pair ratio was biased, the multi-input H1 is not."""
+    doc = _two_input_doc()
+    m = model_from_document(doc)
     rng = np.random.default_rng(0)
-    u = rng.standard_normal((2, 4096))
-    b, a = scipy.signal.butter(2, 0.2)
-    y = np.vstack([2.0 * u[0], scipy.signal.lfilter(b, a, u[1]) + 0.5 * u[0], u[1]])
-    f, H, C = _h1(u, y, 10.0, 256)
-    assert H.shape == (3, 2, f.size)
-    np.testing.assert_allclose(H[0, 0], 2.0, rtol=1e-9)
-    np.testing.assert_allclose(C[0, 0], 1.0, rtol=1e-9)
-    for i in range(3):
-        for j in range(2):
-            _, Suu = scipy.signal.welch(u[j], fs=10.0, nperseg=256)
-            _, Suy = scipy.signal.csd(u[j], y[i], fs=10.0, nperseg=256)
-            np.testing.assert_allclose(H[i, j], Suy / Suu, rtol=1e-9, atol=1e-12)
+    w = rng.standard_normal((2, 3000))
+    u = np.vstack([w[0], 0.7 * w[0] + 0.7 * w[1]])
+    y = scipy.signal.dlsim((m.A, m.B, m.C, m.D, m.dt_s), u.T)[1].T
+    path = tmp_path / "r.npz"
+    data = {"xCorr": u[0], "zCorr": u[1], "xLvdt": y[0], "zLvdt": y[1]}
+    save_arrays(path, suspension="WE", sample_rate_hz=10.0, data=data)
+    cfg = PipelineConfig(session_id="s", source_path=str(path), models=(("m", doc),))
+    bode = [e for e in Pipeline(cfg).advance(1e9, fast=True) if isinstance(e, BodeEvent)]
+    assert bode
+    ev = bode[-1]
+    H = np.array(ev.H[0]) + 1j * np.array(ev.H[1])
+    f = np.array(ev.freq_hz)
+    coh = np.array(ev.coherence)
+    assert H.shape == coh.shape == (2, 2, f.size)
+    # one coherence per cell on the wire: each output's multiple coherence with both inputs
+    np.testing.assert_array_equal(coh[:, 0], coh[:, 1])
+    # the same numbers as observer.transfer_function_estimate over the session's window
+    n = round(ev.t * 10.0)
+    est = transfer_function_estimate(u[:, :n], y[:, :n], 10.0, nperseg=256)
+    np.testing.assert_allclose(f, est.freq_hz)
+    np.testing.assert_allclose(H, est.H, rtol=1e-4, atol=1e-5 * np.abs(est.H).max())
+    np.testing.assert_allclose(coh[:, 0], est.coherence, atol=1e-4)
+    # noise-free data: the model is recovered where the inputs explain the outputs
+    good = coh[0, 0] > 0.98
+    assert good.mean() > 0.6
+    G = bode_matrix(m, f)
+    for j in range(2):  # window leakage at the light resonances: compare the typical bin
+        ratio_j = np.abs(H[0, j, good]) / np.abs(G[0, j, good])
+        assert np.median(ratio_j) == pytest.approx(1.0, abs=0.03)
+    # the per-pair ratio S_yu0 / S_u0u0 of the old estimate: 1 + 0.5 * 0.7 = 1.35 times G
+    _, Suu = scipy.signal.welch(u[0], fs=10.0, nperseg=256)
+    fp, Suy = scipy.signal.csd(u[0], y[0], fs=10.0, nperseg=256)
+    sel = (fp > 0.1) & (fp < 2.0)
+    ratio = np.abs(Suy / Suu)[sel] / np.abs(bode_matrix(m, fp)[0, 0, sel])
+    assert np.median(ratio) == pytest.approx(1.35, rel=0.05)
 
 
 def test_ring_keeps_the_latest_samples_in_order() -> None:
@@ -46,14 +85,15 @@ def test_blocks_cover_the_recording_and_events_are_plain(tmp_path: Path) -> None
     p = Pipeline(cfg)
     events = p.advance(1e9, fast=True)
     assert p.position_s == 300.0
-    blocks = [e for e in events if e["kind"] == "block"]
-    assert sum(e["n"] for e in blocks) == 3000
-    bode = [e for e in events if e["kind"] == "bode"]
+    assert {type(e) for e in events} <= {BlockEvent, TrackEvent, BodeEvent, NoDataEvent}
+    blocks = [e for e in events if isinstance(e, BlockEvent)]
+    assert sum(e.n for e in blocks) == 3000
+    bode = [e for e in events if isinstance(e, BodeEvent)]
     assert bode
-    H = np.array(bode[-1]["H"][0]) + 1j * np.array(bode[-1]["H"][1])
-    Hm = np.array(bode[-1]["H_model"][0]) + 1j * np.array(bode[-1]["H_model"][1])
-    f = np.array(bode[-1]["freq_hz"])
-    coh = np.array(bode[-1]["coherence"])
+    H = np.array(bode[-1].H[0]) + 1j * np.array(bode[-1].H[1])
+    Hm = np.array(bode[-1].H_model[0]) + 1j * np.array(bode[-1].H_model[1])
+    f = np.array(bode[-1].freq_hz)
+    coh = np.array(bode[-1].coherence)
     assert f.size == H.shape[2]
     near = coh[0, 0] > 0.6  # process noise drives the plant too: few coherent bins
     assert near.any()
@@ -63,7 +103,7 @@ def test_blocks_cover_the_recording_and_events_are_plain(tmp_path: Path) -> None
     assert p.position_s == 100.0
     more = p.advance(150.0)
     assert p.position_s == 150.0
-    assert all(e["t"] <= 150.0 for e in more)
+    assert all(e.t <= 150.0 for e in more)
 
 
 def test_stage_filters_read_only_blocks() -> None:
@@ -83,12 +123,11 @@ def test_stage_filters_read_only_blocks() -> None:
 
 
 def _shadowed(doc: dict[str, object]) -> dict[int, str]:
-    from server.services import backend
+    from observer import modal_form
     from server.services.pipeline import shadowed_modes
 
-    m = backend.model_from_document(doc)
-    T, refs = backend.modal_transform(m)
-    return shadowed_modes(m, np.linalg.inv(T), T, refs)
+    modal = modal_form(model_from_document(doc))
+    return shadowed_modes(modal, modal.modes)
 
 
 def test_a_weak_pole_between_two_strong_neighbours_is_not_tracked(tmp_path: Path) -> None:
@@ -110,5 +149,5 @@ def test_a_weak_pole_between_two_strong_neighbours_is_not_tracked(tmp_path: Path
     p = Pipeline(cfg)
     modes = p.info()["models"][0]["modes"]
     assert [md["not_tracked"] is not None for md in modes] == [False, True, False]
-    tracked = {e["mode"] for e in p.advance(1e9, fast=True) if e["kind"] == "track"}
+    tracked = {e.mode for e in p.advance(1e9, fast=True) if isinstance(e, TrackEvent)}
     assert tracked == {modes[0]["index"], modes[2]["index"]}

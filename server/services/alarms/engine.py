@@ -1,0 +1,326 @@
+"""Drift alarms of one session: detectors per (model, mode, kind), one lifecycle, SQLite.
+
+Severity (EPICS): MINOR above the set threshold, MAJOR above ``major_sigma``, INVALID for
+no data or a broken observer (NIS non-finite or far off). The detectors are in
+:mod:`.detectors`, the lifecycle in :mod:`.lifecycle`, the table in :mod:`.store`.
+``bench/detection.py``: IP-x -3 % over 30 min fires 31 min after onset, 1 % chain steps
+90-510 s after, none in 4 h stationary.
+
+Only modes the tracker locks on alarm (:meth:`AlarmEngine.trackable`): over the reference
+period the tracked damping's median within a factor 3 of the model's, and the single-window
+frequency scatter at most 1.5 times its physics limit. The rest (weakly excited or spurious
+modes of an identified model) are tracked and published but never alarm.
+
+False-alarm rate: the stated 0.1 per trackable mode per day (0.6 a day for the demo
+model's six) assumes Gaussian, calibrated medians; ``bench/detection.py`` measured none in
+4 h of stationary data and one in 3 h of the step sessions' other modes.
+"""
+
+from __future__ import annotations
+
+import builtins
+import math
+import uuid
+from typing import Any, Literal
+
+from ...messages import AlarmInfo
+from ..errors import NotFoundError
+from .detectors import FrequencyCusum, HealthDetector, MedianDrift, ModeDetector, NoDataDetector
+from .lifecycle import AlarmKey, Reading, Slot, step
+from .store import AlarmDB, utc_now
+from .thresholds import Thresholds
+
+__all__ = ["AlarmEngine"]
+
+
+def _new_id() -> str:
+    return uuid.uuid4().hex[:12]
+
+
+class AlarmEngine:
+    """The alarms of one session."""
+
+    def __init__(self, db: AlarmDB, session: str, thresholds: Thresholds | None = None) -> None:
+        self.db = db
+        self.session = session
+        self.th = thresholds or Thresholds()
+        self._modes: dict[AlarmKey, FrequencyCusum | MedianDrift] = {}
+        self._health: dict[str, HealthDetector] = {}
+        self._no_data = NoDataDetector(self.th)
+        self._slots: dict[AlarmKey, Slot] = {}
+        self._start_s: float | None = None
+        self.alarms: dict[str, AlarmInfo] = {a.id: a for a in db.load(session)}
+        for a in self.alarms.values():
+            if a.state != "resolved":
+                self._slots[AlarmKey(a.model, a.mode, a.kind)] = Slot(a)
+        # a session with history (the demo after a restart) goes on with a new pass
+        self.pass_number = 1 + max((a.pass_number for a in self.alarms.values()), default=0)
+        self._pass_has_data = False
+
+    def new_pass(self, t_s: float, reason: str) -> list[AlarmInfo]:
+        """Start the session's data again (a replay looped or restarted from its start).
+
+        Session time goes back, so the open alarms of the previous pass are resolved (their
+        message says why; history is kept) and every mode is calibrated again from the new
+        pass's reference period. Returns the alarms that changed. The alarms of the new pass
+        carry the next :attr:`pass_number` (a pass that saw no data keeps its number).
+        """
+        changed = []
+        now = utc_now()
+        for a in list(self.alarms.values()):
+            if a.state == "resolved":
+                continue
+            a = a.model_copy(
+                update={
+                    "state": "resolved",
+                    "since_s": t_s,
+                    "since_utc": now,
+                    "message": f"{a.message} ({reason})",
+                }
+            )
+            self.alarms[a.id] = a
+            self.db.save(self.session, a)
+            changed.append(a)
+        self._modes, self._health, self._slots = {}, {}, {}
+        self._start_s = None
+        if self._pass_has_data:
+            self.pass_number += 1
+            self._pass_has_data = False
+        return changed
+
+    # ------------------------------------------------------------------ inputs
+    def observe_mode(
+        self,
+        t_s: float,
+        model: str,
+        mode: int,
+        kind: Literal["frequency", "damping"],
+        value: float,
+        reference: float,
+        sigma: float,
+        window_s: float = math.nan,
+        fit_sigma: float = math.nan,
+    ) -> list[AlarmInfo]:
+        """Feed one tracked estimate; return the alarms whose state changed.
+
+        ``fit_sigma`` is the fit's own uncertainty when it has one (the input-output
+        tracker's); frequency alarms then measure drifts in it (calibrated over the
+        reference period), ``sigma`` still decides whether the tracker locks on the mode.
+
+        ``sigma`` is the estimate's physics-limit uncertainty and ``window_s`` the window
+        it comes from; the reference spread is rescaled to the current window by
+        ``sqrt(T_reference / T)`` (the IP's windows are still growing during the reference
+        period, so their early spread overstates what a full window achieves).
+        """
+        if self._start_s is None:
+            self._start_s = t_s
+        key = AlarmKey(model, mode, kind)
+        det: FrequencyCusum | MedianDrift | None = self._modes.get(key)
+        if det is None:
+            cusum = kind == "frequency" and self.th.frequency_statistic == "cusum"
+            det = FrequencyCusum(self.th) if cusum else MedianDrift(self.th, kind=kind)
+            self._modes[key] = det
+        det.count(value, reference)
+        gate = det.calibration is not None and self.trackable(model, mode)
+        label = f"{mode} of model {model}"
+        if isinstance(det, FrequencyCusum):
+            slot = self._slots.get(key)
+            firing = slot is not None and slot.alarm is not None and slot.alarm.state == "firing"
+            r = det.observe(
+                t_s,
+                value,
+                reference,
+                sigma,
+                window_s,
+                fit_sigma,
+                start_s=self._start_s,
+                gate=gate,
+                firing=firing,
+                label=label,
+            )
+        else:
+            r = det.observe(
+                t_s,
+                value,
+                reference,
+                sigma,
+                window_s,
+                start_s=self._start_s,
+                gate=gate,
+                label=label,
+            )
+        if r is None:
+            return []
+        out = self._apply(key, r, t_s)
+        det.settled(self._slots[key].alarm, bool(out))
+        return out
+
+    def observe_health(self, t_s: float, model: str, nis_per_output: float) -> list[AlarmInfo]:
+        """Feed the mean NIS per output of one block; return changed alarms."""
+        if self._start_s is None:
+            self._start_s = t_s
+        det = self._health.setdefault(model, HealthDetector(self.th))
+        r = det.observe(t_s, self._start_s, model, nis_per_output)
+        return [] if r is None else self._apply(AlarmKey(model, None, "observer_health"), r, t_s)
+
+    def observe_data(self, t_s: float, present: bool) -> list[AlarmInfo]:
+        """Record whether a block had data; a gap raises an INVALID ``no_data`` alarm."""
+        self._pass_has_data = True
+        return self._apply(AlarmKey("*", None, "no_data"), self._no_data.observe(present), t_s)
+
+    def _apply(self, key: AlarmKey, r: Reading, t_s: float) -> list[AlarmInfo]:
+        slot, changed = step(
+            self._slots.get(key, Slot()),
+            r,
+            t_s,
+            key=key,
+            pass_number=self.pass_number,
+            new_id=_new_id,
+            now_utc=utc_now,
+        )
+        self._slots[key] = slot
+        if changed is None:
+            return []
+        self.alarms[changed.id] = changed
+        self.db.save(self.session, changed)
+        return [changed]
+
+    # ------------------------------------------------------------------ the gate
+    def _frequency(self, model: str, mode: int) -> ModeDetector | None:
+        return self._modes.get(AlarmKey(model, mode, "frequency"))
+
+    def _damping(self, model: str, mode: int) -> ModeDetector | None:
+        return self._modes.get(AlarmKey(model, mode, "damping"))
+
+    def warming_up(self, model: str, mode: int) -> bool:
+        """Whether a mode has no tracked estimate yet in this pass (its window is filling)."""
+        f = self._frequency(model, mode)
+        return f is None or f.n_seen == 0
+
+    def tracking_status(self, model: str, mode: int) -> tuple[bool, str | None]:
+        """Return whether a mode is tracked and, when not, why (for the dashboard)."""
+        f = self._frequency(model, mode)
+        if f is None or f.n_seen == 0:
+            return False, "no tracked estimate yet: the mode's window is still filling"
+        if f.n_valid == 0:
+            return False, "the tracker matched no pole to this mode in any window so far"
+        d = self._damping(model, mode)
+        if self._overdamped(model, mode):
+            zeta = d.reference if d is not None else math.nan
+            return False, (
+                f"the model's damping ratio is {zeta:.2g}: an overdamped pole pair, "
+                "not a resonance, so it has no frequency to drift"
+            )
+        if f.calibration is None or self.trackable(model, mode):
+            return True, None
+        if len(f.raw) < self.th.min_gate_points:
+            return False, (
+                f"the tracker matched a pole to this mode in only {len(f.raw)} of "
+                f"{f.ref_seen} windows of the reference period"
+            )
+        r = self.th.max_damping_ratio_error
+        if d is None or d.calibration is None:
+            return False, "no damping estimate over the reference period"
+        ratio = 1.0 + d.calibration.baseline
+        if not (1.0 / r <= ratio <= r):
+            return False, (
+                f"tracked damping {ratio:.2g} times the model's over the reference period: "
+                "the tracker does not lock on this mode"
+            )
+        return False, (
+            f"tracked frequency scatter {f.excess:.2g} times the physics limit over the "
+            "reference period (weakly excited or spurious mode)"
+        )
+
+    def _overdamped(self, model: str, mode: int) -> bool:
+        """Whether the model's own damping ratio for this mode is past a resonance's.
+
+        Identified models carry a few pole pairs at damping ratios of 0.4 to 1 (noise
+        dynamics, not modes of the suspension); the tracker can still match a pole to
+        them, and their frequency alarms were spurious.
+        """
+        d = self._damping(model, mode)
+        return d is not None and d.reference >= self.th.max_reference_damping
+
+    def trackable(self, model: str, mode: int) -> bool:
+        """Whether the tracker locks on this mode (judged from the reference period).
+
+        A mode is alarmed on only when, over the reference period, its tracked damping's
+        median is within ``max_damping_ratio_error`` times the model's (a tracker that
+        reports ten times the damping is fitting noise or a neighbour, not this mode) and
+        the robust spread of its single-window frequencies, in units of each window's
+        physics limit, is at most ``max_excess`` (``bench/detection.py``: in the
+        simulator the well-excited modes' reference scatter is 0.2 to 1.0 times the limit,
+        the weak or spurious ones 1.9 to 14 times). Modes that fail this raise no frequency
+        or damping alarm; their estimates are still published.
+        """
+        f = self._frequency(model, mode)
+        d = self._damping(model, mode)
+        if f is None or f.calibration is None or self._overdamped(model, mode):
+            return False
+        if len(f.raw) < self.th.min_gate_points:
+            # too short a reference to judge the tracker: the benefit of the doubt, unless
+            # it had many windows and matched a pole in few (then it is not locked on)
+            return f.ref_seen < 2 * self.th.min_gate_points
+        if d is None or d.calibration is None:
+            return False
+        r = self.th.max_damping_ratio_error
+        ratio = 1.0 + d.calibration.baseline
+        if not (1.0 / r <= ratio <= r):
+            return False
+        return bool(f.excess <= self.th.max_excess)
+
+    # ------------------------------------------------------------------ operator actions
+    def get(self, alarm_id: str) -> AlarmInfo:
+        """Return one alarm; NotFoundError when unknown."""
+        a = self.alarms.get(alarm_id)
+        if a is None:
+            raise NotFoundError(f"session {self.session} has no alarm {alarm_id!r}")
+        return a
+
+    def _replace(self, a: AlarmInfo) -> AlarmInfo:
+        self.alarms[a.id] = a
+        for key, slot in self._slots.items():
+            if slot.alarm is not None and slot.alarm.id == a.id:
+                self._slots[key] = Slot(a, slot.below_since)
+        self.db.save(self.session, a)
+        return a
+
+    def acknowledge(self, alarm_id: str, *, author: str) -> AlarmInfo:
+        """Mark an alarm acknowledged by ``author``."""
+        a = self.get(alarm_id)
+        return self._replace(a.model_copy(update={"acknowledged": True, "acknowledged_by": author}))
+
+    def shelve(self, alarm_id: str, *, author: str, reason: str, until_s: float) -> AlarmInfo:
+        """Shelve an alarm until session time ``until_s`` (author and reason kept)."""
+        a = self.get(alarm_id)
+        return self._replace(
+            a.model_copy(
+                update={"shelved_until_s": until_s, "shelved_by": author, "shelve_reason": reason}
+            )
+        )
+
+    def list(self) -> list[AlarmInfo]:
+        """Every alarm so far, oldest first."""
+        return list(self.alarms.values())
+
+    def limits(
+        self, model: str, mode: int, kind: str, reference: float
+    ) -> dict[str, builtins.list[float]] | None:
+        """Return the MINOR and MAJOR set limits (in the quantity's unit), once calibrated."""
+        det = self._modes.get(AlarmKey(model, mode, kind))  # type: ignore[arg-type]
+        return None if det is None else det.limits(reference)
+
+    def calibrations(self) -> dict[str, dict[str, Any]]:
+        """Return the reference-period calibration of every tracked quantity."""
+        out = {}
+        cals = [(k.model, k.mode, k.kind, d.calibration) for k, d in self._modes.items()]
+        cals += [(m, None, "observer_health", d.calibration) for m, d in self._health.items()]
+        for model, mode, kind, c in cals:
+            if c is not None:
+                out[f"{model}/{mode}/{kind}"] = {
+                    "baseline": c.baseline,
+                    "spread": c.spread,
+                    "n": c.n,
+                }
+        return out
