@@ -17,7 +17,7 @@ from ..schemas import (
     Trends,
 )
 from ..services.hub import Hub
-from ..services.sessions import trend_points
+from ..services.translate import trend_points
 
 router = APIRouter(prefix="/api/sessions", tags=["sessions"])
 

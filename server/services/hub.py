@@ -1,36 +1,32 @@
-"""The hub: every service of one running server, built from its settings."""
+"""The hub: every service of one running server, built from its settings.
+
+Each service gets the others it needs as explicit arguments; the hub only builds them,
+starts and stops them, and answers the questions that span several (health, alarms of a
+stopped session).
+"""
 
 from __future__ import annotations
 
 from importlib import metadata
 from typing import Any
 
-import observer
-import recordings
-
+from ..messages import AlarmInfo
+from ..settings import Settings
 from .clock import Clock, SystemClock
 from .demo import DemoRunner
+from .errors import NotFoundError
 from .identify import IdentificationManager
 from .models import ModelStore
 from .recordings import RecordingStore
-from .sessions import SessionManager
+from .session_manager import SessionManager
 
 __all__ = ["Hub"]
-
-_FEATURES = (
-    "n4sid",
-    "modal_form",
-    "KalmanObserver",
-    "model_from_document",
-    "summarize_model",
-    "load_model_file",
-)
 
 
 class Hub:
     """Model store, recording store, identification jobs, sessions, alarms, demo."""
 
-    def __init__(self, settings: Any, *, clock: Clock | None = None) -> None:
+    def __init__(self, settings: Settings, *, clock: Clock | None = None) -> None:
         self.settings = settings
         self.clock: Clock = clock or SystemClock()
         root = settings.data_dir
@@ -39,7 +35,9 @@ class Hub:
         self.recordings = RecordingStore(
             root / "recordings", max_upload_bytes=settings.max_upload_bytes
         )
-        self.sessions = SessionManager(self)
+        self.sessions = SessionManager(
+            settings=settings, clock=self.clock, models=self.models, recordings=self.recordings
+        )
         self.identifications = IdentificationManager(self)
         self.demo = DemoRunner(self)
 
@@ -54,14 +52,12 @@ class Hub:
         await self.identifications.close()
         await self.sessions.close()
 
-    def alarm_list(self, session_id: str) -> list[Any]:
+    def alarm_list(self, session_id: str) -> list[AlarmInfo]:
         """Alarms of a running session, or the persisted ones of a stopped session."""
         if session_id in self.sessions.sessions:
             return self.sessions.get(session_id).alarms.list()
         stored = self.sessions.alarm_db.load(session_id)
         if not stored:
-            from .errors import NotFoundError
-
             raise NotFoundError(f"no session with id {session_id!r}")
         return stored
 
@@ -71,16 +67,9 @@ class Hub:
             version = metadata.version("modescope")
         except metadata.PackageNotFoundError:
             version = "0"
-        feats = [f"observer.{n}" for n in _FEATURES if getattr(observer, n, None) is not None]
-        feats += [
-            f"recordings.{n}"
-            for n in ("open_recording", "write_demo")
-            if getattr(recordings, n, None) is not None
-        ]
         return {
             "status": "ok",
             "version": version,
             "demo": dict(self.demo.state),
             "sessions": len(self.sessions.sessions),
-            "observer_features": feats,
         }

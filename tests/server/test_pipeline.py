@@ -11,8 +11,9 @@ import scipy.signal
 from srv_helpers import model_document, simulate_document, simulate_plant, three_mode_document
 
 from observer import bode_matrix, model_from_document, transfer_function_estimate
+from server.services.buffers import Ring, Stage
 from server.services.events import BlockEvent, BodeEvent, NoDataEvent, TrackEvent
-from server.services.pipeline import Pipeline, PipelineConfig, Ring
+from server.services.pipeline import Pipeline, PipelineConfig
 from server.services.sources import save_arrays
 
 
@@ -108,12 +109,10 @@ def test_blocks_cover_the_recording_and_events_are_plain(tmp_path: Path) -> None
 
 def test_stage_filters_read_only_blocks() -> None:
     """Blocks of a memory-mapped recording are read-only: the streaming filter must not care."""
-    from server.services.pipeline import _Stage
-
     rng = np.random.default_rng(0)
     x = rng.standard_normal((2, 1000))
-    whole = _Stage(2, 50.0, 5, 100.0).push(x.copy())
-    st = _Stage(2, 50.0, 5, 100.0)
+    whole = Stage(2, 50.0, 5, 100.0).push(x.copy())
+    st = Stage(2, 50.0, 5, 100.0)
     parts = []
     for k in range(0, 1000, 130):
         block = x[:, k : k + 130].copy()

@@ -179,3 +179,26 @@ def test_ingest_feeds_a_live_session(client: TestClient) -> None:
     assert st["position_s"] == pytest.approx(200.0)
     r = client.post("/api/sessions/live-WE/control", json={"action": "pause"})
     assert r.status_code == 409
+
+
+def test_session_states_move_only_through_the_table() -> None:
+    from server.services.errors import ConflictError
+    from server.services.session_state import TRANSITIONS, Action, SessionState, next_state
+    from server.services.sessions import Session
+
+    S, A = SessionState, Action
+    # the changes the driver once made past the table are rows of it now
+    assert next_state(S.STARTING, A.PLAY) is S.PLAYING  # opened and playing
+    assert next_state(S.FINISHED, A.SEEK) is S.PAUSED  # sought back after the end
+    assert next_state(S.PLAYING, A.SEEK) is S.PLAYING
+    assert all(next_state(s, A.FAIL) is S.FAILED for s in S)  # a failure from anywhere
+    assert next_state(S.PLAYING, A.END) is S.FINISHED
+    with pytest.raises(ConflictError, match="cannot play a session that is failed"):
+        next_state(S.FAILED, A.PLAY)
+    with pytest.raises(ConflictError, match="cannot end a session that is paused"):
+        next_state(S.PAUSED, A.END)
+    assert {a for _, a in TRANSITIONS} == set(A)
+    assert not any(s is S.LIVE for s in TRANSITIONS.values())  # a live session is born so
+    # and nothing assigns the state from outside
+    assert isinstance(Session.state, property)
+    assert Session.state.fset is None
