@@ -3,24 +3,10 @@
 Each turns its inputs into a :class:`~.lifecycle.Reading` (a score against thresholds)
 or None while it calibrates or has nothing to say; the engine feeds readings to the
 lifecycle. Their statistics (CUSUM, run lengths, rate-set thresholds) are
-:mod:`observer.drift`'s.
-
-Frequency alarms (``frequency_statistic="cusum"``, the default) are a two-sided CUSUM of
-the tracked relative drift in units calibrated over the reference period, each overlapping
-window weighted by the new data it brings, its threshold from the stated false-alarm rate
-(:class:`FrequencyCusum`): a step or drift is found about as soon as the windows holding it
-have accumulated the evidence, not after a median of five windows has turned.
-
-Damping alarms (and frequency alarms with ``frequency_statistic="median"``) use a running
-median of the last ``smooth_estimates`` (5) tracked relative drifts ``f / f_model - 1``
-(:class:`MedianDrift`). A median, not a mean: the tracker sometimes matches a neighbouring
-mode's pole for one or two windows (the two IP translation modes are 11 % apart), and those
-isolated windows must not reset a pending alarm. During the first ``reference_period_s``
-of a session the estimates are collected; their median is the baseline and their robust
-spread, never below ``floor_factor`` (1.5) times the median's physics limit, is the unit
-(:func:`observer.calibrate`). Frequency medians set at the threshold that gives
-``false_alarms_per_day`` per mode (:func:`observer.rate_threshold`) and clear 1.5 sigmas
-lower; damping medians at 6 and 4.
+:mod:`observer.drift`'s. Frequency alarms use :class:`FrequencyCusum` by default
+(``frequency_statistic="cusum"``): a step or drift is found about as soon as the windows
+holding it have accumulated the evidence, not after a median of five windows has turned.
+Damping alarms (and frequency alarms with ``"median"``) use :class:`MedianDrift`.
 """
 
 from __future__ import annotations
@@ -36,9 +22,39 @@ from ...messages import AlarmInfo
 from .lifecycle import Reading
 from .thresholds import Thresholds
 
-__all__ = ["FrequencyCusum", "HealthDetector", "MedianDrift", "ModeDetector", "NoDataDetector"]
+__all__ = [
+    "FrequencyCusum",
+    "HealthDetector",
+    "MedianDrift",
+    "ModeDetector",
+    "NoDataDetector",
+    "TrackedValue",
+]
 
 Limits = dict[str, list[float]]
+
+
+@dataclass(frozen=True)
+class TrackedValue:
+    """One tracked estimate of a mode's frequency or damping, with its uncertainties.
+
+    ``sigma`` is the physics-limit uncertainty, ``fit_sigma`` the fit's own (NaN when the
+    tracker has none), ``window_s`` the window the estimate comes from.
+    """
+
+    t_s: float
+    value: float
+    reference: float
+    sigma: float
+    window_s: float = math.nan
+    fit_sigma: float = math.nan
+
+    def relative(self) -> tuple[float, float, float]:
+        """Return the drift ``value / reference - 1`` and both sigmas relative to it."""
+        if not self.reference:
+            return math.nan, math.nan, math.nan
+        ref = abs(self.reference)
+        return self.value / self.reference - 1.0, self.sigma / ref, self.fit_sigma / ref
 
 
 def excess(raw: list[tuple[float, float]]) -> float:
@@ -96,12 +112,19 @@ class ModeDetector:
 
 @dataclass
 class MedianDrift(ModeDetector):
-    """Running median of relative drifts against the reference period (see the module).
+    """Running median of relative drifts against the reference period.
 
-    A median of ``k`` windows of length ``W`` taken every ``dt`` rests on
-    ``W + (k - 1) dt`` seconds of data, so its limit is the single window's times
-    ``sqrt(W / (W + (k - 1) dt))`` (the windows overlap: averaging them gains only the
-    new data they bring).
+    A median, not a mean: the tracker sometimes matches a neighbouring mode's pole for one
+    or two windows (the two IP translation modes are 11 % apart), and those isolated
+    windows must not reset a pending alarm. During the first ``reference_period_s`` of a
+    session the estimates are collected; their median is the baseline and their robust
+    spread, never below ``floor_factor`` (1.5) times the median's physics limit, is the
+    unit (:func:`observer.calibrate`). Frequency medians set at the threshold that gives
+    ``false_alarms_per_day`` per mode (:func:`observer.rate_threshold`) and clear 1.5
+    sigmas lower; damping medians at 6 and 4. A median of ``k`` windows of length ``W``
+    taken every ``dt`` rests on ``W + (k - 1) dt`` seconds of data, so its limit is the
+    single window's times ``sqrt(W / (W + (k - 1) dt))`` (the windows overlap: averaging
+    them gains only the new data they bring).
     """
 
     kind: Literal["frequency", "damping"] = "damping"
@@ -133,15 +156,9 @@ class MedianDrift(ModeDetector):
             rel_sigma = rel_sigma * math.sqrt(window_s / (window_s + self.span_s))
         return med, rel_sigma, step
 
-    def _calibrate(
-        self,
-        t_s: float,
-        start_s: float,
-        raw: float,
-        raw_sigma: float,
-        rel_sigma: float,
-        window_s: float,
-    ) -> None:
+    def _calibrate(self, x: TrackedValue, start_s: float, rel_sigma: float) -> None:
+        t_s, window_s = x.t_s, x.window_s
+        raw, raw_sigma, _ = x.relative()
         if math.isfinite(raw) and raw_sigma > 0:
             self.raw.append((raw, raw_sigma))
         # the reference spread is that of single windows (a conservative unit for the
@@ -164,24 +181,13 @@ class MedianDrift(ModeDetector):
             wins = [w for w in self.windows if math.isfinite(w)]
             self.ref_window_s = _median_high(wins) if wins else math.nan
 
-    def observe(
-        self,
-        t_s: float,
-        value: float,
-        reference: float,
-        sigma: float,
-        window_s: float,
-        *,
-        start_s: float,
-        gate: bool,
-        label: str,
-    ) -> Reading | None:
+    def observe(self, x: TrackedValue, *, start_s: float, gate: bool, label: str) -> Reading | None:
         """Feed one estimate; a reading once calibrated and past the gate."""
-        raw = value / reference - 1.0 if reference else math.nan
-        raw_sigma = sigma / abs(reference) if reference else math.nan
+        t_s, value, reference, window_s = x.t_s, x.value, x.reference, x.window_s
+        raw, raw_sigma, _ = x.relative()
         rel, rel_sigma, step_s = self._smooth(t_s, raw, raw_sigma, window_s)
         if self.calibration is None:
-            self._calibrate(t_s, start_s, raw, raw_sigma, rel_sigma, window_s)
+            self._calibrate(x, start_s, rel_sigma)
             return None
         if not math.isfinite(rel) or not gate:
             return None
@@ -245,16 +251,9 @@ class FrequencyCusum(ModeDetector):
     s_neg: float = 0.0
     last_t: float = math.nan
 
-    def _calibrate(
-        self,
-        t_s: float,
-        start_s: float,
-        raw: float,
-        raw_sigma: float,
-        unit_sigma: float,
-        fit_rel: float,
-        window_s: float,
-    ) -> None:
+    def _calibrate(self, x: TrackedValue, start_s: float, unit_sigma: float) -> None:
+        t_s, window_s = x.t_s, x.window_s
+        raw, raw_sigma, fit_rel = x.relative()
         if math.isfinite(raw) and raw_sigma > 0:
             self.raw.append((raw, raw_sigma))
         if math.isfinite(raw) and unit_sigma > 0:
@@ -286,26 +285,14 @@ class FrequencyCusum(ModeDetector):
         self.last_t = t_s
 
     def observe(
-        self,
-        t_s: float,
-        value: float,
-        reference: float,
-        sigma: float,
-        window_s: float,
-        fit_sigma: float,
-        *,
-        start_s: float,
-        gate: bool,
-        firing: bool,
-        label: str,
+        self, x: TrackedValue, *, start_s: float, gate: bool, firing: bool, label: str
     ) -> Reading | None:
         """Feed one estimate; a reading once calibrated and past the gate."""
-        raw = value / reference - 1.0 if reference else math.nan
-        raw_sigma = sigma / abs(reference) if reference else math.nan
-        fit_rel = fit_sigma / abs(reference) if reference else math.nan
+        t_s, value, reference, window_s = x.t_s, x.value, x.reference, x.window_s
+        raw, raw_sigma, fit_rel = x.relative()
         unit_sigma = fit_rel if math.isfinite(fit_rel) and fit_rel > 0 else raw_sigma
         if self.calibration is None:
-            self._calibrate(t_s, start_s, raw, raw_sigma, unit_sigma, fit_rel, window_s)
+            self._calibrate(x, start_s, unit_sigma)
             return None
         if not math.isfinite(raw) or not gate:
             return None

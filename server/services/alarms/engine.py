@@ -25,7 +25,14 @@ from typing import Any, Literal
 
 from ...messages import AlarmInfo
 from ..errors import NotFoundError
-from .detectors import FrequencyCusum, HealthDetector, MedianDrift, ModeDetector, NoDataDetector
+from .detectors import (
+    FrequencyCusum,
+    HealthDetector,
+    MedianDrift,
+    ModeDetector,
+    NoDataDetector,
+    TrackedValue,
+)
 from .lifecycle import AlarmKey, Reading, Slot, step
 from .store import AlarmDB, utc_now
 from .thresholds import Thresholds
@@ -123,32 +130,13 @@ class AlarmEngine:
         det.count(value, reference)
         gate = det.calibration is not None and self.trackable(model, mode)
         label = f"{mode} of model {model}"
+        x = TrackedValue(t_s, value, reference, sigma, window_s, fit_sigma)
         if isinstance(det, FrequencyCusum):
             slot = self._slots.get(key)
             firing = slot is not None and slot.alarm is not None and slot.alarm.state == "firing"
-            r = det.observe(
-                t_s,
-                value,
-                reference,
-                sigma,
-                window_s,
-                fit_sigma,
-                start_s=self._start_s,
-                gate=gate,
-                firing=firing,
-                label=label,
-            )
+            r = det.observe(x, start_s=self._start_s, gate=gate, firing=firing, label=label)
         else:
-            r = det.observe(
-                t_s,
-                value,
-                reference,
-                sigma,
-                window_s,
-                start_s=self._start_s,
-                gate=gate,
-                label=label,
-            )
+            r = det.observe(x, start_s=self._start_s, gate=gate, label=label)
         if r is None:
             return []
         out = self._apply(key, r, t_s)
