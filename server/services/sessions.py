@@ -105,6 +105,7 @@ class Session:
         self._fill_start_s = start_s  # where the tracking windows started filling
         self._estimates: dict[str, dict[int, Estimate]] = {}
         self._refs: dict[str, list[dict[str, Any]]] = {}
+        self._static: dict[str, dict[str, Any]] = {}  # each model's entry of the info
         self._target_s = start_s
         self._wake = asyncio.Event()
         self._lock = asyncio.Lock()
@@ -201,6 +202,7 @@ class Session:
     async def _open(self) -> None:
         self.info = await self.worker.open()
         for m in self.info.get("models", []):
+            self._static[m["model"]] = m
             self._refs[m["model"]] = m["modes"]
             self._estimates.setdefault(m["model"], {})
         self.static_frames = static_frames(self.info, self.position_s)
@@ -379,12 +381,8 @@ class Session:
                     changed += self.alarms.observe_data(ev.t, True)
                 case TrackEvent():
                     changed += self._on_track(ev)
-                case BodeEvent():
-                    static = next(
-                        (m for m in self.info.get("models", []) if m["model"] == ev.model), None
-                    )
-                    if static is not None:
-                        self.publish(bode_message(ev, static))
+                case BodeEvent() if ev.model in self._static:
+                    self.publish(bode_message(ev, self._static[ev.model]))
                 case NoDataEvent():
                     changed += self.alarms.observe_data(ev.t, False)
         # the newest rows go first, as they did uncoalesced: behind 50 clients' trend frames
