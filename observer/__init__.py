@@ -6,6 +6,15 @@ define their own.
 """
 
 from .document import load_model_file, model_from_document, model_to_document, summarize_model
+from .drift import (
+    cusum_arl,
+    cusum_threshold,
+    cusum_update,
+    nis_bounds,
+    rate_threshold,
+    whiteness,
+    whiteness_bound,
+)
 from .errors import (
     DimensionError,
     IdentificationError,
@@ -31,7 +40,13 @@ from .kalman import (
     observer_system,
     steady_state_kalman,
 )
-from .modal import continuous_pole, modal_form, mode_table
+from .modal import (
+    MAX_RESONANCE_DAMPING,
+    continuous_pole,
+    modal_form,
+    modal_h2_norms,
+    mode_table,
+)
 from .subspace import IdentificationResult, n4sid
 from .tracking import (
     Calibration,
@@ -45,6 +60,7 @@ from .tracking import (
 from .types import BoolArray, ComplexArray, FloatArray, IntArray, ModalModel, Mode, StateSpaceModel
 
 __all__ = [
+    "MAX_RESONANCE_DAMPING",
     "BoolArray",
     "Calibration",
     "ComplexArray",
@@ -70,6 +86,9 @@ __all__ = [
     "calibrate",
     "continuous_pole",
     "controllability_gramian",
+    "cusum_arl",
+    "cusum_threshold",
+    "cusum_update",
     "damping_uncertainty",
     "drift_score",
     "frequency_uncertainty",
@@ -77,17 +96,22 @@ __all__ = [
     "hankel_singular_values",
     "load_model_file",
     "modal_form",
+    "modal_h2_norms",
     "mode_table",
     "model_from_document",
     "model_to_document",
     "n4sid",
+    "nis_bounds",
     "observability",
     "observability_gramian",
     "observer_system",
+    "rate_threshold",
     "spectral_radius",
     "steady_state_kalman",
     "summarize_model",
     "to_control",
     "track_modes",
     "transfer_function_estimate",
+    "whiteness",
+    "whiteness_bound",
 ]

@@ -133,7 +133,6 @@ class Health(_Open):
     version: str
     demo: dict[str, Any] = Field(default_factory=dict, description="Demo state and progress.")
     sessions: int = 0
-    observer_features: list[str] = Field(default_factory=list)
 
 
 class ModeEntry(_Open):

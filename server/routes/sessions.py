@@ -19,7 +19,7 @@ from ..schemas import (
     errors,
 )
 from ..services.hub import Hub
-from ..services.sessions import trend_points
+from ..services.translate import trend_points
 
 router = APIRouter(prefix="/api/sessions", tags=["sessions"])
 
