@@ -22,6 +22,7 @@ from observer import StateSpaceModel
 
 from .errors import InvalidInputError, LimitError, NotFoundError, UnsupportedMediaError
 from .storage import atomic_write_bytes
+from .wire import complex_parts
 
 __all__ = [
     "MAX_RESPONSE_POINTS",
@@ -271,14 +272,9 @@ def frequency_grid(
     return np.logspace(math.log10(lo), math.log10(hi), n)
 
 
-def _rounded(H: np.ndarray, digits: int = 7) -> dict[str, Any]:
-    """``{"re", "im"}`` nested lists, each number to ``digits`` significant digits."""
-    out: dict[str, Any] = {}
-    for key, part in (("re", H.real), ("im", H.imag)):
-        mag = np.where(part == 0, 1.0, np.abs(part))
-        scale = 10.0 ** (digits - 1 - np.floor(np.log10(mag)))
-        out[key] = (np.round(part * scale) / scale).tolist()
-    return out
+def _rounded(H: np.ndarray) -> dict[str, Any]:
+    re, im = complex_parts(H)
+    return {"re": re, "im": im}
 
 
 def model_response(model: StateSpaceModel, freq_hz: np.ndarray) -> dict[str, Any]:
@@ -299,7 +295,8 @@ def model_response(model: StateSpaceModel, freq_hz: np.ndarray) -> dict[str, Any
         ``modal_response`` of shape ``(n_states, n_inputs, n_freq)``, from each input to
         each estimated modal state (``bode_matrix(..., modal_states=True)``); ``modes``
         (``index``, ``frequency_hz``, ``damping_ratio``, ``is_real``, ``states``: the rows
-        of ``modal_response`` that belong to the mode). Numbers to 7 significant digits.
+        of ``modal_response`` that belong to the mode). Numbers to ``wire.DIGITS``
+        significant digits.
 
     Raises
     ------

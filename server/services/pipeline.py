@@ -39,6 +39,7 @@ from .buffers import Ring, Stage
 from .errors import InvalidInputError
 from .events import BlockEvent, BodeEvent, Event, NoDataEvent, TrackEvent
 from .sources import SignalSource, open_source
+from .wire import complex_parts
 
 __all__ = ["ModelRuntime", "Pipeline", "PipelineConfig", "shadowed_modes"]
 
@@ -411,11 +412,6 @@ class Pipeline:
         return out
 
 
-def _lists(H: NDArray[np.complex128], digits: int = 5) -> list[Any]:
-    """``[re, im]`` nested lists rounded to ``digits`` significant digits (frame size)."""
-    out = []
-    for part in (H.real, H.imag):
-        mag = np.where(part == 0, 1.0, np.abs(part))
-        scale = 10.0 ** (digits - 1 - np.floor(np.log10(mag)))
-        out.append((np.round(part * scale) / scale).tolist())
-    return out
+def _lists(H: NDArray[np.complex128]) -> list[Any]:
+    """``[re, im]`` nested lists, rounded as every response on the wire (``wire.DIGITS``)."""
+    return list(complex_parts(H))

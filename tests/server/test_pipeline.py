@@ -150,3 +150,29 @@ def test_a_weak_pole_between_two_strong_neighbours_is_not_tracked(tmp_path: Path
     assert [md["not_tracked"] is not None for md in modes] == [False, True, False]
     tracked = {e.mode for e in p.advance(1e9, fast=True) if isinstance(e, TrackEvent)}
     assert tracked == {modes[0]["index"], modes[2]["index"]}
+
+
+def test_rest_and_websocket_send_the_same_model_response(tmp_path: Path) -> None:
+    """One rounding for the wire: REST used 7 significant digits and the frames 5, so the
+    same model's response read back differed by channel."""
+    from server.services.models import model_response
+    from server.services.wire import DIGITS
+
+    doc = _two_input_doc()
+    m = model_from_document(doc)
+    u = np.zeros((2, 600))
+    path = tmp_path / "r.npz"
+    data = {"xCorr": u[0], "zCorr": u[1], "xLvdt": u[0], "zLvdt": u[1]}
+    save_arrays(path, suspension="WE", sample_rate_hz=10.0, data=data)
+    cfg = PipelineConfig(session_id="s", source_path=str(path), models=(("m", doc),))
+    [static] = Pipeline(cfg).info()["models"]
+    f = np.array(static["freq_hz"])
+    rest = model_response(m, f)["response"]
+    ws_re, ws_im = static["H"]
+    assert rest["re"] == ws_re
+    assert rest["im"] == ws_im
+    # and the rounding is the stated one: DIGITS significant digits, not fewer
+    H = bode_matrix(m, f)
+    got = np.array(rest["re"])
+    np.testing.assert_allclose(got, H.real, rtol=0.6 * 10.0 ** (1 - DIGITS), atol=0)
+    assert not np.allclose(got, H.real, rtol=0.1 * 10.0 ** (1 - DIGITS), atol=0)
