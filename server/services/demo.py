@@ -21,8 +21,11 @@ import logging
 from pathlib import Path
 from typing import Any
 
+from ..settings import Settings
 from .identification import Identified, default_signals, identify_recordings
-from .models import parse_document
+from .models import ModelStore, parse_document
+from .recordings import RecordingStore
+from .session_manager import SessionManager
 from .storage import atomic_write_bytes
 from .worker import run_in_subprocess
 
@@ -73,9 +76,19 @@ def _identify(
 class DemoRunner:
     """Builds (once) and starts the demo in the background."""
 
-    def __init__(self, hub: Any) -> None:
-        self.hub = hub
-        self.root: Path = hub.settings.data_dir / "demo"
+    def __init__(
+        self,
+        *,
+        settings: Settings,
+        sessions: SessionManager,
+        recordings: RecordingStore,
+        models: ModelStore,
+    ) -> None:
+        self.settings = settings
+        self.sessions = sessions
+        self.recordings = recordings
+        self.models = models
+        self.root: Path = settings.data_dir / "demo"
         self.state: dict[str, Any] = {"state": "off", "progress": 0.0, "detail": None}
         self.task: asyncio.Task[None] | None = None
         self.watcher: asyncio.Task[None] | None = None
@@ -100,8 +113,8 @@ class DemoRunner:
         try:
             info = await self.ensure_built()
             self._set("starting replay", 0.95)
-            st = self.hub.settings
-            sess = await self.hub.sessions.create_replay(
+            st = self.settings
+            sess = await self.sessions.create_replay(
                 info["ambient_id"],
                 [info["model_id"]],
                 speed=0.0 if st.demo_fast_start else st.demo_speed,
@@ -132,7 +145,7 @@ class DemoRunner:
                     return
                 fired = any(a.state == "firing" for a in sess.alarms.list())
                 if fired or sess.position_s >= give_up_s:
-                    await sess.control("speed", speed=self.hub.settings.demo_speed)
+                    await sess.control("speed", speed=self.settings.demo_speed)
                     return
         except asyncio.CancelledError:
             raise
@@ -162,8 +175,8 @@ class DemoRunner:
             ids = {name: self._register(name, path) for name, path in files["experiments"].items()}
             self._set("identifying the observer model (N4SID, order 30)", 0.4)
             exp = [ids[k] for k in files["experiments"]]
-            paths = [str(self.hub.recordings.path(r)) for r in exp]
-            summ = self.hub.recordings.get(exp[0])
+            paths = [str(self.recordings.path(r)) for r in exp]
+            summ = self.recordings.get(exp[0])
             ins, outs = default_signals(summ["signals"])
             result = await run_in_subprocess(_identify, paths, ins, outs)
             self._set("simulating the ambient session", 0.9)
@@ -175,7 +188,7 @@ class DemoRunner:
                     await ambient
         ids["ambient"] = self._register("ambient", amb["ambient"])
         doc = result.document
-        entry = self.hub.models.add(
+        entry = self.models.add(
             parse_document(doc), suspension=result.suspension, extra={**doc, **result.extra()}
         )
         return {"ambient_id": ids["ambient"], "model_id": entry.id, "recordings": ids}
@@ -184,7 +197,7 @@ class DemoRunner:
         """Move one written demo recording into the recording store; return its id."""
         src = Path(path)
         rid = f"demo-{name}"
-        dst = self.hub.recordings.root / f"{rid}.mcap"
+        dst = self.recordings.root / f"{rid}.mcap"
         src.replace(dst)
-        self.hub.recordings.add_file(dst, name=src.name, demo=True, rid=rid)
+        self.recordings.add_file(dst, name=src.name, demo=True, rid=rid)
         return rid

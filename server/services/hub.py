@@ -38,8 +38,15 @@ class Hub:
         self.sessions = SessionManager(
             settings=settings, clock=self.clock, models=self.models, recordings=self.recordings
         )
-        self.identifications = IdentificationManager(self)
-        self.demo = DemoRunner(self)
+        self.identifications = IdentificationManager(
+            settings=settings, recordings=self.recordings, models=self.models
+        )
+        self.demo = DemoRunner(
+            settings=settings,
+            sessions=self.sessions,
+            recordings=self.recordings,
+            models=self.models,
+        )
 
     async def start(self) -> None:
         """Start background services (called by the app's lifespan)."""

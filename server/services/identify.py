@@ -16,8 +16,11 @@ import uuid
 from dataclasses import dataclass, field
 from typing import Any
 
+from ..settings import Settings
 from .errors import ConflictError, InvalidInputError, NotFoundError
 from .identification import Identified, default_signals, identify_recordings, user_error
+from .models import ModelStore
+from .recordings import RecordingStore
 from .worker import single_threaded_children
 
 __all__ = ["IdentificationManager", "Job"]
@@ -63,8 +66,12 @@ class Job:
 class IdentificationManager:
     """Runs jobs one at a time (two cores are shared with the sessions)."""
 
-    def __init__(self, hub: Any) -> None:
-        self.hub = hub
+    def __init__(
+        self, *, settings: Settings, recordings: RecordingStore, models: ModelStore
+    ) -> None:
+        self.settings = settings
+        self.recordings = recordings
+        self.models = models
         self.jobs: dict[str, Job] = {}
         self._sem = asyncio.Semaphore(1)
 
@@ -77,11 +84,11 @@ class IdentificationManager:
         name: str | None = None,
     ) -> Job:
         """Validate the request and queue a job."""
-        if order is not None and order > self.hub.settings.max_model_order:
+        if order is not None and order > self.settings.max_model_order:
             raise InvalidInputError(
-                f"order {order} is above this server's limit of {self.hub.settings.max_model_order}"
+                f"order {order} is above this server's limit of {self.settings.max_model_order}"
             )
-        summaries = [self.hub.recordings.get(r) for r in recordings]
+        summaries = [self.recordings.get(r) for r in recordings]
         common = set(summaries[0]["signals"])
         for s in summaries[1:]:
             common &= set(s["signals"])
@@ -93,7 +100,7 @@ class IdentificationManager:
             raise InvalidInputError(f"not every recording has the signals {', '.join(missing)}")
         if not ins or not outs:
             raise InvalidInputError("say which signals are inputs and which are outputs")
-        paths = [str(self.hub.recordings.path(r)) for r in recordings]
+        paths = [str(self.recordings.path(r)) for r in recordings]
         job = Job(
             id=uuid.uuid4().hex[:12],
             request={"paths": paths, "inputs": ins, "outputs": outs, "order": order, "name": name},
@@ -183,7 +190,7 @@ class IdentificationManager:
         doc = result.document
         try:
             model = parse_document(doc)
-            entry = self.hub.models.add(
+            entry = self.models.add(
                 model, suspension=result.suspension, extra={**doc, **result.extra()}
             )
         except Exception as exc:

@@ -33,8 +33,9 @@ class _FakeSession:
 
 
 def _runner(tmp: Any) -> DemoRunner:
-    hub = SimpleNamespace(settings=SimpleNamespace(demo_speed=120.0, data_dir=tmp))
-    return DemoRunner(hub)
+    settings: Any = SimpleNamespace(demo_speed=120.0, data_dir=tmp)
+    none: Any = None
+    return DemoRunner(settings=settings, sessions=none, recordings=none, models=none)
 
 
 def test_speed_drops_to_demo_speed_once_an_alarm_fired(tmp_path: Any) -> None:
