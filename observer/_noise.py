@@ -1,0 +1,125 @@
+"""Step 5 of :func:`observer.n4sid`: the stochastic part, ``K`` and the innovation covariance.
+
+With ``A`` and ``C`` fixed, the output-error residual's Welch spectra are fitted
+(non-negative least squares, Whittle-like reweighting) by white process noise per modal
+block plus white noise per output; the Kalman DARE then gives ``K`` and the innovation
+covariance (Verhaegen & Verdult 2007, sec. 5.7). The covariance-sequence route through the
+positive-real Riccati equation (Van Overschee & De Moor 1996, sec. 3.1.4, pp. 62-64) was
+tried and breaks here: with poles at ``|z| = 0.9999`` tiny errors in ``G`` make the
+spectrum negative at the resonances.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import scipy.linalg as la
+import scipy.optimize as opt
+import scipy.signal as sig
+
+from .types import FloatArray
+
+
+def _stochastic(
+    A: FloatArray, C: FloatArray, res_segs: list[FloatArray], blocks: list[slice]
+) -> tuple[FloatArray, FloatArray, str]:
+    """K and innovation covariance from the output-error residual's spectrum.
+
+    The residual is modelled as ``C (zI - A)^-1 w + v`` with ``A, C`` fixed, ``w``
+    white with one variance per modal block (``q_i I``) and ``v`` white with one
+    variance per output. The model spectrum is linear in ``(q, r)``, fitted by
+    non-negative least squares to the Welch spectra (relative errors); the Kalman DARE
+    with these covariances (Verhaegen & Verdult 2007, sec. 5.7, pp. 162-170) gives the
+    predictor gain ``K`` and the innovation covariance ``C P C^T + R``. Non-negative
+    covariances keep the equation solvable and ``A - K C`` stable, where the
+    covariance-sequence route (positive-real lemma, Van Overschee & De Moor 1996,
+    sec. 3.1.4) breaks on lightly damped modes: tiny errors in ``G`` make the spectrum
+    negative at the resonances.
+    """
+    p, n = C.shape
+    theta = _spectral_noise_fit(A, C, res_segs, blocks)
+    # every mode driven a little: the unexcited ones get a finite Kalman bandwidth
+    nb = len(blocks)
+    theta[:nb] = np.maximum(theta[:nb], 1e-6 * max(float(np.max(theta[:nb], initial=0.0)), 1e-300))
+    var = np.mean(np.hstack(res_segs) ** 2, axis=1)
+    Q = np.zeros((n, n))
+    for i, sl in enumerate(blocks):
+        Q[sl, sl] = theta[i] * np.eye(sl.stop - sl.start)
+    # unit-variance channels: the floor keeps R positive definite even for exact data
+    var = np.maximum(var, 1e-12)
+    driven = int(np.sum(theta[:nb] > 1e-5 * max(float(np.max(theta[:nb], initial=0.0)), 0.0)))
+    why = f"spectral noise fit: {driven} driven modes"
+    for floor in (1e-6, 1e-4, 1e-2):
+        R = np.diag(np.maximum(theta[nb:], floor * var))
+        try:
+            with warnings.catch_warnings():
+                # scipy's balancing step can warn on a cast; the residual check decides
+                warnings.simplefilter("ignore", RuntimeWarning)
+                P = np.asarray(la.solve_discrete_are(A.T, C.T, Q, R), dtype=np.float64)
+        except (la.LinAlgError, ValueError):
+            continue
+        if not np.all(np.isfinite(P)):
+            continue
+        Re = C @ P @ C.T + R
+        Re = 0.5 * (Re + Re.T)
+        K = A @ P @ C.T @ la.inv(Re)
+        resid = A @ P @ A.T - P + Q - K @ Re @ K.T
+        ok = float(np.max(np.abs(resid))) <= 1e-6 * max(float(np.max(np.abs(P))), 1e-300)
+        if ok and np.all(np.isfinite(K)) and np.max(np.abs(la.eigvals(A - K @ C))) < 1.0:
+            return K, Re, why
+    return np.zeros((n, p)), np.diag(var), "noise model unsolvable: K = 0, output variance"
+
+
+def _spectral_noise_fit(
+    A: FloatArray, C: FloatArray, res_segs: list[FloatArray], blocks: list[slice]
+) -> FloatArray:
+    """Block process-noise and output-noise variances ``(q_1 .. q_b, r_1 .. r_p)``.
+
+    Non-negative least squares of the residual's Welch spectra on the model spectrum
+    ``sum_i q_i |C_i (zI - A_i)^-1|^2 + r``, relative errors first, then the model's own
+    level as weight (iteratively reweighted, Whittle-like).
+    """
+    p = C.shape[0]
+    # enough averages that the relative weighting is not ruled by periodogram scatter
+    nper = int(max(16, min(min(r.shape[1] for r in res_segs) // 8, 8192)))
+    acc = np.zeros((p, nper // 2 + 1))
+    for r in res_segs:
+        f, Pr = sig.welch(r, fs=1.0, nperseg=nper, axis=1)
+        acc += Pr * r.shape[1]
+    Sm = acc / sum(r.shape[1] for r in res_segs) / 2.0  # two-sided, per radian-sample
+    keep = (f > 0) & (f < 0.5)
+    f, Sm = f[keep], Sm[:, keep]
+    z = np.exp(2j * np.pi * f)
+    cols = []
+    for sl in blocks:
+        Ai = A[sl, sl]
+        Ci = C[:, sl]
+        k = Ai.shape[0]
+        # H_i(z) = C_i (zI - A_i)^-1, (n_freq, p, k)
+        M = z[:, None, None] * np.eye(k)[None] - Ai[None]
+        H = np.einsum("lk,fkj->flj", Ci, np.linalg.inv(M))
+        cols.append(np.sum(np.abs(H) ** 2, axis=2).T)  # (p, n_freq) for q_i = 1
+    ncol = len(blocks) + p
+    rows = Sm.size
+    Phi = np.zeros((rows, ncol))
+    for i, c in enumerate(cols):
+        Phi[:, i] = c.ravel()
+    for j in range(p):
+        e = np.zeros_like(Sm)
+        e[j] = 1.0
+        Phi[:, len(blocks) + j] = e.ravel()
+    target = Sm.ravel()
+    wts = 1.0 / np.maximum(target, 1e-300)
+    theta = np.zeros(ncol)
+    for _ in range(4):
+        # relative errors, then the model's own level as weight (Whittle-like IRLS):
+        # a resonance slightly off the data's peak must not veto every mode's power
+        sc = np.linalg.norm(Phi * wts[:, None], axis=0)
+        sc[sc == 0] = 1.0
+        theta, _ = opt.nnls(Phi * wts[:, None] / sc, target * wts, maxiter=50 * ncol)
+        theta = theta / sc
+        model = Phi @ theta
+        wts = 1.0 / np.maximum(model, 1e-3 * np.maximum(target, 1e-300))
+    out: FloatArray = theta
+    return out

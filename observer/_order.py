@@ -1,0 +1,43 @@
+"""Order choice of :func:`observer.n4sid` when the caller gives none."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._subspace_step import _subspace
+from .types import FloatArray
+
+
+def _choose_order(
+    ud: list[FloatArray], yd: list[FloatArray], n_cap: int
+) -> tuple[int, str, FloatArray, FloatArray, int]:
+    """Order from Bauer's singular value criterion on the CVA canonical correlations.
+
+    ``SVC(n) = sigma_(n+1)^2 + d(n) log(T) / T`` with ``d(n) = 2 n (m + p)`` and ``T``
+    the number of block columns; the order is its minimiser below ``n_cap``
+    (D. Bauer, "Order estimation for subspace methods", *Automatica* 37 (2001),
+    1561-1573, eq. 9 and Theorem 4, p. 1566: consistent for ``C(T) = log T``). The
+    canonical correlations are those of the future outputs (the future inputs projected
+    out) with the past, on a horizon of 40 block rows (the slow modes need the span).
+    Returns the order, the reason, the correlations, the criterion and the horizon.
+    """
+    m, p = ud[0].shape[0], yd[0].shape[0]
+    n_dec = max(a.shape[1] for a in ud)
+    i = int(min(40, max(2, (n_dec + 1) // (4 * (m + p) + 2))))
+    _, cc = _subspace(ud, yd, i, "CVA")
+    cc = np.clip(cc, 0.0, 1.0)
+    T = sum(max(0, a.shape[1] - 2 * i + 1) for a in ud)
+    n_top = int(min(n_cap, i * p - 1, cc.size - 1))
+    nn = np.arange(n_top + 1)
+    crit = cc[nn] ** 2 + 2.0 * nn * (m + p) * math.log(T) / T
+    n = max(1, int(np.argmin(crit)))
+    price = 2.0 * (m + p) * math.log(T) / T
+    reason = (
+        f"Bauer's singular value criterion (Automatica 37, 2001) on the canonical "
+        f"correlations of {i} block rows, T = {T}: minimum at order {n} of {n_top} "
+        f"(correlations {n} and {n + 1}: {cc[n - 1]:.3g}, {cc[n]:.3g}); a state is kept "
+        f"when it lowers the next squared correlation by more than {price:.2g}"
+    )
+    return n, reason, cc.astype(np.float64), crit.astype(np.float64), i
