@@ -105,9 +105,7 @@ def _fproject(
     return Phis, fit
 
 
-def _weights(
-    sp: list[_Spectra], poles: _Poles, dt: float, smooth_hz: float, flat: bool = False
-) -> list[FloatArray]:
+def _weights(sp: list[_Spectra], poles: _Poles, dt: float, flat: bool = False) -> list[FloatArray]:
     """Weights per bin and output: the inverse of the first fit's smoothed residual.
 
     The unmeasured disturbances are coloured (ground motion drives the same modes), so
@@ -132,8 +130,9 @@ def _weights(
         res = r / w0
         n = len(x.zinv)
         pw = res[:n] ** 2 + res[n:] ** 2
-        df = abs(float(np.angle(x.zinv[1] / x.zinv[0]))) / (2 * np.pi * dt) if n > 1 else 1.0
-        width = int(max(5, min(max(n // 4, 1), round(smooth_hz / max(df, 1e-300)))))
+        # a thousandth of the record's bins (0.05 Hz for 1800 s): in samples, not Hz
+        n_samples = x.duration_s / dt
+        width = int(max(5, min(max(n // 4, 1), round(1e-3 * n_samples))))
         ker = np.ones(width) / width
         edge = np.convolve(np.ones(n), ker, mode="same")
         sm = np.column_stack(

@@ -18,12 +18,13 @@ import scipy.linalg as la
 import scipy.optimize as opt
 import scipy.signal as sig
 
+from ._model_fit import fit_percent, prediction_residuals
 from .types import FloatArray
 
 
-def _stochastic(
+def _dare_gains(
     A: FloatArray, C: FloatArray, res_segs: list[FloatArray], blocks: list[slice]
-) -> tuple[FloatArray, FloatArray, str]:
+) -> tuple[list[tuple[FloatArray, FloatArray, float]], str]:
     """K and innovation covariance from the output-error residual's spectrum.
 
     The residual is modelled as ``C (zI - A)^-1 w + v`` with ``A, C`` fixed, ``w``
@@ -36,39 +37,89 @@ def _stochastic(
     covariance-sequence route (positive-real lemma, Van Overschee & De Moor 1996,
     sec. 3.1.4) breaks on lightly damped modes: tiny errors in ``G`` make the spectrum
     negative at the resonances.
+
+    Returns ``(K, innovation covariance, R scale)`` for the fitted ``R`` and for ``R``
+    scaled by 1e2 and 1e4 (a filter that trusts the model more: the noise model is
+    approximate when the residual holds dynamics the model lacks), and the reason.
     """
-    p, n = C.shape
+    n = C.shape[1]
     theta = _spectral_noise_fit(A, C, res_segs, blocks)
     # every mode driven a little: the unexcited ones get a finite Kalman bandwidth
     nb = len(blocks)
     theta[:nb] = np.maximum(theta[:nb], 1e-6 * max(float(np.max(theta[:nb], initial=0.0)), 1e-300))
-    var = np.mean(np.hstack(res_segs) ** 2, axis=1)
     Q = np.zeros((n, n))
     for i, sl in enumerate(blocks):
         Q[sl, sl] = theta[i] * np.eye(sl.stop - sl.start)
     # unit-variance channels: the floor keeps R positive definite even for exact data
-    var = np.maximum(var, 1e-12)
+    var = np.maximum(np.mean(np.hstack(res_segs) ** 2, axis=1), 1e-12)
     driven = int(np.sum(theta[:nb] > 1e-5 * max(float(np.max(theta[:nb], initial=0.0)), 0.0)))
-    why = f"spectral noise fit: {driven} driven modes"
-    for floor in (1e-6, 1e-4, 1e-2):
-        R = np.diag(np.maximum(theta[nb:], floor * var))
-        try:
-            with warnings.catch_warnings():
-                # scipy's balancing step can warn on a cast; the residual check decides
-                warnings.simplefilter("ignore", RuntimeWarning)
-                P = np.asarray(la.solve_discrete_are(A.T, C.T, Q, R), dtype=np.float64)
-        except (la.LinAlgError, ValueError):
-            continue
-        if not np.all(np.isfinite(P)):
-            continue
-        Re = C @ P @ C.T + R
-        Re = 0.5 * (Re + Re.T)
-        K = A @ P @ C.T @ la.inv(Re)
-        resid = A @ P @ A.T - P + Q - K @ Re @ K.T
-        ok = float(np.max(np.abs(resid))) <= 1e-6 * max(float(np.max(np.abs(P))), 1e-300)
-        if ok and np.all(np.isfinite(K)) and np.max(np.abs(la.eigvals(A - K @ C))) < 1.0:
-            return K, Re, why
-    return np.zeros((n, p)), np.diag(var), "noise model unsolvable: K = 0, output variance"
+    out = []
+    for scale in (1.0, 1e2, 1e4):
+        for floor in (1e-6, 1e-4, 1e-2):
+            R = scale * np.diag(np.maximum(theta[nb:], floor * var))
+            got = _dare_gain(A, C, Q, R)
+            if got is not None:
+                out.append((got[0], got[1], scale))
+                break
+    return out, f"spectral noise fit: {driven} driven modes"
+
+
+def _dare_gain(
+    A: FloatArray, C: FloatArray, Q: FloatArray, R: FloatArray
+) -> tuple[FloatArray, FloatArray] | None:
+    """Kalman predictor gain and innovation covariance, None when the DARE fails."""
+    try:
+        with warnings.catch_warnings():
+            # scipy's balancing step can warn on a cast; the residual check decides
+            warnings.simplefilter("ignore", RuntimeWarning)
+            P = np.asarray(la.solve_discrete_are(A.T, C.T, Q, R), dtype=np.float64)
+    except (la.LinAlgError, ValueError):
+        return None
+    if not np.all(np.isfinite(P)):
+        return None
+    Re = C @ P @ C.T + R
+    Re = 0.5 * (Re + Re.T)
+    K = A @ P @ C.T @ la.inv(Re)
+    resid = A @ P @ A.T - P + Q - K @ Re @ K.T
+    ok = float(np.max(np.abs(resid))) <= 1e-6 * max(float(np.max(np.abs(P))), 1e-300)
+    if ok and np.all(np.isfinite(K)) and np.max(np.abs(la.eigvals(A - K @ C))) < 1.0:
+        return K, Re
+    return None
+
+
+def _stochastic(
+    mats: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
+    us: list[FloatArray],
+    ys: list[FloatArray],
+    res_segs: list[FloatArray],
+    blocks: list[slice],
+) -> tuple[FloatArray, FloatArray, str, FloatArray]:
+    """Choose the gain whose one-step prediction fits the estimation data best.
+
+    Candidates: the DARE gains of :func:`_dare_gains` and ``K = 0`` (the output-error
+    model, whose prediction is its simulation), so that ``K`` never makes prediction
+    worse than no ``K``. Each predicts the estimation data from ``x[0] = 0`` (K = 0:
+    ``res_segs``, the simulation residual). Returns ``K``, the innovation covariance
+    (the sample covariance of the simulation residual when K = 0 wins, else the
+    DARE's), the reason and the prediction fit per output.
+    """
+    A, B, C, D = mats
+    p, n = C.shape
+    cands, why = _dare_gains(A, C, res_segs, blocks)
+    best_fit = fit_percent(res_segs, ys)
+    r = np.hstack(res_segs)
+    best = (np.zeros((n, p)), (r @ r.T) / r.shape[1], "K = 0")
+    for K, Re, scale in cands:
+        fit = fit_percent(prediction_residuals(A, B, C, D, K, us, ys), ys)
+        if float(np.mean(fit)) > float(np.mean(best_fit)):
+            tag = "DARE" if scale == 1.0 else f"DARE with R x {scale:.0e}"
+            best, best_fit = (K, Re, tag), fit
+    oe = float(np.mean(fit_percent(res_segs, ys)))
+    reason = (
+        f"{why}; {best[2]} chosen: one-step prediction fit {np.mean(best_fit):.1f} % on "
+        f"the estimation data (output-error simulation {oe:.1f} %)"
+    )
+    return best[0], best[1], reason, best_fit
 
 
 def _spectral_noise_fit(

@@ -31,13 +31,30 @@ def _choose_order(
     T = sum(max(0, a.shape[1] - 2 * i + 1) for a in ud)
     n_top = int(min(n_cap, i * p - 1, cc.size - 1))
     nn = np.arange(n_top + 1)
-    crit = cc[nn] ** 2 + 2.0 * nn * (m + p) * math.log(T) / T
-    n = max(1, int(np.argmin(crit)))
     price = 2.0 * (m + p) * math.log(T) / T
-    reason = (
+    crit = cc[nn] ** 2 + nn * price
+    n_bauer = max(1, int(np.argmin(crit)))
+    # saturated correlations (1 - c^2 below 1e-3: states the data determine almost
+    # without noise, as with many low-noise accelerometers) make the criterion rise
+    # from n = 0, since no state can lower a squared correlation that stays at 1: the
+    # minimum is then taken above them
+    n_sat = int(np.sum(1.0 - cc[: n_top + 1] ** 2 < 1e-3))
+    head = (
         f"Bauer's singular value criterion (Automatica 37, 2001) on the canonical "
-        f"correlations of {i} block rows, T = {T}: minimum at order {n} of {n_top} "
-        f"(correlations {n} and {n + 1}: {cc[n - 1]:.3g}, {cc[n]:.3g}); a state is kept "
-        f"when it lowers the next squared correlation by more than {price:.2g}"
+        f"correlations of {i} block rows, T = {T}"
+    )
+    if n_bauer >= n_sat or n_sat >= n_top:
+        n = min(max(n_bauer, n_sat, 1), n_top)
+        why = f"minimum at order {n} of {n_top}"
+    else:
+        n = n_sat + int(np.argmin(crit[n_sat:]))
+        why = (
+            f"{n_sat} correlations saturated (1 - c^2 < 1e-3), where the criterion "
+            f"alone picks {n_bauer}: minimum above them, at order {n} of {n_top}"
+        )
+    reason = (
+        f"{head}: {why} (correlations {n} and {n + 1}: {cc[n - 1]:.6g}, {cc[n]:.6g}); "
+        f"a state is kept when it lowers the next squared correlation by more than "
+        f"{price:.2g}"
     )
     return n, reason, cc.astype(np.float64), crit.astype(np.float64), i

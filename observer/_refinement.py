@@ -203,13 +203,14 @@ def _refine_poles(
     band: float,
     max_iterations: int,
     max_inserted_modes: int,
-) -> tuple[_Poles, ComplexArray, int]:
+) -> tuple[_Poles, _Poles, ComplexArray, int]:
     """Step 3 of :mod:`observer.subspace`: refine the poles, insert missed modes.
 
     Two output-error passes (flat output weights, then the inverse smoothed residual),
     rounds of missed-mode insertion, then the modes the inputs do not excite go back to
     the subspace step's poles (damped at least 0.1 %) and every pair is held at the
-    record's resolution. Returns the poles, their output shapes and the LM steps taken.
+    record's resolution. Returns the poles, the same before those damping floors, their
+    output shapes and the LM steps taken.
     """
     fs = 1.0 / dt
     # bins up to the band edge, or a little above the fastest mode inside it
@@ -221,9 +222,9 @@ def _refine_poles(
     sp = _spectra(us, ys, dt, f_hi)
     s_max = 2.0 * math.pi * f_hi
     s_sub = poles.s.copy()
-    W = _weights(sp, poles, dt, smooth_hz=0.05, flat=True)
+    W = _weights(sp, poles, dt, flat=True)
     poles, iters, _ = _refine(sp, poles, dt, max(2, max_iterations // 3), s_max, W)
-    W = _weights(sp, poles, dt, smooth_hz=0.05)
+    W = _weights(sp, poles, dt)
     poles, it1, _ = _refine(sp, poles, dt, max_iterations, s_max, W)
     iters += it1
     for _ in range(max_inserted_modes):
@@ -236,16 +237,19 @@ def _refine_poles(
     lay = _layout(poles, sp[0].U.shape[0], len(sp))
     _, contrib, _ = _missing_mode(sp, poles, dt, lay, W)
     idle = contrib < 1e-3 * max(float(np.max(contrib)), 1e-300)
-    # ... but not closer to the unit circle than a damping of 0.1 % (1 mHz for a
-    # real pole): an undamped noise mode would only slow the Kalman filter down
+    # ... but not closer to the unit circle than a damping of 0.1 % (a real pole: a
+    # corner at 2 / T, 1.1 mHz for 1800 s): an undamped noise mode would only slow the
+    # Kalman filter down
+    T = max(x.duration_s for x in sp)
     back = s_sub.copy()
     w = np.abs(back)
     back.real = np.where(
-        poles.real, np.minimum(back.real, -2e-3 * math.pi), np.minimum(back.real, -1e-3 * w)
+        poles.real, np.minimum(back.real, -4.0 * math.pi / T), np.minimum(back.real, -1e-3 * w)
     )
+    unfloored = poles
     poles = _Poles(np.where(idle, back, poles.s), poles.real)
-    poles = _resolution_floor(poles, max(x.duration_s for x in sp))
-    return poles, shapes, iters
+    poles = _resolution_floor(poles, T)
+    return poles, unfloored, shapes, iters
 
 
 def _insert_round(

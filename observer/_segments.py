@@ -6,6 +6,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+import scipy.signal as sig
 
 from .errors import DimensionError, IdentificationError
 from .types import FloatArray
@@ -65,3 +66,54 @@ def _validate(u: Any, y: Any) -> tuple[list[FloatArray], list[FloatArray]]:
     if p < 1:
         raise DimensionError("y has no output channel")
     return us, ys
+
+
+def _check_content(us: list[FloatArray], ys: list[FloatArray]) -> list[str]:
+    """Refuse data that cannot identify anything; return warnings for doubtful data.
+
+    Error: an output channel constant over every segment. Warnings: an input constant
+    over every segment (kept, so that the model's inputs are the caller's), an output
+    that is an exact copy (up to scale and offset) of another, fewer than 1000 samples,
+    an input far from white (Welch spectral flatness below 0.05: modes outside its band
+    are not identified).
+    """
+    warn: list[str] = []
+    for name, segs in (("u", us), ("y", ys)):
+        X = np.hstack([s - s.mean(axis=1, keepdims=True) for s in segs])
+        scale = np.max(np.abs(np.hstack(segs)), axis=1)
+        rms = np.sqrt(np.mean(X**2, axis=1))
+        for j in np.nonzero(rms <= 1e-12 * np.maximum(scale, 1e-300))[0]:
+            if name == "y":
+                raise IdentificationError(
+                    f"output channel {j} is constant: it carries nothing to identify "
+                    f"(a dead sensor?); remove it"
+                )
+            warn.append(f"input {j} is constant: it excites nothing and its B column is 0")
+    Y = np.hstack([s - s.mean(axis=1, keepdims=True) for s in ys])  # no constant row now
+    Yn = Y / np.sqrt(np.sum(Y**2, axis=1, keepdims=True))
+    corr = np.abs(Yn @ Yn.T)
+    for a, b in zip(*np.nonzero(np.triu(corr, 1) > 1.0 - 1e-10), strict=True):
+        warn.append(
+            f"output {b} is a copy of output {a} (correlation {corr[a, b]:.12f}): "
+            f"it adds no information"
+        )
+    n_total = sum(s.shape[1] for s in us)
+    if n_total < 1000:
+        warn.append(
+            f"only {n_total} samples: the order, the damping and the fit figures are "
+            f"uncertain (1000 samples or more recommended)"
+        )
+    for ch in range(us[0].shape[0]):
+        flat = []
+        for s in us:
+            x = s[ch] - s[ch].mean()
+            if x.size >= 64 and np.any(x != 0):
+                _, P = sig.welch(x, nperseg=min(256, x.size // 4))
+                P = P[1:]
+                flat.append(float(np.exp(np.mean(np.log(np.maximum(P, 1e-300)))) / np.mean(P)))
+        if flat and max(flat) < 0.05:
+            warn.append(
+                f"input {ch} is far from white (spectral flatness {max(flat):.3f}): "
+                f"modes outside its band are not identified"
+            )
+    return warn

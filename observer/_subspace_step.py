@@ -38,8 +38,10 @@ def _band_hz(us: list[FloatArray], ys: list[FloatArray], fs_hz: float) -> tuple[
     peak = 0.0
     for u, y in zip(us, ys, strict=True):
         n = u.shape[1]
-        # resolution near 0.01 Hz: lightly damped modes are narrow peaks
-        nper = int(min(n // 4, 2 ** max(8, math.ceil(math.log2(max(fs_hz * 80.0, 2.0))))))
+        # fine resolution (lightly damped modes are narrow peaks), at least 7 averages;
+        # in samples and not in seconds so that it does not depend on the time unit
+        # (4096 samples: 0.012 Hz at the IP bench's 50 Hz)
+        nper = min(n // 4, 4096)
         if nper < 32:
             continue
         f, Pyy = sig.welch(y, fs=fs_hz, nperseg=nper)

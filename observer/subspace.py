@@ -36,12 +36,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ._blas import one_blas_thread
-from ._modal_regression import _blocks
+from ._modal_regression import ComplexArray, _blocks, _Poles
+from ._model_fit import fit_percent, simulation_residuals
 from ._noise import _stochastic
 from ._order import _choose_order
 from ._realisation import _realise
 from ._refinement import _refine_poles
-from ._segments import _validate
+from ._segments import _check_content, _validate
 from ._subspace_step import _band_hz, _decimate, _poles_from_gamma, _select_poles, _subspace
 from .errors import DimensionError, IdentificationError
 from .types import FloatArray, StateSpaceModel
@@ -78,7 +79,17 @@ class IdentificationResult:
         Upper edge of the band of interest found in the data.
     fit_percent : (p,) array
         Simulation fit ``100 (1 - |y - y_sim| / |y - mean y|)`` per output on the
-        estimation data (deterministic part only, initial states estimated).
+        estimation data, of the returned model itself (``y_sim`` its response to the
+        inputs from rest in each segment, each segment's mean residual removed).
+    prediction_fit_percent : (p,) array
+        The same for the returned model's one-step prediction (``K``, from rest);
+        never below the simulation fit, since ``K = 0`` is one of the candidates.
+    steps : tuple of str
+        The post-processing steps applied and why (each kept only when it does not
+        lower the mean simulation fit on the estimation data), and the noise model.
+    warnings : tuple of str
+        What is doubtful about the data (a constant input, an output that copies
+        another, a short record, an input far from white); empty when nothing is.
     refinement_iterations : int
         Levenberg-Marquardt steps taken in the refinement (0 when disabled).
     timings_s : dict
@@ -101,6 +112,9 @@ class IdentificationResult:
     band_hz: float
     fit_percent: FloatArray
     refinement_iterations: int
+    prediction_fit_percent: FloatArray = field(default_factory=lambda: np.zeros(0))
+    steps: tuple[str, ...] = ()
+    warnings: tuple[str, ...] = ()
     timings_s: dict[str, float] = field(default_factory=dict)
     canonical_correlations: FloatArray | None = None
     order_criterion: FloatArray | None = None
@@ -251,6 +265,44 @@ def _unscale(
     )
 
 
+def _best_realisation(
+    data: _Data, variants: list[tuple[str, _Poles, ComplexArray]], dt: float
+) -> tuple[
+    tuple[FloatArray, FloatArray, FloatArray, FloatArray],
+    list[FloatArray],
+    FloatArray,
+    list[str],
+    _Poles,
+]:
+    """Realise each pole set, keep the one whose returned model fits best.
+
+    ``variants`` runs from the most processed (refined, damping floors) to the least
+    (the subspace step's poles); a step is kept only when its model's mean simulation
+    fit on the estimation data is not lower (ties keep it). Returns the matrices, the
+    residual per segment, the fit per output, the steps' account and the poles.
+    """
+    best: tuple[float, int] | None = None
+    out = []
+    for k, (_, poles, shapes) in enumerate(variants):
+        A, B, C, D, _ = _realise(data.us, data.ys, poles, shapes, dt)
+        res = simulation_residuals(A, B, C, D, data.us, data.ys)
+        fit = fit_percent(res, data.ys)
+        out.append(((A, B, C, D), res, fit, poles))
+        score = float(np.mean(fit))
+        if best is None or score > best[0] + 1e-9:
+            best = (score, k)
+    assert best is not None
+    k = best[1]
+    scores = ", ".join(
+        f"{label} {float(np.mean(o[2])):.2f} %"
+        for (label, _, _), o in zip(variants, out, strict=True)
+    )
+    steps = [f"{variants[k][0]} kept (mean simulation fit on the estimation data: {scores})"]
+    steps.append("rank-one residue per mode (one state pair per mode)")
+    mats, res, fit, poles = out[k]
+    return mats, res, fit, steps, poles
+
+
 # --------------------------------------------------------------------------- public
 
 
@@ -357,6 +409,7 @@ def n4sid(
     timer = _Timer(progress)
     dt = _check_arguments(dt_s, weighting, order, decimation)
     us, ys = _validate(u, y)
+    data_warnings = _check_content(us, ys)
     data = _prepare(us, ys, dt, decimation)
     timer.tick("prepare", 0.1)
 
@@ -373,18 +426,22 @@ def n4sid(
     lam, shapes = _poles_from_gamma(U, s, n, data.p)
     poles, shapes = _select_poles(lam, shapes, dt * data.q, enforce_stability)
     iters = 0
+    variants = [("subspace poles", poles, shapes)]
     if refine and np.any(~poles.real):
-        poles, shapes, iters = _refine_poles(
+        floored, unfloored, shapes_r, iters = _refine_poles(
             data.us, data.ys, poles, shapes, dt, data.band, max_iterations, max_inserted_modes
         )
+        variants.insert(0, ("refined poles", unfloored, shapes_r))
+        if not np.array_equal(floored.s, unfloored.s):
+            variants.insert(0, ("refined poles with damping floors", floored, shapes_r))
     timer.tick("refine", 0.75)
 
-    A, B, C, D, res_segs = _realise(data.us, data.ys, poles, shapes, dt)
-    err = np.sqrt(sum(np.sum(r**2, axis=1) for r in res_segs))
-    ref = np.sqrt(sum(np.sum(b**2, axis=1) for b in data.ys))
-    fit = 100.0 * (1.0 - err / np.maximum(ref, 1e-300))
+    (A, B, C, D), res_segs, fit, steps, poles = _best_realisation(data, variants, dt)
     timer.tick("native", 0.85)
-    K, Re, noise_reason = _stochastic(A, C, res_segs, _blocks(poles))
+    K, Re, noise_reason, pred_fit = _stochastic(
+        (A, B, C, D), data.us, data.ys, res_segs, _blocks(poles)
+    )
+    steps.append(noise_reason)
     timer.tick("stochastic", 1.0)
 
     model = _unscale(
@@ -409,6 +466,9 @@ def n4sid(
         decimation=data.q,
         band_hz=data.band,
         fit_percent=np.asarray(fit, dtype=np.float64),
+        prediction_fit_percent=np.asarray(pred_fit, dtype=np.float64),
+        steps=tuple(steps),
+        warnings=tuple(data_warnings),
         refinement_iterations=iters,
         timings_s=timer.timings,
         canonical_correlations=None if n_choice is None else n_choice[2],
