@@ -17,7 +17,8 @@ peak RSS are its own. Methods: ours at the demo order and with ``order=None``, s
 N4SID, MOESP, CVA, PARSIM-K (``SS_f`` = the demo's block rows, 21 and 20) and nfoursid.
 PARSIM-K takes about two minutes on the flexible structure: ``--skip sippy-PARSIM-K``.
 
-Usage: ``.venv/bin/python bench/real_data.py [--data DIR] [--skip a,b] [--only ours]``.
+Usage: ``.venv/bin/python bench/real_data.py [--data DIR] [--skip a,b] [--only ours]
+[--scan 16,24,32,40]`` (``--scan``: ours at more fixed orders, for order=None's check).
 Threads: OPENBLAS/OMP set to 1 for every process (``--threads 0`` leaves them).
 """
 
@@ -71,6 +72,8 @@ def worker(args: argparse.Namespace) -> None:
         sys.path.insert(0, str(ROOT))
         from observer import n4sid
 
+        if "=" in method and "None" not in method:
+            order = int(method.split("=")[1])
         res = n4sid(ue, ye, dt_s=dt, order=None if "None" in method else order)
         mod = res.model
         A, B, C, D, K = mod.A, mod.B, mod.C, mod.D, mod.K
@@ -186,6 +189,9 @@ def main() -> int:
     ap.add_argument("--skip", default="", help="methods to leave out, comma separated")
     ap.add_argument("--only", default="", help="only these methods, comma separated")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument(
+        "--scan", default="", help="also ours at these fixed orders (order=None's check)"
+    )
     args = ap.parse_args()
     if args.worker:
         worker(args)
@@ -196,6 +202,7 @@ def main() -> int:
         for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
             env[var] = str(args.threads)
     methods = [m for m in METHODS if m not in args.skip.split(",")]
+    methods += [f"ours order={k}" for k in args.scan.split(",") if k]
     if args.only:
         methods = [m for m in methods if m in args.only.split(",")]
     if not ANCHOR_PY.exists():

@@ -39,7 +39,7 @@ def _dare_gains(
     negative at the resonances.
 
     Returns ``(K, innovation covariance, R scale)`` for the fitted ``R`` and for ``R``
-    scaled by 1e2 and 1e4 (a filter that trusts the model more: the noise model is
+    scaled by 10 to 1e6 (a filter that trusts the model more: the noise model is
     approximate when the residual holds dynamics the model lacks), and the reason.
     """
     n = C.shape[1]
@@ -54,7 +54,7 @@ def _dare_gains(
     var = np.maximum(np.mean(np.hstack(res_segs) ** 2, axis=1), 1e-12)
     driven = int(np.sum(theta[:nb] > 1e-5 * max(float(np.max(theta[:nb], initial=0.0)), 0.0)))
     out = []
-    for scale in (1.0, 1e2, 1e4):
+    for scale in (1.0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6):
         for floor in (1e-6, 1e-4, 1e-2):
             R = scale * np.diag(np.maximum(theta[nb:], floor * var))
             got = _dare_gain(A, C, Q, R)
@@ -99,9 +99,10 @@ def _stochastic(
     Candidates: the DARE gains of :func:`_dare_gains` and ``K = 0`` (the output-error
     model, whose prediction is its simulation), so that ``K`` never makes prediction
     worse than no ``K``. Each predicts the estimation data from ``x[0] = 0`` (K = 0:
-    ``res_segs``, the simulation residual). Returns ``K``, the innovation covariance
-    (the sample covariance of the simulation residual when K = 0 wins, else the
-    DARE's), the reason and the prediction fit per output.
+    ``res_segs``, the simulation residual). A winning DARE gain is then refitted from
+    the innovations (:func:`_gain_gauss_newton`). Returns ``K``, the innovation
+    covariance (the sample covariance of the chosen predictor's errors, or the DARE's
+    when no refit step was taken), the reason and the prediction fit per output.
     """
     A, B, C, D = mats
     p, n = C.shape
@@ -115,11 +116,19 @@ def _stochastic(
             tag = "DARE" if scale == 1.0 else f"DARE with R x {scale:.0e}"
             best, best_fit = (K, Re, tag), fit
     oe = float(np.mean(fit_percent(res_segs, ys)))
+    K, Re, tag = best
+    if tag != "K = 0":
+        K, steps = _gain_gauss_newton(mats, us, ys, K)
+        if steps:
+            e = np.hstack(prediction_residuals(A, B, C, D, K, us, ys))
+            Re = (e @ e.T) / e.shape[1]
+            best_fit = fit_percent(prediction_residuals(A, B, C, D, K, us, ys), ys)
+            tag += f", refitted from the innovations ({steps} Gauss-Newton steps)"
     reason = (
-        f"{why}; {best[2]} chosen: one-step prediction fit {np.mean(best_fit):.1f} % on "
+        f"{why}; {tag} chosen: one-step prediction fit {np.mean(best_fit):.1f} % on "
         f"the estimation data (output-error simulation {oe:.1f} %)"
     )
-    return best[0], best[1], reason, best_fit
+    return K, Re, reason, best_fit
 
 
 def _spectral_noise_fit(
@@ -174,3 +183,75 @@ def _spectral_noise_fit(
         wts = 1.0 / np.maximum(model, 1e-3 * np.maximum(target, 1e-300))
     out: FloatArray = theta
     return out
+
+
+def _gain_gauss_newton(
+    mats: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
+    us: list[FloatArray],
+    ys: list[FloatArray],
+    K: FloatArray,
+    max_iter: int = 4,
+) -> tuple[FloatArray, int]:
+    """Refit ``K`` from the innovations: Gauss-Newton on the one-step prediction error.
+
+    With ``A, B, C, D`` fixed the predictor's error ``e`` has the sensitivity
+    ``de / dK_ij = -C (zI - F)^-1 e_i e_j`` with ``F = A - K C`` (Ljung 1999, *System
+    Identification*, 2nd ed., sec. 10.3, pp. 327-333): in the eigenbasis ``F = V L V^-1``
+    every column is a sum of first-order filters of the innovation channels, and the
+    normal equations are Gram products of those filters. Levenberg-Marquardt damped; a
+    step is kept only when the predictor stays stable and the error on the whole
+    estimation data falls. The Gram uses the last ``max(20 n p, 10000)`` samples of the
+    record (enough for ``n p`` parameters, and the bench's 90,000-sample runs stay
+    fast). Returns ``K`` and the steps taken.
+    """
+    A, B, C, D = mats
+    n, p = K.shape
+    cap = max(20 * n * p, 10000)
+    e_all = prediction_residuals(A, B, C, D, K, us, ys)
+    cost = float(sum(np.sum(e**2) for e in e_all))
+    mu = 1e-3
+    steps = 0
+    for _ in range(max_iter):
+        lam, V = la.eig(A - K @ C)
+        W = la.inv(V)
+        CV = C @ V
+        Phi = np.zeros((n * p, n * p), dtype=np.complex128)
+        Ge = np.zeros((n * p, p), dtype=np.complex128)
+        left = cap
+        for e in e_all[::-1]:
+            if left <= 0:
+                break
+            seg = e[:, -min(left, e.shape[1]) :].astype(np.complex128)
+            left -= seg.shape[1]
+            Fm = np.empty((seg.shape[1], n, p), dtype=np.complex128)
+            for k in range(n):
+                Fm[:, k, :] = sig.lfilter(
+                    np.array([0.0, 1.0 + 0j]), np.array([1.0, -lam[k]]), seg, axis=1
+                ).T
+            Fm2 = Fm.reshape(seg.shape[1], n * p)
+            Phi += Fm2.T @ Fm2
+            Ge += Fm2.T @ seg.real.T
+        P4 = Phi.reshape(n, p, n, p)
+        H = np.einsum("kjlm,kl,ki,lh->ijhm", P4, CV.T @ CV, W, W, optimize=True)
+        H = H.reshape(n * p, n * p).real
+        b = -np.einsum("ok,ki,kjo->ij", CV, W, Ge.reshape(n, p, p), optimize=True).real.ravel()
+        dg = np.maximum(np.diag(H), 1e-12 * max(float(np.max(np.diag(H))), 1e-300))
+        moved = False
+        for _ in range(6):
+            try:
+                Kn = K - np.linalg.solve(H + mu * np.diag(dg), b).reshape(n, p)
+            except np.linalg.LinAlgError:
+                mu *= 4
+                continue
+            if np.max(np.abs(la.eigvals(A - Kn @ C))) < 1.0:
+                en = prediction_residuals(A, B, C, D, Kn, us, ys)
+                cn = float(sum(np.sum(e**2) for e in en))
+                if cn < cost:
+                    rel = (cost - cn) / cost
+                    K, e_all, cost, mu, moved = Kn, en, cn, mu / 3, True
+                    steps += 1
+                    break
+            mu *= 4
+        if not moved or rel < 1e-2:
+            break
+    return K, steps
