@@ -237,7 +237,7 @@ def _gain_gauss_newton(
         b = -np.einsum("ok,ki,kjo->ij", CV, W, Ge.reshape(n, p, p), optimize=True).real.ravel()
         dg = np.maximum(np.diag(H), 1e-12 * max(float(np.max(np.diag(H))), 1e-300))
         moved = False
-        for _ in range(6):
+        for _ in range(12):
             try:
                 Kn = K - np.linalg.solve(H + mu * np.diag(dg), b).reshape(n, p)
             except np.linalg.LinAlgError:
