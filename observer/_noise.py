@@ -39,7 +39,7 @@ def _dare_gains(
     negative at the resonances.
 
     Returns ``(K, innovation covariance, R scale)`` for the fitted ``R`` and for ``R``
-    scaled by 10 to 1e6 (a filter that trusts the model more: the noise model is
+    scaled by 1e2 to 1e6 (a filter that trusts the model more: the noise model is
     approximate when the residual holds dynamics the model lacks), and the reason.
     """
     n = C.shape[1]
@@ -54,7 +54,7 @@ def _dare_gains(
     var = np.maximum(np.mean(np.hstack(res_segs) ** 2, axis=1), 1e-12)
     driven = int(np.sum(theta[:nb] > 1e-5 * max(float(np.max(theta[:nb], initial=0.0)), 0.0)))
     out = []
-    for scale in (1.0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6):
+    for scale in (1.0, 1e2, 1e4, 1e5, 1e6):
         for floor in (1e-6, 1e-4, 1e-2):
             R = scale * np.diag(np.maximum(theta[nb:], floor * var))
             got = _dare_gain(A, C, Q, R)
@@ -118,11 +118,12 @@ def _stochastic(
     oe = float(np.mean(fit_percent(res_segs, ys)))
     K, Re, tag = best
     if tag != "K = 0":
-        K, steps = _gain_gauss_newton(mats, us, ys, K)
-        if steps:
-            e = np.hstack(prediction_residuals(A, B, C, D, K, us, ys))
-            Re = (e @ e.T) / e.shape[1]
-            best_fit = fit_percent(prediction_residuals(A, B, C, D, K, us, ys), ys)
+        Kg, steps = _gain_gauss_newton(mats, us, ys, K)
+        eg = prediction_residuals(A, B, C, D, Kg, us, ys)
+        fit_g = fit_percent(eg, ys)
+        if steps and float(np.mean(fit_g)) > float(np.mean(best_fit)):
+            e = np.hstack(eg)
+            K, Re, best_fit = Kg, (e @ e.T) / e.shape[1], fit_g
             tag += f", refitted from the innovations ({steps} Gauss-Newton steps)"
     reason = (
         f"{why}; {tag} chosen: one-step prediction fit {np.mean(best_fit):.1f} % on "
@@ -199,14 +200,26 @@ def _gain_gauss_newton(
     Identification*, 2nd ed., sec. 10.3, pp. 327-333): in the eigenbasis ``F = V L V^-1``
     every column is a sum of first-order filters of the innovation channels, and the
     normal equations are Gram products of those filters. Levenberg-Marquardt damped; a
-    step is kept only when the predictor stays stable and the error on the whole
-    estimation data falls. The Gram uses the last ``max(20 n p, 10000)`` samples of the
-    record (enough for ``n p`` parameters, and the bench's 90,000-sample runs stay
-    fast). Returns ``K`` and the steps taken.
+    step is kept only when the predictor stays stable and the error falls. Everything
+    runs on the last ``max(20 n p, 10000)`` samples of the record (enough for ``n p``
+    parameters; the bench's 90,000-sample runs stay fast); the caller checks the
+    result on the whole estimation data. Returns ``K`` and the steps taken.
     """
     A, B, C, D = mats
     n, p = K.shape
     cap = max(20 * n * p, 10000)
+    # the window: the last cap samples, taken from the last segments
+    us_w: list[FloatArray] = []
+    ys_w: list[FloatArray] = []
+    left = cap
+    for u, y in zip(us[::-1], ys[::-1], strict=True):
+        if left <= 0:
+            break
+        k = min(left, u.shape[1])
+        us_w.insert(0, u[:, -k:])
+        ys_w.insert(0, y[:, -k:])
+        left -= k
+    us, ys = us_w, ys_w
     e_all = prediction_residuals(A, B, C, D, K, us, ys)
     cost = float(sum(np.sum(e**2) for e in e_all))
     mu = 1e-3
@@ -217,12 +230,8 @@ def _gain_gauss_newton(
         CV = C @ V
         Phi = np.zeros((n * p, n * p), dtype=np.complex128)
         Ge = np.zeros((n * p, p), dtype=np.complex128)
-        left = cap
-        for e in e_all[::-1]:
-            if left <= 0:
-                break
-            seg = e[:, -min(left, e.shape[1]) :].astype(np.complex128)
-            left -= seg.shape[1]
+        for e in e_all:
+            seg = e.astype(np.complex128)
             Fm = np.empty((seg.shape[1], n, p), dtype=np.complex128)
             for k in range(n):
                 Fm[:, k, :] = sig.lfilter(
