@@ -431,7 +431,10 @@ def n4sid(
         floored, unfloored, shapes_r, iters = _refine_poles(
             data.us, data.ys, poles, shapes, dt, data.band, max_iterations, max_inserted_modes
         )
-        variants.insert(0, ("refined poles", unfloored, shapes_r))
+        # the refinement itself is always kept: on the bench's ty experiment the
+        # subspace poles simulate better from rest (32 % against -212 %) but miss two
+        # of the seven modes; only the damping floors compete on the fit
+        variants = [("refined poles", unfloored, shapes_r)]
         if not np.array_equal(floored.s, unfloored.s):
             variants.insert(0, ("refined poles with damping floors", floored, shapes_r))
     timer.tick("refine", 0.75)
