@@ -14,7 +14,6 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ._modal_regression import (
-    ComplexArray,
     _active_cols,
     _Block,
     _Fit,
@@ -26,7 +25,7 @@ from ._modal_regression import (
     _project,
     _ri,
 )
-from .types import FloatArray
+from .types import ComplexArray, FloatArray
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,6 @@ from numpy.typing import NDArray
 
 from ._frequency_fit import _fproject, _Spectra
 from ._modal_regression import (
-    ComplexArray,
     _group_rise,
     _lam,
     _Layout,
@@ -24,7 +23,7 @@ from ._modal_regression import (
     _Poles,
     _ri,
 )
-from .types import FloatArray
+from .types import ComplexArray, FloatArray
 
 
 def _missing_mode(

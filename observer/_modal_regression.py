@@ -17,9 +17,7 @@ import scipy.signal as sig
 from numpy.typing import NDArray
 
 from .errors import NumericalError
-from .types import FloatArray
-
-ComplexArray = NDArray[np.complex128]
+from .types import ComplexArray, FloatArray
 
 
 @dataclass(frozen=True)

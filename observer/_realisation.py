@@ -12,7 +12,6 @@ import math
 import numpy as np
 
 from ._modal_regression import (
-    ComplexArray,
     _active_cols,
     _Block,
     _lam,
@@ -22,7 +21,7 @@ from ._modal_regression import (
     _project,
     _tphi,
 )
-from .types import FloatArray
+from .types import ComplexArray, FloatArray
 
 
 def _realise(

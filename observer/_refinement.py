@@ -18,7 +18,6 @@ from numpy.typing import NDArray
 from ._frequency_fit import _fproject, _mode_parts, _Spectra, _spectra, _weights
 from ._insertion import _least_needed, _missing_mode, _swap
 from ._modal_regression import (
-    ComplexArray,
     _Fit,
     _group_rise,
     _lam,
@@ -29,7 +28,7 @@ from ._modal_regression import (
     _ri,
     _s_of,
 )
-from .types import FloatArray
+from .types import ComplexArray, FloatArray
 
 
 def _refine(

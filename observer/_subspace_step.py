@@ -18,9 +18,9 @@ import numpy as np
 import scipy.linalg as la
 import scipy.signal as sig
 
-from ._modal_regression import ComplexArray, _Poles, _to_s
+from ._modal_regression import _Poles, _to_s
 from .errors import NumericalError
-from .types import FloatArray
+from .types import ComplexArray, FloatArray
 
 
 def _band_hz(us: list[FloatArray], ys: list[FloatArray], fs_hz: float) -> tuple[float, float]:

@@ -35,8 +35,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._blas import one_blas_thread
-from ._modal_regression import ComplexArray, _blocks, _Poles
+from ._modal_regression import _blocks, _Poles
 from ._model_fit import fit_percent, simulation_residuals
 from ._noise import _stochastic
 from ._order import _choose_order
@@ -44,8 +43,9 @@ from ._realisation import _realise
 from ._refinement import _refine_poles
 from ._segments import _check_content, _validate
 from ._subspace_step import _band_hz, _decimate, _poles_from_gamma, _select_poles, _subspace
+from ._threads import one_blas_thread
 from .errors import DimensionError, IdentificationError
-from .types import FloatArray, StateSpaceModel
+from .types import ComplexArray, FloatArray, StateSpaceModel
 
 __all__ = ["IdentificationResult", "n4sid"]
 
@@ -314,7 +314,7 @@ def _one_blas_thread(func: Callable[..., IdentificationResult]) -> Any:
     computing: measured on the 2-core machines, the bench plant's 1800 s experiment took
     1.6 s with one OpenBLAS thread and 2.7 s (quiet machine) to 10 s (loaded machine)
     with two. The limit is scoped to the call and shared with concurrent callers
-    (:func:`observer._blas.one_blas_thread`).
+    (:func:`observer._threads.one_blas_thread`).
     """
 
     @functools.wraps(func)
