@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import scipy.io as sio
 import scipy.signal as sig
-from test_subspace import modal_plant, simulate
+from plants import modal_plant, simulate
 
 from observer import IdentificationError, n4sid
 from observer.types import StateSpaceModel

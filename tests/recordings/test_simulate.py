@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import scipy.linalg as la
 import scipy.signal as sig
+from plants import match_nearest
 from scipy.optimize import linear_sum_assignment
 
 import observer
@@ -29,12 +30,6 @@ G = 9.81
 @pytest.fixture(scope="module")
 def plant():  # type: ignore[no-untyped-def]
     return superattenuator_plant(0)
-
-
-def _match(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    cost = np.abs(a[:, None] - b[None, :])
-    r, c = linear_sum_assignment(cost)
-    return a[r], b[c]
 
 
 def test_single_pendulum_is_sqrt_g_over_l() -> None:
@@ -66,11 +61,11 @@ def test_state_matrix_poles_are_the_analytic_modes(plant) -> None:  # type: igno
     """eig(A_c) against -zeta w +- i w sqrt(1 - zeta^2) from K phi = w^2 M phi."""
     s_num = la.eigvals(plant.A_c)
     s_ana = plant.poles_continuous()
-    a, b = _match(s_num, s_ana)
+    a, b = match_nearest(s_num, s_ana)
     np.testing.assert_allclose(a, b, rtol=1e-8, atol=1e-10)
     # and the zero-order hold: z = exp(s dt)
     z_num = la.eigvals(plant.A_d)
-    a, b = _match(z_num, np.exp(s_ana * plant.dt_s))
+    a, b = match_nearest(z_num, np.exp(s_ana * plant.dt_s))
     np.testing.assert_allclose(a, b, rtol=0, atol=1e-10)
 
 
