@@ -1,6 +1,7 @@
 """modescope observer core: pure numerics for identification and modal observers.
 
-Imports numpy and scipy only (python-control in :mod:`observer.interop` alone). The array
+Imports numpy and scipy (python-control lazily, in :mod:`observer.interop` and
+:mod:`observer.lqg`). The array
 aliases (``FloatArray`` ...) are exported for recordings and server, which must not
 define their own.
 """
@@ -31,6 +32,19 @@ from .kalman import (
     observer_system,
     steady_state_kalman,
 )
+from .lqg import (
+    ControllerDesignError,
+    ControllerSections,
+    LqgController,
+    ModeDamping,
+    NonRobustLoopError,
+    NotStabilizableError,
+    controller_document,
+    controller_sections,
+    lqg_regulator,
+    resample_controller,
+    tune_lqg,
+)
 from .modal import continuous_pole, modal_form, mode_table
 from .subspace import IdentificationResult, n4sid
 from .tracking import (
@@ -48,6 +62,8 @@ __all__ = [
     "BoolArray",
     "Calibration",
     "ComplexArray",
+    "ControllerDesignError",
+    "ControllerSections",
     "DimensionError",
     "FloatArray",
     "IdentificationError",
@@ -55,11 +71,15 @@ __all__ = [
     "IntArray",
     "KalmanGains",
     "KalmanObserver",
+    "LqgController",
     "ModalModel",
     "Mode",
+    "ModeDamping",
     "ModeEstimate",
     "ModelDocumentError",
+    "NonRobustLoopError",
     "NotObservableError",
+    "NotStabilizableError",
     "NumericalError",
     "ObservabilityReport",
     "ObserverError",
@@ -70,12 +90,15 @@ __all__ = [
     "calibrate",
     "continuous_pole",
     "controllability_gramian",
+    "controller_document",
+    "controller_sections",
     "damping_uncertainty",
     "drift_score",
     "frequency_uncertainty",
     "from_control",
     "hankel_singular_values",
     "load_model_file",
+    "lqg_regulator",
     "modal_form",
     "mode_table",
     "model_from_document",
@@ -84,10 +107,12 @@ __all__ = [
     "observability",
     "observability_gramian",
     "observer_system",
+    "resample_controller",
     "spectral_radius",
     "steady_state_kalman",
     "summarize_model",
     "to_control",
     "track_modes",
     "transfer_function_estimate",
+    "tune_lqg",
 ]

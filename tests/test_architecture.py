@@ -15,7 +15,16 @@ STDLIB = set(sys.stdlib_module_names)
 ALLOWED: dict[str, set[str]] = {
     # threadpoolctl: n4sid scopes BLAS to one thread (small matrices; measured 2-6x faster)
     "observer": {"numpy", "scipy", "threadpoolctl", "observer"},
-    "recordings": {"numpy", "scipy", "mcap", "zstandard", "lz4", "orjson", "observer", "recordings"},
+    "recordings": {
+        "numpy",
+        "scipy",
+        "mcap",
+        "zstandard",
+        "lz4",
+        "orjson",
+        "observer",
+        "recordings",
+    },
     "server": {
         "numpy",
         "scipy",
@@ -32,9 +41,10 @@ ALLOWED: dict[str, set[str]] = {
         "server",
     },
 }
-# python-control is allowed in exactly one interop module of observer
+# python-control is allowed in observer's interop module and the LQG design (dlqr)
 EXTRA = {
     ROOT / "observer" / "interop.py": {"control"},
+    ROOT / "observer" / "lqg.py": {"control"},
     # gwpy (and the h5py under it) in the one module that reads frame files
     ROOT / "recordings" / "importers" / "_frames.py": {"gwpy", "h5py"},
 }
