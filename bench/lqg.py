@@ -37,6 +37,7 @@ import scipy.signal as sig
 from scipy.optimize import linear_sum_assignment
 
 from observer import (
+    ControllerDesignError,
     LqgController,
     StateSpaceModel,
     modal_form,
@@ -58,7 +59,7 @@ from recordings.sim.timedomain import ground_motion, run_modal
 
 DOFS = ("x", "z", "ty")
 BAND_HZ = (0.05, 0.5)
-EFFORT = (1.0, 1.0, 0.3)  # N, N, N m: the coils' drive budget (Bryson's rule)
+EFFORT = (1.0, 1.0, 1.0)  # N, N, N m: the coils' drive budget (Bryson's rule)
 
 
 def exact_model(plant: Plant) -> StateSpaceModel:
@@ -187,7 +188,12 @@ def run_plant(label: str, plant: Plant, args: argparse.Namespace) -> list[bool]:
         tg = targeted(plant, args, siso_modes)
         idx = model_modes(plant, model, list(tg))
         t = time.perf_counter()
-        res: LqgController = tune_lqg(model, {idx[k]: z for k, z in tg.items()}, EFFORT)
+        try:
+            res: LqgController = tune_lqg(model, {idx[k]: z for k, z in tg.items()}, EFFORT)
+        except ControllerDesignError as exc:
+            print(f"-- {kind} model: REFUSED: {exc}")
+            ok.append(False)
+            continue
         dt = time.perf_counter() - t
         rms_lqg = band_rms(plant, res.controller, g, noise, warm)
         pm = plant_margin(plant, res.controller)
@@ -222,8 +228,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, nargs="*", default=[1, 2, 3], help="family members")
     ap.add_argument("--target", type=float, default=0.15, help="IP modes' target damping")
-    ap.add_argument("--chain-target", type=float, default=0.15, help="in-band chain modes'")
-    ap.add_argument("--siso-factor", type=float, default=1.5, help="chain modes vs SISO")
+    ap.add_argument("--chain-target", type=float, default=0.0, help="in-band chain modes' floor")
+    ap.add_argument("--siso-factor", type=float, default=1.2, help="chain modes vs SISO")
     ap.add_argument("--experiment-s", type=float, default=1800.0)
     ap.add_argument("--duration-s", type=float, default=3600.0, help="closed-loop simulation")
     ap.add_argument("--sim-seed", type=int, default=11)
