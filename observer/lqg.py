@@ -282,6 +282,7 @@ def tune_lqg(
             )
         targets[int(i)] = zt
     check.positive_number("tolerance", tolerance)
+    check.positive_integer("max_iterations", max_iterations)
     idx = np.array(sorted(targets))
     zt_arr = np.array([targets[i] for i in idx])
     z0 = np.array([mm.modes[i].damping_ratio for i in idx])

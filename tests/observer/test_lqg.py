@@ -210,6 +210,13 @@ def test_refuses_a_target_out_of_range(target, match):
         tune_lqg(oscillator(zeta=0.01), {0: target}, 1.0)
 
 
+def test_refuses_no_target_and_no_iterations():
+    with pytest.raises(ControllerDesignError, match="empty"):
+        tune_lqg(oscillator(), {}, 1.0)
+    with pytest.raises(ValueError, match="max_iterations"):
+        tune_lqg(oscillator(), {0: 0.2}, 1.0, max_iterations=0)
+
+
 def test_refuses_an_unknown_mode():
     with pytest.raises(ControllerDesignError, match="not in the model's mode table"):
         tune_lqg(oscillator(), {3: 0.2}, 1.0)
