@@ -152,6 +152,26 @@ def plant_margin(plant: Plant, ctrl: StateSpaceModel) -> float:
     return min(disk_margin(S_in)[0], disk_margin(S_out)[0])
 
 
+def plant_damping(plant: Plant, res: LqgController, modes: list[int]) -> list[float]:
+    """Damping on the true plant of each targeted mode: the true loop's pole nearest the
+    pole the design predicts for it (Hungarian on ``|ln(s / s_predicted)|``), so a mode
+    damped on the model but not on the plant shows as such."""
+    z = la.eigvals(closed_loop(plant, res.controller)[0])
+    s = np.log(z[z.imag >= 0].astype(complex)) * plant.sample_rate_hz
+    pred = []
+    for i in modes:
+        md = res.modes[i]
+        w = 2 * np.pi * md.closed_frequency_hz
+        zeta = md.closed_damping_ratio
+        pred.append(complex(-zeta * w, w * np.sqrt(max(1 - zeta * zeta, 0.0))))
+    cost = np.abs(np.log(s[None, :] / np.array(pred)[:, None]))
+    r, c = linear_sum_assignment(cost)
+    out = [float("nan")] * len(modes)
+    for a, b in zip(r, c, strict=True):
+        out[a] = float(-s[b].real / abs(s[b]))
+    return out
+
+
 def siso_controller(plant: Plant) -> tuple[StateSpaceModel, list[tuple[float, float]]]:
     loops = damping_loops(plant)
     Ak, Bk, Ck, Dk = loops.state_space()
@@ -200,17 +220,22 @@ def run_plant(label: str, plant: Plant, args: argparse.Namespace) -> list[bool]:
         print(f"-- {kind} model: tuned in {res.iterations} iterations ({dt:.2f} s); disk margin "
               f"{res.disk_margin:.3f} on the model, {pm:.3f} on the true plant; "
               f"peak sigma(S_in) {res.sensitivity_peak:.2f}")  # fmt: skip
-        print(
-            f"   {'mode':6} {'f Hz':>7} {'open':>6} {'SISO':>6} {'target':>6} {'LQG':>6}  within 10 %"
+        print(f"   {'mode':9} {'f Hz':>7} {'open':>6} {'SISO':>6} {'target':>6} {'LQG':>6}  "
+              "within 10 %  on the plant")  # fmt: skip
+        order = sorted(idx.items(), key=lambda kv: kv[1])
+        on_plant = dict(
+            zip(
+                [k for k, _ in order], plant_damping(plant, res, [i for _, i in order]), strict=True
+            )
         )
-        for name, i in sorted(idx.items(), key=lambda kv: kv[1]):
+        for name, i in order:
             md = res.modes[i]
             hit = abs(md.closed_damping_ratio / tg[name] - 1) <= 0.1
             if name in ip:
                 ok.append(hit)
             print(f"   {name:9} {md.frequency_hz:7.4f} {md.damping_ratio:6.3f} "
                   f"{siso_modes[by_name[name].index][1]:6.3f} {tg[name]:6.3f} "
-                  f"{md.closed_damping_ratio:6.3f}  {'yes' if hit else 'NO'}")  # fmt: skip
+                  f"{md.closed_damping_ratio:6.3f}  {'yes' if hit else 'NO ':11}  {on_plant[name]:.3f}")  # fmt: skip
         ok.append(res.disk_margin >= 0.5)
         print(
             f"   band RMS {BAND_HZ[0]}-{BAND_HZ[1]} Hz   {'open':>9} {'SISO':>9} {'LQG':>9}  LQG/SISO"
