@@ -1,6 +1,7 @@
 """modescope observer core: pure numerics for identification and modal observers.
 
-Imports numpy and scipy only (python-control in :mod:`observer.interop` alone). The array
+Imports numpy and scipy (python-control lazily, in :mod:`observer.interop` and
+:mod:`observer.lqg`). The array
 aliases (``FloatArray`` ...) are exported for recordings and server, which must not
 define their own.
 """
@@ -40,6 +41,19 @@ from .kalman import (
     observer_system,
     steady_state_kalman,
 )
+from .lqg import (
+    ControllerDesignError,
+    ControllerSections,
+    LqgController,
+    ModeDamping,
+    NonRobustLoopError,
+    NotStabilizableError,
+    controller_document,
+    controller_sections,
+    lqg_regulator,
+    resample_controller,
+    tune_lqg,
+)
 from .modal import (
     MAX_RESONANCE_DAMPING,
     continuous_pole,
@@ -64,6 +78,8 @@ __all__ = [
     "BoolArray",
     "Calibration",
     "ComplexArray",
+    "ControllerDesignError",
+    "ControllerSections",
     "DimensionError",
     "FloatArray",
     "IdentificationError",
@@ -71,11 +87,15 @@ __all__ = [
     "IntArray",
     "KalmanGains",
     "KalmanObserver",
+    "LqgController",
     "ModalModel",
     "Mode",
+    "ModeDamping",
     "ModeEstimate",
     "ModelDocumentError",
+    "NonRobustLoopError",
     "NotObservableError",
+    "NotStabilizableError",
     "NumericalError",
     "ObservabilityReport",
     "ObserverError",
@@ -86,6 +106,8 @@ __all__ = [
     "calibrate",
     "continuous_pole",
     "controllability_gramian",
+    "controller_document",
+    "controller_sections",
     "cusum_arl",
     "cusum_threshold",
     "cusum_update",
@@ -95,6 +117,7 @@ __all__ = [
     "from_control",
     "hankel_singular_values",
     "load_model_file",
+    "lqg_regulator",
     "modal_form",
     "modal_h2_norms",
     "mode_table",
@@ -106,12 +129,14 @@ __all__ = [
     "observability_gramian",
     "observer_system",
     "rate_threshold",
+    "resample_controller",
     "spectral_radius",
     "steady_state_kalman",
     "summarize_model",
     "to_control",
     "track_modes",
     "transfer_function_estimate",
+    "tune_lqg",
     "whiteness",
     "whiteness_bound",
 ]

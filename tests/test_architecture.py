@@ -40,9 +40,11 @@ ALLOWED: dict[str, set[str]] = {
         "server",
     },
 }
-# python-control is allowed in exactly one interop module of observer
+# python-control is allowed in observer's interop and LQG modules only
 EXTRA = {
     ROOT / "observer" / "interop.py": {"control"},
+    # python-control's dlqr for the LQG regulator
+    ROOT / "observer" / "lqg.py": {"control"},
     # gwpy (and the h5py under it) in the one module that reads frame files
     ROOT / "recordings" / "importers" / "_frames.py": {"gwpy", "h5py"},
     # lz4 (MCAP lz4 chunks) is decompressed in exactly one module of recordings
