@@ -9,6 +9,7 @@ from ._channels import (
     DEFAULT_PATTERN,
     channel_map_from_pattern,
     check_channel_map,
+    parse_channel_map,
     read_channel_map,
 )
 from ._frames import gps_utc_offset_ns
@@ -23,5 +24,6 @@ __all__ = [
     "check_channel_map",
     "gps_utc_offset_ns",
     "import_archive",
+    "parse_channel_map",
     "read_channel_map",
 ]

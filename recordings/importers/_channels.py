@@ -10,7 +10,13 @@ from typing import Final
 from ..errors import ChannelMapError
 from ..schema import TOPICS, field_topic
 
-__all__ = ["DEFAULT_PATTERN", "channel_map_from_pattern", "check_channel_map", "read_channel_map"]
+__all__ = [
+    "DEFAULT_PATTERN",
+    "channel_map_from_pattern",
+    "check_channel_map",
+    "parse_channel_map",
+    "read_channel_map",
+]
 
 DEFAULT_PATTERN: Final = "V1:Sa_{suspension}_F0_{kind}_{dof}_500Hz"
 """The built-in channel name pattern (Virgo superattenuator, top stage F0, 500 Hz)."""
@@ -83,17 +89,32 @@ def read_channel_map(path: str | Path) -> dict[str, str]:
     """
     p = Path(path)
     try:
-        doc = tomllib.loads(p.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        text = p.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
         raise ChannelMapError(f"{p}: not a TOML channel map: {exc}") from None
+    return parse_channel_map(text, where=str(p))
+
+
+def parse_channel_map(text: str, *, where: str = "channel map") -> dict[str, str]:
+    """Parse channel-map TOML text (the format of :func:`read_channel_map`).
+
+    Raises
+    ------
+    ChannelMapError
+        As :func:`read_channel_map`, naming ``where`` instead of a file.
+    """
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ChannelMapError(f"{where}: not a TOML channel map: {exc}") from None
     out: dict[str, str] = {}
     for key, value in doc.items():
         if not isinstance(value, str) or not value.strip():
             raise ChannelMapError(
-                f'{p}: {key} must be a channel name in quotes, e.g. {key} = "V1:..."'
+                f'{where}: {key} must be a channel name in quotes, e.g. {key} = "V1:..."'
             )
         out[key] = value.strip()
-    return check_channel_map(out, where=str(p))
+    return check_channel_map(out, where=where)
 
 
 def check_channel_map(channels: Mapping[str, str], *, where: str = "channel map") -> dict[str, str]:

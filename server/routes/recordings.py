@@ -1,4 +1,4 @@
-"""``/api/recordings``: upload an MCAP file (streamed, size-bounded), list, fetch."""
+"""``/api/recordings``: upload an MCAP or frame file (streamed, size-bounded), list, fetch."""
 
 from __future__ import annotations
 
@@ -10,7 +10,12 @@ from starlette.datastructures import UploadFile
 
 from ..auth import require_token
 from ..schemas import RecordingSummary, errors
-from ..services.errors import BadRequestError, PayloadTooLargeError, UnsupportedMediaError
+from ..services.errors import (
+    BadRequestError,
+    InvalidInputError,
+    PayloadTooLargeError,
+    UnsupportedMediaError,
+)
 from ..services.hub import Hub
 
 router = APIRouter(prefix="/api/recordings", tags=["recordings"])
@@ -23,7 +28,28 @@ _UPLOAD_BODY: dict[str, Any] = {
                 "schema": {
                     "type": "object",
                     "required": ["file"],
-                    "properties": {"file": {"type": "string", "format": "binary"}},
+                    "properties": {
+                        "file": {
+                            "type": "string",
+                            "format": "binary",
+                            "description": "an .mcap recording, or a frame file (.gwf, .h5, "
+                            ".hdf5, .csv, .npz) converted into one",
+                        },
+                        "suspension": {
+                            "type": "string",
+                            "description": "frame files: the suspension (e.g. WE); required",
+                        },
+                        "rate": {
+                            "type": "number",
+                            "description": "frame files: the recording's rate, Hz (default 50)",
+                        },
+                        "channels": {
+                            "type": "string",
+                            "description": "frame files: channel map, TOML text, one line "
+                            'per signal (xLvdt = "V1:Sa_WE_F0_LVDT_X_500Hz"); default: '
+                            "the built-in pattern for the suspension",
+                        },
+                    },
                 }
             }
         },
@@ -42,6 +68,24 @@ async def _check_multipart(request: Request, limit: int) -> None:
         )
 
 
+def _text(value: object) -> str | None:
+    if value is None:
+        return None
+    if not isinstance(value, str):
+        raise BadRequestError("the form fields suspension, rate and channels are text, not files")
+    return value
+
+
+def _rate(value: object) -> float | None:
+    text = _text(value)
+    if text is None or not text.strip():
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise InvalidInputError(f"rate is {text!r}: it must be a number of Hz") from None
+
+
 def _chunks(upload: UploadFile) -> AsyncIterator[bytes]:
     async def gen() -> AsyncIterator[bytes]:
         while chunk := await upload.read(1 << 20):
@@ -53,13 +97,13 @@ def _chunks(upload: UploadFile) -> AsyncIterator[bytes]:
 @router.post(
     "",
     status_code=201,
-    summary="Upload an MCAP recording",
+    summary="Upload an MCAP recording or a frame file to convert into one",
     dependencies=[Depends(require_token)],
     openapi_extra=_UPLOAD_BODY,
     responses=errors(400, 401, 413, 415, 422),
 )
 async def upload_recording(request: Request) -> RecordingSummary:
-    """Validate with the recordings reader and store the file."""
+    """Store an MCAP file, or convert a frame file into one; validate with the reader."""
     hub: Hub = request.app.state.hub
     limit = hub.settings.max_upload_bytes
     await _check_multipart(request, limit)
@@ -68,7 +112,13 @@ async def upload_recording(request: Request) -> RecordingSummary:
         upload = form.get("file")
         if not isinstance(upload, UploadFile):
             raise BadRequestError("the multipart form has no file field named 'file'")
-        summary = await hub.recordings.add_upload(_chunks(upload), upload.filename or "upload.mcap")
+        summary = await hub.recordings.add_upload(
+            _chunks(upload),
+            upload.filename or "upload.mcap",
+            suspension=_text(form.get("suspension")),
+            rate_hz=_rate(form.get("rate")),
+            channels_toml=_text(form.get("channels")),
+        )
     return RecordingSummary(**summary)
 
 
