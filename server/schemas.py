@@ -17,15 +17,21 @@ __all__ = [
     "MODEL_DOCUMENT_SCHEMA",
     "AckRequest",
     "AlarmInfo",
+    "CellScore",
     "ControlRequest",
     "ErrorBody",
     "Health",
     "IdentificationRequest",
     "IdentificationStatus",
     "ModeEntry",
+    "ModelComparison",
     "ModelDetail",
     "ModelSummary",
     "RecordingSummary",
+    "ReferenceCell",
+    "ReferenceCellSummary",
+    "ReferenceDetail",
+    "ReferenceSummary",
     "SessionRequest",
     "SessionState",
     "ShelveRequest",
@@ -174,6 +180,70 @@ class RecordingSummary(_Open):
     signals: list[str]
     name: str = ""
     demo: bool = False
+
+
+class ReferenceCellSummary(_Open):
+    """One transfer function of a reference: output (response B) over input (excitation A)."""
+
+    output: str
+    input: str
+    n_freq: int
+    has_coherence: bool
+
+
+class ReferenceSummary(_Open):
+    """A stored diaggui (DTT XML) reference."""
+
+    id: str
+    name: str
+    suspension: str
+    cells: list[ReferenceCellSummary]
+
+
+class ReferenceCell(_Open):
+    """One measured transfer function, B/A, with its coherence when the file holds it."""
+
+    output: str
+    input: str
+    channel_output: str
+    channel_input: str
+    freq_hz: list[float | None]
+    re: list[float | None]
+    im: list[float | None]
+    coherence: list[float | None] | None
+
+
+class ReferenceDetail(_Open):
+    """``GET /api/references/{id}``."""
+
+    summary: ReferenceSummary
+    cells: list[ReferenceCell]
+
+
+class CellScore(_Open):
+    """A model against a reference on one cell, over the cell's coherent band."""
+
+    output: str
+    input: str
+    n_freq: int = Field(description="Frequencies scored (in the coherent band).")
+    f_min_hz: float
+    f_max_hz: float
+    magnitude_error_db: float = Field(
+        description="Coherence-weighted RMS of 20 log10 |H_model / H_reference|, dB."
+    )
+    phase_error_deg: float = Field(
+        description="Coherence-weighted RMS of the wrapped phase of H_model / H_reference, deg."
+    )
+    coherence: bool = Field(description="Whether the reference file gave the coherence.")
+
+
+class ModelComparison(_Open):
+    """``GET /api/models/{id}/compare?reference=``."""
+
+    model: str
+    reference: str
+    coherence_threshold: float
+    cells: list[CellScore]
 
 
 class IdentificationRequest(BaseModel):

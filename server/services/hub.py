@@ -13,6 +13,7 @@ from .demo import DemoRunner
 from .identify import IdentificationManager
 from .models import ModelStore
 from .recordings import RecordingStore
+from .references import ReferenceStore
 from .sessions import SessionManager
 
 __all__ = ["Hub"]
@@ -39,6 +40,7 @@ class Hub:
         self.recordings = RecordingStore(
             root / "recordings", max_upload_bytes=settings.max_upload_bytes
         )
+        self.references = ReferenceStore(root / "references")
         self.sessions = SessionManager(self)
         self.identifications = IdentificationManager(self)
         self.demo = DemoRunner(self)

@@ -1,0 +1,150 @@
+"""``/api/references``: diaggui (DTT XML) references of a suspension; model comparison."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter, Depends, Query, Request, Response
+from starlette.datastructures import UploadFile
+
+from ..auth import require_token
+from ..schemas import (
+    CellScore,
+    ModelComparison,
+    ReferenceDetail,
+    ReferenceSummary,
+    errors,
+)
+from ..services.errors import BadRequestError, PayloadTooLargeError, UnsupportedMediaError
+from ..services.hub import Hub
+from ..services.references import COHERENCE_THRESHOLD, compare_model
+
+router = APIRouter(tags=["references"])
+
+_UPLOAD_BODY: dict[str, Any] = {
+    "requestBody": {
+        "required": True,
+        "content": {
+            "multipart/form-data": {
+                "schema": {
+                    "type": "object",
+                    "required": ["file", "suspension"],
+                    "properties": {
+                        "file": {
+                            "type": "string",
+                            "format": "binary",
+                            "description": "a diaggui (DTT) .xml file with transfer functions",
+                        },
+                        "suspension": {"type": "string", "description": "e.g. WE"},
+                        "channels": {
+                            "type": "string",
+                            "description": "channel map, TOML text (as for frame files); "
+                            "default: the built-in pattern for the suspension",
+                        },
+                    },
+                }
+            }
+        },
+    }
+}
+
+
+def _text(form: Any, key: str) -> str:
+    value = form.get(key)
+    if value is None:
+        return ""
+    if not isinstance(value, str):
+        raise BadRequestError(f"the form field {key!r} is text, not a file")
+    return value
+
+
+@router.post(
+    "/api/references",
+    status_code=201,
+    summary="Upload a diaggui (DTT XML) transfer-function reference",
+    dependencies=[Depends(require_token)],
+    openapi_extra=_UPLOAD_BODY,
+    responses=errors(400, 401, 413, 415, 422),
+)
+async def upload_reference(request: Request) -> ReferenceSummary:
+    """Read the file's transfer functions (and coherences) and store them."""
+    hub: Hub = request.app.state.hub
+    limit = hub.settings.max_upload_bytes
+    ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    if ctype != "multipart/form-data":
+        raise UnsupportedMediaError("upload the reference as multipart/form-data, field 'file'")
+    if int(request.headers.get("content-length") or 0) > limit + 64 * 1024:
+        raise PayloadTooLargeError(f"the upload is above this server's limit of {limit} bytes")
+    async with request.form(max_files=1, max_part_size=limit) as form:
+        upload = form.get("file")
+        if not isinstance(upload, UploadFile):
+            raise BadRequestError("the multipart form has no file field named 'file'")
+        data = await upload.read(limit + 1)
+        filename = upload.filename or "reference.xml"
+        suspension, channels = _text(form, "suspension"), _text(form, "channels")
+    if len(data) > limit:
+        raise PayloadTooLargeError(f"the upload exceeds this server's limit of {limit} bytes")
+    summary = hub.references.add_upload(
+        data, filename, suspension=suspension, channels_toml=channels
+    )
+    return ReferenceSummary(**summary)
+
+
+@router.get("/api/references", summary="List references")
+async def list_references(request: Request) -> list[ReferenceSummary]:
+    """Every stored reference's summary."""
+    hub: Hub = request.app.state.hub
+    return [ReferenceSummary(**s) for s in hub.references.list()]
+
+
+@router.get(
+    "/api/references/{reference_id}", summary="Fetch a reference", responses=errors(404, 422)
+)
+async def get_reference(reference_id: str, request: Request) -> ReferenceDetail:
+    """Return the summary and the transfer functions, cell by cell."""
+    hub: Hub = request.app.state.hub
+    stored = hub.references.get(reference_id)
+    return ReferenceDetail(summary=ReferenceSummary(**stored["summary"]), cells=stored["cells"])
+
+
+@router.delete(
+    "/api/references/{reference_id}",
+    status_code=204,
+    summary="Delete a reference",
+    dependencies=[Depends(require_token)],
+    responses=errors(401, 404, 422),
+)
+async def delete_reference(reference_id: str, request: Request) -> Response:
+    """Remove a reference from the store."""
+    hub: Hub = request.app.state.hub
+    hub.references.delete(reference_id)
+    return Response(status_code=204)
+
+
+@router.get(
+    "/api/models/{model_id}/compare",
+    summary="Score a model against a reference",
+    responses=errors(404, 422),
+    tags=["models"],
+)
+async def compare(
+    model_id: str,
+    request: Request,
+    reference: str = Query(..., description="The reference's id."),
+) -> ModelComparison:
+    """Weighted RMS log-magnitude (dB) and phase (degrees) error per cell (output, input).
+
+    Over each cell's coherent band: the reference's frequencies below the model's Nyquist
+    frequency whose coherence is at least 0.9 (all of them when the file
+    has no coherence), weighted by the coherence.
+    """
+    hub: Hub = request.app.state.hub
+    entry = hub.models.get(model_id)
+    ref = hub.references.get(reference)
+    cells = compare_model(entry.model, ref)
+    return ModelComparison(
+        model=entry.id,
+        reference=ref["summary"]["id"],
+        coherence_threshold=COHERENCE_THRESHOLD,
+        cells=[CellScore(**c) for c in cells],
+    )
