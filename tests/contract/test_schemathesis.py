@@ -88,7 +88,11 @@ def test_schemathesis_finds_no_contract_failure(live: LiveServer, tmp_path: Path
     )
     out = proc.stdout + proc.stderr
     assert proc.returncode == 0, out[-12000:]
-    assert "21/21" in out, out[-4000:]  # every operation of the document was selected
+    paths = httpx.get(f"{live.base}/openapi.json").json()["paths"]
+    n_ops = sum(len(ops) for ops in paths.values())
+    assert n_ops >= 26  # the contract's 21 and the 5 of the references
+    # every operation of the document was selected
+    assert f"{n_ops}/{n_ops}" in out, out[-4000:]
     # every generated case passed every check (the summary's own count)
     counts = re.search(r"(\d+) generated, (\d+) passed", out)
     assert counts is not None, out[-4000:]
