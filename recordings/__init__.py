@@ -20,7 +20,7 @@ from .errors import (
     UnknownSignalError,
     UnsupportedRecordingError,
 )
-from .importers import ImportResult, import_archive
+from .importers import ImportResult, channel_map_from_pattern, import_archive, parse_channel_map
 from .reader import Attachment, ChannelInfo, Recording, TimingIssue, TimingReport, open_recording
 from .sim import (
     DemoSet,
@@ -67,9 +67,11 @@ __all__ = [
     "TruncatedRecordingError",
     "UnknownSignalError",
     "UnsupportedRecordingError",
+    "channel_map_from_pattern",
     "import_archive",
     "mapping_option",
     "open_recording",
+    "parse_channel_map",
     "parse_mapping",
     "register_commands",
     "simulate_ambient",

@@ -46,6 +46,8 @@ EXTRA = {
     ROOT / "observer" / "interop.py": {"control"},
     # gwpy (and the h5py under it) in the one module that reads frame files
     ROOT / "recordings" / "importers" / "_frames.py": {"gwpy", "h5py"},
+    # dttxml in the one module that reads diaggui (DTT XML) references
+    ROOT / "server" / "services" / "references.py": {"dttxml"},
 }
 
 

@@ -36,7 +36,7 @@ def _child(
     channels: dict[str, str] | None,
 ) -> None:
     """Child process body: import, then send ``None`` or the exception."""
-    from recordings.importers import import_archive
+    from recordings import import_archive
 
     try:
         import_archive(

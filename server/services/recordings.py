@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from recordings.importers import parse_channel_map
+from recordings import parse_channel_map
 
 from .errors import InvalidInputError, NotFoundError, PayloadTooLargeError, UnsupportedMediaError
 from .frame_import import FRAME_SUFFIXES, convert_in_child

@@ -27,7 +27,7 @@ import numpy as np
 
 import observer
 from observer import StateSpaceModel
-from recordings.importers import channel_map_from_pattern, parse_channel_map
+from recordings import channel_map_from_pattern, parse_channel_map
 
 from .errors import InvalidInputError, NotFoundError, UnsupportedMediaError
 from .storage import atomic_write_bytes
