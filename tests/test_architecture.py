@@ -49,6 +49,8 @@ EXTRA = {
     ROOT / "recordings" / "importers" / "_frames.py": {"gwpy", "h5py"},
     # lz4 (MCAP lz4 chunks) is decompressed in exactly one module of recordings
     ROOT / "recordings" / "_mcap.py": {"lz4"},
+    # dttxml in the one module that reads diaggui (DTT XML) references
+    ROOT / "server" / "services" / "references.py": {"dttxml"},
 }
 
 

@@ -18,6 +18,7 @@ from .errors import NotFoundError
 from .identify import IdentificationManager
 from .models import ModelStore
 from .recordings import RecordingStore
+from .references import ReferenceStore
 from .session_manager import SessionManager
 
 __all__ = ["Hub"]
@@ -35,6 +36,7 @@ class Hub:
         self.recordings = RecordingStore(
             root / "recordings", max_upload_bytes=settings.max_upload_bytes
         )
+        self.references = ReferenceStore(root / "references")
         self.sessions = SessionManager(
             settings=settings, clock=self.clock, models=self.models, recordings=self.recordings
         )
