@@ -21,7 +21,7 @@ import observer
 from observer import StateSpaceModel
 
 from .errors import InvalidInputError, LimitError, NotFoundError, UnsupportedMediaError
-from .storage import atomic_write_bytes
+from .storage import atomic_write_bytes, stored_summaries
 from .wire import complex_parts
 
 __all__ = [
@@ -200,13 +200,7 @@ class ModelStore:
 
     def list(self) -> builtins.list[dict[str, Any]]:
         """Summaries of every stored model, oldest first."""
-        out = []
-        for path in sorted(self.root.glob("*.json"), key=lambda p: p.stat().st_mtime):
-            try:
-                out.append(json.loads(path.read_bytes())["summary"])
-            except (OSError, ValueError, KeyError):
-                continue
-        return out
+        return stored_summaries(self.root)
 
     def delete(self, model_id: str) -> None:
         """Remove a model; NotFoundError when unknown."""

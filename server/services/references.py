@@ -30,7 +30,7 @@ from observer import StateSpaceModel
 from recordings import channel_map_from_pattern, parse_channel_map
 
 from .errors import InvalidInputError, NotFoundError, UnsupportedMediaError
-from .storage import atomic_write_bytes
+from .storage import atomic_write_bytes, stored_summaries
 
 __all__ = ["COHERENCE_THRESHOLD", "ReferenceStore", "compare_model", "read_dtt"]
 
@@ -184,13 +184,7 @@ class ReferenceStore:
 
     def list(self) -> builtins.list[dict[str, Any]]:
         """Summaries of every stored reference, oldest first."""
-        out = []
-        for path in sorted(self.root.glob("*.json"), key=lambda p: p.stat().st_mtime):
-            try:
-                out.append(json.loads(path.read_bytes())["summary"])
-            except (OSError, ValueError, KeyError):
-                continue
-        return out
+        return stored_summaries(self.root)
 
     def delete(self, rid: str) -> None:
         """Remove a reference; NotFoundError when unknown."""

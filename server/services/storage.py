@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import tempfile
 from pathlib import Path
+from typing import Any
 
-__all__ = ["atomic_write_bytes"]
+__all__ = ["atomic_write_bytes", "stored_summaries"]
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -28,3 +30,18 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def stored_summaries(root: Path) -> list[dict[str, Any]]:
+    """Return the ``summary`` of every ``*.json`` entry under ``root``, oldest first.
+
+    An entry that cannot be read (removed meanwhile, damaged) is passed over, so one bad
+    file never hides the others.
+    """
+    out = []
+    for path in sorted(root.glob("*.json"), key=lambda p: p.stat().st_mtime):
+        try:
+            out.append(json.loads(path.read_bytes())["summary"])
+        except (OSError, ValueError, KeyError):
+            continue
+    return out
