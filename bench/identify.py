@@ -1,6 +1,6 @@
 """Identification benchmark: modescope's n4sid against the Python anchors, in one run.
 
-Data: the public yardstick's Virgo-IP-like plant (``/work/shared/bench/simulate.py``: 15
+Data: the public yardstick's Virgo-IP-like plant (``../shared/bench/simulate.py``: 15
 lightly damped modes 0.035-2.4 Hz, 3 one-input experiments of 1800 s at 50 Hz = 90,000
 samples, 3 LVDTs), generated into ``--data`` when missing. Scoring: the yardstick's own
 ``score()`` from ``bench_id.py`` (found = frequency error < 1 % and damping error < 30 % for
