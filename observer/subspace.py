@@ -21,6 +21,10 @@ lightly damped structures sampled far above their modes (the Virgo inverted pend
 5. **Stochastic part** (:mod:`observer._noise`): process and output noise fitted to the
    output-error residual's spectrum, then the Kalman DARE gives ``K`` and the innovation
    covariance.
+
+Why this module is over 400 lines: most of it is :func:`n4sid`'s numpydoc (every
+parameter, result field and refusal) and the result type; the steps themselves live in
+the private modules named above.
 """
 
 from __future__ import annotations

@@ -9,6 +9,10 @@ Its state is an enum moved only by :meth:`Session._transition` through the table
 here, not in the worker, so they are untouched. Trends and alarms see every block; the
 blocks of one worker call arrive together and only each model's newest ``modes`` and
 ``health`` frame of them is sent.
+
+Why this module is over 400 lines: the driver's locking, worker restart and event
+dispatch belong together (each takes the session's one lock); the state table, the
+translation and the publishing are already in their own modules.
 """
 
 from __future__ import annotations
