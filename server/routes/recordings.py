@@ -13,10 +13,9 @@ from ..schemas import RecordingSummary, errors
 from ..services.errors import (
     BadRequestError,
     InvalidInputError,
-    PayloadTooLargeError,
-    UnsupportedMediaError,
 )
 from ..services.hub import Hub
+from ._uploads import check_multipart
 
 router = APIRouter(prefix="/api/recordings", tags=["recordings"])
 
@@ -57,17 +56,6 @@ _UPLOAD_BODY: dict[str, Any] = {
 }
 
 
-async def _check_multipart(request: Request, limit: int) -> None:
-    ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
-    if ctype != "multipart/form-data":
-        raise UnsupportedMediaError("upload the recording as multipart/form-data, field 'file'")
-    size = int(request.headers.get("content-length") or 0)
-    if size > limit + 64 * 1024:
-        raise PayloadTooLargeError(
-            f"the upload has {size} bytes, above this server's limit of {limit} bytes"
-        )
-
-
 def _text(value: object) -> str | None:
     if value is None:
         return None
@@ -106,7 +94,7 @@ async def upload_recording(request: Request) -> RecordingSummary:
     """Store an MCAP file, or convert a frame file into one; validate with the reader."""
     hub: Hub = request.app.state.hub
     limit = hub.settings.max_upload_bytes
-    await _check_multipart(request, limit)
+    check_multipart(request, limit, "recording")
     # Starlette spools file parts to a temporary file on disk, never all in memory.
     async with request.form(max_files=1) as form:
         upload = form.get("file")

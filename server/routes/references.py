@@ -15,9 +15,10 @@ from ..schemas import (
     ReferenceSummary,
     errors,
 )
-from ..services.errors import BadRequestError, PayloadTooLargeError, UnsupportedMediaError
+from ..services.errors import BadRequestError, PayloadTooLargeError
 from ..services.hub import Hub
 from ..services.references import COHERENCE_THRESHOLD, compare_model
+from ._uploads import check_multipart
 
 router = APIRouter(tags=["references"])
 
@@ -70,11 +71,7 @@ async def upload_reference(request: Request) -> ReferenceSummary:
     """Read the file's transfer functions (and coherences) and store them."""
     hub: Hub = request.app.state.hub
     limit = hub.settings.max_upload_bytes
-    ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
-    if ctype != "multipart/form-data":
-        raise UnsupportedMediaError("upload the reference as multipart/form-data, field 'file'")
-    if int(request.headers.get("content-length") or 0) > limit + 64 * 1024:
-        raise PayloadTooLargeError(f"the upload is above this server's limit of {limit} bytes")
+    check_multipart(request, limit, "reference")
     async with request.form(max_files=1, max_part_size=limit) as form:
         upload = form.get("file")
         if not isinstance(upload, UploadFile):
