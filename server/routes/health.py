@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Request
+from fastapi import APIRouter
 
 from ..schemas import Health
-from ..services.hub import Hub
+from ._deps import HubDep
 
 router = APIRouter(prefix="/api", tags=["health"])
 
 
 @router.get("/health", summary="Liveness and demo progress")
-async def health(request: Request) -> Health:
+async def health(hub: HubDep) -> Health:
     """Answer at once, even while the demo is being generated."""
-    hub: Hub = request.app.state.hub
     return Health(**hub.health())

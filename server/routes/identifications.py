@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Depends, Request
+from fastapi import APIRouter, Depends
 
 from ..auth import require_token
 from ..schemas import IdentificationRequest, IdentificationStatus, errors
-from ..services.hub import Hub
+from ._deps import HubDep
 
 router = APIRouter(prefix="/api/identifications", tags=["identifications"])
 
@@ -18,11 +18,8 @@ router = APIRouter(prefix="/api/identifications", tags=["identifications"])
     dependencies=[Depends(require_token)],
     responses=errors(400, 401, 404, 422),
 )
-async def start_identification(
-    body: IdentificationRequest, request: Request
-) -> IdentificationStatus:
+async def start_identification(body: IdentificationRequest, hub: HubDep) -> IdentificationStatus:
     """Queue an N4SID job; the recordings are identified together (one segment each)."""
-    hub: Hub = request.app.state.hub
     job = hub.identifications.submit(
         body.recordings, body.inputs, body.outputs, body.order, body.name
     )
@@ -30,9 +27,8 @@ async def start_identification(
 
 
 @router.get("/{job_id}", summary="Identification progress", responses=errors(404, 422))
-async def get_identification(job_id: str, request: Request) -> IdentificationStatus:
+async def get_identification(job_id: str, hub: HubDep) -> IdentificationStatus:
     """Return state, progress (0..1), the stored model's id when done, or the error."""
-    hub: Hub = request.app.state.hub
     return IdentificationStatus(**hub.identifications.get(job_id).view())
 
 
@@ -42,8 +38,7 @@ async def get_identification(job_id: str, request: Request) -> IdentificationSta
     dependencies=[Depends(require_token)],
     responses=errors(401, 404, 409, 422),
 )
-async def cancel_identification(job_id: str, request: Request) -> IdentificationStatus:
+async def cancel_identification(job_id: str, hub: HubDep) -> IdentificationStatus:
     """Stop a queued or running job (its worker process is terminated)."""
-    hub: Hub = request.app.state.hub
     job = await hub.identifications.cancel(job_id)
     return IdentificationStatus(**job.view())

@@ -13,7 +13,6 @@ from ..auth import require_token
 from ..messages import ComplexMatrix
 from ..schemas import MODEL_DOCUMENT_SCHEMA, ModelDetail, ModelSummary, errors
 from ..services.errors import BadRequestError, PayloadTooLargeError, UnsupportedMediaError
-from ..services.hub import Hub
 from ..services.models import (
     DEFAULT_RESPONSE_POINTS,
     MAX_RESPONSE_POINTS,
@@ -22,6 +21,7 @@ from ..services.models import (
     parse_document,
     parse_upload,
 )
+from ._deps import HubDep
 
 router = APIRouter(prefix="/api/models", tags=["models"])
 
@@ -70,9 +70,8 @@ async def _read_limited(request: Request, limit: int) -> bytes:
     openapi_extra=_UPLOAD_BODY,
     responses=errors(400, 401, 409, 413, 415, 422),
 )
-async def upload_model(request: Request) -> ModelSummary:
+async def upload_model(request: Request, hub: HubDep) -> ModelSummary:
     """Validate (shapes, finite values, stability, observability) and store a model."""
-    hub: Hub = request.app.state.hub
     limit = hub.settings.max_upload_bytes
     ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
     if ctype == "application/json":
@@ -107,16 +106,14 @@ async def upload_model(request: Request) -> ModelSummary:
 
 
 @router.get("", summary="List models")
-async def list_models(request: Request) -> list[ModelSummary]:
+async def list_models(hub: HubDep) -> list[ModelSummary]:
     """Every stored model's summary."""
-    hub: Hub = request.app.state.hub
     return [ModelSummary(**s) for s in hub.models.list()]
 
 
 @router.get("/{model_id}", summary="Fetch a model", responses=errors(404, 422))
-async def get_model(model_id: str, request: Request) -> ModelDetail:
+async def get_model(model_id: str, hub: HubDep) -> ModelDetail:
     """Return the model document and its summary."""
-    hub: Hub = request.app.state.hub
     entry = hub.models.get(model_id)
     return ModelDetail(id=entry.id, document=entry.document, summary=ModelSummary(**entry.summary))
 
@@ -158,7 +155,7 @@ class ModelResponse(BaseModel):
 )
 async def get_model_response(
     model_id: str,
-    request: Request,
+    hub: HubDep,
     # the bounds are documented here and enforced, with their sentences, by frequency_grid
     f_min_hz: float | None = Query(
         None,
@@ -181,7 +178,6 @@ async def get_model_response(
     What the dashboard draws for a model before any session has run; a session's ``bode``
     frames then add the measured transfer functions.
     """
-    hub: Hub = request.app.state.hub
     entry = hub.models.get(model_id)
     freq_hz = frequency_grid(entry.model.sample_rate_hz, f_min_hz=f_min_hz, f_max_hz=f_max_hz, n=n)
     return ModelResponse(model=entry.id, **model_response(entry.model, freq_hz))
@@ -194,8 +190,7 @@ async def get_model_response(
     dependencies=[Depends(require_token)],
     responses=errors(401, 404, 422),
 )
-async def delete_model(model_id: str, request: Request) -> Response:
+async def delete_model(model_id: str, hub: HubDep) -> Response:
     """Remove a model from the store."""
-    hub: Hub = request.app.state.hub
     hub.models.delete(model_id)
     return Response(status_code=204)

@@ -14,7 +14,7 @@ from ..services.errors import (
     BadRequestError,
     InvalidInputError,
 )
-from ..services.hub import Hub
+from ._deps import HubDep
 from ._uploads import check_multipart
 
 router = APIRouter(prefix="/api/recordings", tags=["recordings"])
@@ -90,9 +90,8 @@ def _chunks(upload: UploadFile) -> AsyncIterator[bytes]:
     openapi_extra=_UPLOAD_BODY,
     responses=errors(400, 401, 413, 415, 422),
 )
-async def upload_recording(request: Request) -> RecordingSummary:
+async def upload_recording(request: Request, hub: HubDep) -> RecordingSummary:
     """Store an MCAP file, or convert a frame file into one; validate with the reader."""
-    hub: Hub = request.app.state.hub
     limit = hub.settings.max_upload_bytes
     check_multipart(request, limit, "recording")
     # Starlette spools file parts to a temporary file on disk, never all in memory.
@@ -111,14 +110,12 @@ async def upload_recording(request: Request) -> RecordingSummary:
 
 
 @router.get("", summary="List recordings (the demo ones included)")
-async def list_recordings(request: Request) -> list[RecordingSummary]:
+async def list_recordings(hub: HubDep) -> list[RecordingSummary]:
     """Every stored recording."""
-    hub: Hub = request.app.state.hub
     return [RecordingSummary(**s) for s in hub.recordings.list()]
 
 
 @router.get("/{recording_id}", summary="One recording's summary", responses=errors(404, 422))
-async def get_recording(recording_id: str, request: Request) -> RecordingSummary:
+async def get_recording(recording_id: str, hub: HubDep) -> RecordingSummary:
     """Return the summary of one recording."""
-    hub: Hub = request.app.state.hub
     return RecordingSummary(**hub.recordings.get(recording_id))

@@ -16,8 +16,8 @@ from ..schemas import (
     errors,
 )
 from ..services.errors import BadRequestError, PayloadTooLargeError
-from ..services.hub import Hub
 from ..services.references import COHERENCE_THRESHOLD, compare_model
+from ._deps import HubDep
 from ._uploads import check_multipart
 
 router = APIRouter(tags=["references"])
@@ -67,9 +67,8 @@ def _text(form: Any, key: str) -> str:
     openapi_extra=_UPLOAD_BODY,
     responses=errors(400, 401, 413, 415, 422),
 )
-async def upload_reference(request: Request) -> ReferenceSummary:
+async def upload_reference(request: Request, hub: HubDep) -> ReferenceSummary:
     """Read the file's transfer functions (and coherences) and store them."""
-    hub: Hub = request.app.state.hub
     limit = hub.settings.max_upload_bytes
     check_multipart(request, limit, "reference")
     async with request.form(max_files=1, max_part_size=limit) as form:
@@ -88,18 +87,16 @@ async def upload_reference(request: Request) -> ReferenceSummary:
 
 
 @router.get("/api/references", summary="List references")
-async def list_references(request: Request) -> list[ReferenceSummary]:
+async def list_references(hub: HubDep) -> list[ReferenceSummary]:
     """Every stored reference's summary."""
-    hub: Hub = request.app.state.hub
     return [ReferenceSummary(**s) for s in hub.references.list()]
 
 
 @router.get(
     "/api/references/{reference_id}", summary="Fetch a reference", responses=errors(404, 422)
 )
-async def get_reference(reference_id: str, request: Request) -> ReferenceDetail:
+async def get_reference(reference_id: str, hub: HubDep) -> ReferenceDetail:
     """Return the summary and the transfer functions, cell by cell."""
-    hub: Hub = request.app.state.hub
     stored = hub.references.get(reference_id)
     return ReferenceDetail(summary=ReferenceSummary(**stored["summary"]), cells=stored["cells"])
 
@@ -111,9 +108,8 @@ async def get_reference(reference_id: str, request: Request) -> ReferenceDetail:
     dependencies=[Depends(require_token)],
     responses=errors(401, 404, 422),
 )
-async def delete_reference(reference_id: str, request: Request) -> Response:
+async def delete_reference(reference_id: str, hub: HubDep) -> Response:
     """Remove a reference from the store."""
-    hub: Hub = request.app.state.hub
     hub.references.delete(reference_id)
     return Response(status_code=204)
 
@@ -126,7 +122,7 @@ async def delete_reference(reference_id: str, request: Request) -> Response:
 )
 async def compare(
     model_id: str,
-    request: Request,
+    hub: HubDep,
     reference: str = Query(..., description="The reference's id."),
 ) -> ModelComparison:
     """Weighted RMS log-magnitude (dB) and phase (degrees) error per cell (output, input).
@@ -135,7 +131,6 @@ async def compare(
     frequency whose coherence is at least 0.9 (all of them when the file
     has no coherence), weighted by the coherence.
     """
-    hub: Hub = request.app.state.hub
     entry = hub.models.get(model_id)
     ref = hub.references.get(reference)
     cells = compare_model(entry.model, ref)

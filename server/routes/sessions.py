@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from fastapi import APIRouter, Body, Depends, Query, Request, Response
+from fastapi import APIRouter, Body, Depends, Query, Response
 from pydantic import StringConstraints
 
 from ..auth import require_token
@@ -18,18 +18,13 @@ from ..schemas import (
     Trends,
     errors,
 )
-from ..services.hub import Hub
 from ..services.translate import trend_points
+from ._deps import HubDep
 
 router = APIRouter(prefix="/api/sessions", tags=["sessions"])
 
 #: A trend series name as the session's trend store writes it (server.services.sessions).
 SeriesName = Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9_-]+/([0-9]+/)?[a-z_]+$")]
-
-
-def _hub(request: Request) -> Hub:
-    hub: Hub = request.app.state.hub
-    return hub
 
 
 @router.post(
@@ -39,24 +34,24 @@ def _hub(request: Request) -> Hub:
     dependencies=[Depends(require_token)],
     responses=errors(400, 401, 404, 409, 422),
 )
-async def create_session(body: SessionRequest, request: Request) -> SessionState:
+async def create_session(body: SessionRequest, hub: HubDep) -> SessionState:
     """Replay ``recording`` through ``models`` at ``speed`` (1 = real time, 0 = fastest)."""
-    sess = await _hub(request).sessions.create_replay(
+    sess = await hub.sessions.create_replay(
         body.recording, body.models, speed=body.speed, loop=body.loop, start_s=body.start_s
     )
     return SessionState(**sess.state_dict())
 
 
 @router.get("", summary="List sessions")
-async def list_sessions(request: Request) -> list[SessionState]:
+async def list_sessions(hub: HubDep) -> list[SessionState]:
     """Every running session (replays and live ones)."""
-    return [SessionState(**s.state_dict()) for s in _hub(request).sessions.sessions.values()]
+    return [SessionState(**s.state_dict()) for s in hub.sessions.sessions.values()]
 
 
 @router.get("/{session_id}", summary="Session state", responses=errors(404, 422))
-async def get_session(session_id: str, request: Request) -> SessionState:
+async def get_session(session_id: str, hub: HubDep) -> SessionState:
     """Return the state, position, duration and speed of a session."""
-    return SessionState(**_hub(request).sessions.get(session_id).state_dict())
+    return SessionState(**hub.sessions.get(session_id).state_dict())
 
 
 @router.post(
@@ -65,9 +60,9 @@ async def get_session(session_id: str, request: Request) -> SessionState:
     dependencies=[Depends(require_token)],
     responses=errors(400, 401, 404, 409, 422),
 )
-async def control_session(session_id: str, body: ControlRequest, request: Request) -> SessionState:
+async def control_session(session_id: str, body: ControlRequest, hub: HubDep) -> SessionState:
     """Apply one action of the replay state machine."""
-    sess = _hub(request).sessions.get(session_id)
+    sess = hub.sessions.get(session_id)
     state = await sess.control(body.action, position_s=body.position_s, speed=body.speed)
     return SessionState(**state)
 
@@ -79,16 +74,16 @@ async def control_session(session_id: str, body: ControlRequest, request: Reques
     dependencies=[Depends(require_token)],
     responses=errors(401, 404, 422),
 )
-async def delete_session(session_id: str, request: Request) -> Response:
+async def delete_session(session_id: str, hub: HubDep) -> Response:
     """Stop the session and its worker."""
-    await _hub(request).sessions.delete(session_id)
+    await hub.sessions.delete(session_id)
     return Response(status_code=204)
 
 
 @router.get("/{session_id}/alarms", summary="All alarms so far", responses=errors(404, 422))
-async def list_alarms(session_id: str, request: Request) -> list[AlarmInfo]:
+async def list_alarms(session_id: str, hub: HubDep) -> list[AlarmInfo]:
     """Every alarm of the session, oldest first (persisted across restarts)."""
-    return _hub(request).alarm_list(session_id)
+    return hub.alarm_list(session_id)
 
 
 @router.post(
@@ -100,11 +95,11 @@ async def list_alarms(session_id: str, request: Request) -> list[AlarmInfo]:
 async def ack_alarm(
     session_id: str,
     alarm_id: str,
-    request: Request,
+    hub: HubDep,
     body: AckRequest | None = Body(None),  # noqa: B008
 ) -> AlarmInfo:
     """Mark the alarm acknowledged (``author`` optional)."""
-    sess = _hub(request).sessions.get(session_id)
+    sess = hub.sessions.get(session_id)
     a = sess.alarms.acknowledge(alarm_id, author=(body.author if body else "operator"))
     sess.publish_alarm(a)
     return a
@@ -117,10 +112,10 @@ async def ack_alarm(
     responses=errors(400, 401, 404, 422),
 )
 async def shelve_alarm(
-    session_id: str, alarm_id: str, body: ShelveRequest, request: Request
+    session_id: str, alarm_id: str, body: ShelveRequest, hub: HubDep
 ) -> AlarmInfo:
     """Shelve the alarm for ``duration_s`` of session time, with author and reason."""
-    sess = _hub(request).sessions.get(session_id)
+    sess = hub.sessions.get(session_id)
     a = sess.alarms.shelve(
         alarm_id, author=body.author, reason=body.reason, until_s=sess.position_s + body.duration_s
     )
@@ -131,7 +126,7 @@ async def shelve_alarm(
 @router.get("/{session_id}/trends", summary="Trend history", responses=errors(404, 422))
 async def get_trends(
     session_id: str,
-    request: Request,
+    hub: HubDep,
     resolution: Literal["1s", "1m"] = "1m",
     series: list[SeriesName] | None = Query(  # noqa: B008
         None,
@@ -141,7 +136,7 @@ async def get_trends(
     max_points: int = Query(3600, ge=1, le=100_000),
 ) -> Trends:
     """Min/mean/max per bin of every series (``<model>/<mode>/frequency_hz``, ...)."""
-    sess = _hub(request).sessions.get(session_id)
+    sess = hub.sessions.get(session_id)
     hist = sess.trends.history(resolution, names=series, max_points=max_points)
     return Trends(
         session=session_id,

@@ -12,7 +12,7 @@ from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
 from ..auth import check_token
 from ..services.errors import ServiceError
-from ..services.hub import Hub
+from ._deps import HubDep
 
 router = APIRouter(tags=["websockets"])
 log = logging.getLogger("modescope.ws")
@@ -21,9 +21,8 @@ MAX_INGEST_SAMPLES = 100_000
 
 
 @router.websocket("/ws/sessions/{session_id}")
-async def session_stream(ws: WebSocket, session_id: str) -> None:
+async def session_stream(ws: WebSocket, session_id: str, hub: HubDep) -> None:
     """Stream a session's frames (see ``server.messages``) to one client."""
-    hub: Hub = ws.app.state.hub
     await ws.accept()
     try:
         sess = hub.sessions.get(session_id)
@@ -84,14 +83,13 @@ def _frame_error(data: object) -> str | None:
 
 
 @router.websocket("/ws/ingest/{suspension}")
-async def ingest(ws: WebSocket, suspension: str) -> None:
+async def ingest(ws: WebSocket, suspension: str, hub: HubDep) -> None:
     """Feed live data into the live session of ``suspension``.
 
     Each text frame: ``{"t0": unix_s, "sample_rate_hz": 50, "signals": {"xLvdt": [...]}}``.
     The server answers each frame with ``{"ok": true, "session": id, "position_s": ...}``
     or ``{"ok": false, "detail": "..."}``.
     """
-    hub: Hub = ws.app.state.hub
     await ws.accept()
     try:
         check_token(hub.settings, ws.headers.get("authorization"))

@@ -7,7 +7,6 @@ import sys
 import threading
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -15,20 +14,10 @@ import uvicorn
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "server"))
 
+from live_server import TOKEN, LiveServer
+
 from server.app import create_app
 from server.settings import Settings
-
-TOKEN = "contract-token"
-
-
-@dataclass
-class LiveServer:
-    """Where the server listens and the headers that authorise changes."""
-
-    base: str
-    ws: str
-    auth: dict[str, str]
-    app: object
 
 
 def _free_port() -> int:

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import httpx
 import pytest
-from conftest import LiveServer
+from live_server import LiveServer
 from srv_helpers import model_document
 from test_live_server import _mcap
 from websockets.sync.client import connect

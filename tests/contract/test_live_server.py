@@ -11,7 +11,7 @@ from typing import Any
 import httpx
 import numpy as np
 import pytest
-from conftest import LiveServer
+from live_server import LiveServer
 from srv_helpers import model_document, simulate_plant
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect

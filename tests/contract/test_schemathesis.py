@@ -21,7 +21,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 import pytest
-from conftest import TOKEN, LiveServer
+from live_server import TOKEN, LiveServer
 from srv_helpers import model_document, simulate_plant
 
 from recordings import RecordingWriter
