@@ -12,6 +12,7 @@ export const COLORS = {
   accent: "#4aa3ff",
   measured: "#ffb14a",
   coherence: "#8fd694",
+  reference: "#c792ea",
   minor: "#ffd400",
   major: "#ff3b30",
   invalid: "#ff00ff",
@@ -257,13 +258,19 @@ export function drawBode(el, inputs, outputs, cells, quantity) {
         const y = keep ? keep.map((i) => meas[i]) : meas;
         traces.push({ type: "scatter", mode: quantity === "coherence" ? "lines" : "markers", x, y, xaxis: xa, yaxis: ya, marker: { size: 4, color: COLORS.measured, opacity: 0.8 }, line: { color: COLORS.coherence, width: 1.2 }, name: `measured ${inp}→${out}`, hovertemplate: "%{x:.3g} Hz: %{y:.4g}<extra>measured</extra>" });
       }
+      const ref = cell.reference;
+      if (ref && ref.values) {
+        // The diaggui reference, the third trace: dashed, so it reads apart from model and dots.
+        const [rx, ry] = quantity === "phase_deg" ? breakWraps(ref.freq_hz, ref.values) : [ref.freq_hz, ref.values];
+        traces.push({ type: "scatter", mode: "lines", x: rx, y: ry, xaxis: xa, yaxis: ya, line: { color: COLORS.reference, width: 1.4, dash: "dash" }, name: `reference ${ref.name} ${inp}→${out}`, hovertemplate: `%{x:.3g} Hz: %{y:.4g}<extra>${ref.name}</extra>` });
+      }
       // The model's line is drawn over the dots.
       if (cell.model && quantity !== "coherence") {
         const [lx, ly] = quantity === "phase_deg" ? breakWraps(cell.freq_hz, cell.model) : [cell.freq_hz, cell.model];
         traces.push({ type: "scatter", mode: "lines", x: lx, y: ly, xaxis: xa, yaxis: ya, line: { color: COLORS.accent, width: 1.8 }, name: `model ${inp}→${out}`, hovertemplate: "%{x:.3g} Hz: %{y:.4g}<extra>model</extra>" });
       }
       layout[k === 1 ? "xaxis" : `xaxis${k}`] = axis({ type: "log", ...logTicks(), automargin: false, title: i === nr - 1 ? { text: `${out} · f / Hz`, standoff: 2 } : undefined });
-      const span = ylog ? spanDecades([...(cell.model || []), ...(cell.measured || [])]) : 0;
+      const span = ylog ? spanDecades([...(cell.model || []), ...(cell.measured || []), ...(ref && ref.values ? ref.values : [])]) : 0;
       const empty = !cells.has(`${inp}|${out}`);
       layout[k === 1 ? "yaxis" : `yaxis${k}`] = axis({
         showticklabels: !empty,

@@ -4,8 +4,15 @@
 import { color, drawBode, drawMessage, drawModal } from "../plots.js";
 import { urgent } from "../scheduler.js";
 import { keyOf, modelName, state } from "../state.js";
-import { $, el, fmt, reconcile, sortNames, unchanged } from "../ui.js";
+import { $, el, errorText, fmt, reconcile, sortNames, toast, unchanged } from "../ui.js";
 import { selectMode } from "./modes.js";
+
+/**
+ * The diaggui reference drawn as the third trace (GET /api/references/{id}), picked in the
+ * panel's list: {id, name, suspension, cells: Map "input|output" -> {freq_hz, magnitude,
+ * phase_deg, coherence}}, or null. Only this panel reads it.
+ */
+let reference = null;
 
 const INPUT_ORDER = ["xCorr", "zCorr", "tyCorr"];
 /** "model:index" -> Fig. 6's legend chip of that mode. */
@@ -61,6 +68,16 @@ function bodeCells(q) {
       });
     });
   }
+  if (reference) {
+    for (const [key, r] of reference.cells) {
+      const [inp, out] = key.split("|");
+      inputs.add(inp);
+      outputs.add(out);
+      const cell = cells.get(key) || { freq_hz: r.freq_hz, model: null };
+      cell.reference = { name: reference.name, freq_hz: r.freq_hz, values: r[q] };
+      cells.set(key, cell);
+    }
+  }
   return { inputs, outputs, cells, measured };
 }
 
@@ -72,7 +89,7 @@ export function renderBode() {
   const lineName = [...new Set([...cells.values()].map((c) => c.lineModel).filter(Boolean))].map((id) => modelName(state, id)).join(", ");
   $("#bode-title").textContent = !cells.size
     ? "rows excitations, columns sensors"
-    : `lines: ${lineName}${measured ? " · dots: measured (Welch H1)" : state.session ? " · no measured dots yet (they need an excited input and a minute of data)" : " · start a session for the measured dots"}`;
+    : `lines: ${lineName || "no model"}${measured ? " · dots: measured (Welch H1)" : state.session ? " · no measured dots yet (they need an excited input and a minute of data)" : " · start a session for the measured dots"}${reference ? ` · dashed: reference ${reference.name}` : ""}`;
   plot.dataset.measured = String(measured);
   // The paper's full 3x3 grid whenever the names are the Virgo ones; missing excitations stay empty.
   const full = (names, order) => (names.size && [...names].every((n) => order.includes(n)) ? new Set(order) : names);
@@ -163,8 +180,71 @@ function pickModalMode(model, index) {
   urgent("modal");
 }
 
-/** The quantity buttons of the Bode matrix (magnitude, phase, coherence). */
+/** A ReferenceDetail's cells as magnitude, phase and coherence, "input|output" -> arrays. */
+function decodeReference(body) {
+  const cells = new Map();
+  const num = (v) => (v === null || v === undefined ? null : v);
+  for (const c of body.cells) {
+    const h = c.re.map((re, k) => (re === null || c.im[k] === null ? null : [re, c.im[k]]));
+    cells.set(`${c.input}|${c.output}`, {
+      freq_hz: c.freq_hz,
+      magnitude: h.map((z) => (z ? Math.hypot(z[0], z[1]) : null)),
+      phase_deg: h.map((z) => (z ? (Math.atan2(z[1], z[0]) * 180) / Math.PI : null)),
+      coherence: c.coherence ? c.coherence.map(num) : null,
+    });
+  }
+  const s = body.summary;
+  return { id: s.id, name: s.name, suspension: s.suspension, cells };
+}
+
+async function getJson(path) {
+  const r = await fetch(`/api${path}`, { headers: { Accept: "application/json" } });
+  const body = await r.json().catch(() => ({}));
+  if (!r.ok) throw new Error(body.detail || `${path}: HTTP ${r.status}`);
+  return body;
+}
+
+/** Fill the reference list from GET /api/references, keeping the one picked. */
+async function loadReferences(pick) {
+  let list;
+  try {
+    list = await getJson("/references");
+  } catch (err) {
+    pick.title = `the references could not be listed: ${errorText(err)}`;
+    return;
+  }
+  const current = pick.value;
+  const options = [el("option", { value: "" }, "no reference")];
+  for (const r of list) options.push(el("option", { value: r.id, "data-suspension": r.suspension }, `${r.name} (${r.suspension})`));
+  pick.replaceChildren(...options);
+  pick.value = list.some((r) => r.id === current) ? current : "";
+}
+
+/** The operator picked a reference (or none): fetch its transfer functions and redraw. */
+async function pickReference(pick) {
+  const id = pick.value;
+  if (!id) {
+    reference = null;
+    urgent("bode");
+    return;
+  }
+  try {
+    const next = decodeReference(await getJson(`/references/${encodeURIComponent(id)}`));
+    if (pick.value === id) reference = next;
+  } catch (err) {
+    toast(`reference ${id}: ${errorText(err)}`);
+    pick.value = reference ? reference.id : "";
+  }
+  urgent("bode");
+}
+
+/** The quantity buttons of the Bode matrix (magnitude, phase, coherence) and its reference list. */
 export function wireBode() {
+  const pick = el("select", { id: "bode-reference", "data-testid": "bode-reference", "aria-label": "diaggui reference drawn as a third trace", title: "a diaggui reference to draw beside model and measurement" }, el("option", { value: "" }, "no reference"));
+  pick.addEventListener("focus", () => loadReferences(pick));
+  pick.addEventListener("change", () => pickReference(pick));
+  $("#bode-h").insertBefore(pick, $("#bode-h .seg"));
+  loadReferences(pick);
   for (const btn of document.querySelectorAll(".seg button")) {
     btn.addEventListener("click", () => {
       for (const o of document.querySelectorAll(".seg button")) o.classList.toggle("on", o === btn);
