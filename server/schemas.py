@@ -197,6 +197,9 @@ class ReferenceSummary(_Open):
     name: str
     suspension: str
     cells: list[ReferenceCellSummary]
+    unmapped_channels: list[str] = Field(
+        default_factory=list, description="Channels of the file no signal of the map names."
+    )
 
 
 class ReferenceCell(_Open):
@@ -243,6 +246,9 @@ class ModelComparison(_Open):
     reference: str
     coherence_threshold: float
     cells: list[CellScore]
+    warnings: list[str] = Field(
+        default_factory=list, description="What the comparison leaves out, in sentences."
+    )
 
 
 class IdentificationRequest(BaseModel):

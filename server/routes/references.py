@@ -16,7 +16,7 @@ from ..schemas import (
     errors,
 )
 from ..services.errors import BadRequestError, PayloadTooLargeError
-from ..services.references import COHERENCE_THRESHOLD, compare_model
+from ..services.references import COHERENCE_THRESHOLD, check_reference, compare_model
 from ._deps import HubDep
 from ._uploads import check_multipart
 
@@ -127,16 +127,22 @@ async def compare(
 ) -> ModelComparison:
     """Weighted RMS log-magnitude (dB) and phase (degrees) error per cell (output, input).
 
+    A reference of another suspension than the model's is refused (422); ``warnings`` says
+    what the comparison leaves out (unmapped channels, cells the model lacks).
+
     Over each cell's coherent band: the reference's frequencies below the model's Nyquist
     frequency whose coherence is at least 0.9 (all of them when the file
     has no coherence), weighted by the coherence.
     """
     entry = hub.models.get(model_id)
     ref = hub.references.get(reference)
+    suspension = str(entry.summary.get("suspension") or "")
+    notes = check_reference(suspension, entry.model, ref)
     cells = compare_model(entry.model, ref)
     return ModelComparison(
         model=entry.id,
         reference=ref["summary"]["id"],
         coherence_threshold=COHERENCE_THRESHOLD,
         cells=[CellScore(**c) for c in cells],
+        warnings=notes,
     )

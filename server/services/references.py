@@ -32,7 +32,13 @@ from recordings import channel_map_from_pattern, parse_channel_map
 from .errors import InvalidInputError, NotFoundError, UnsupportedMediaError
 from .storage import atomic_write_bytes, stored_summaries
 
-__all__ = ["COHERENCE_THRESHOLD", "ReferenceStore", "compare_model", "read_dtt"]
+__all__ = [
+    "COHERENCE_THRESHOLD",
+    "ReferenceStore",
+    "check_reference",
+    "compare_model",
+    "read_dtt",
+]
 
 #: Points of a reference whose coherence is below this are outside the coherent band
 #: and not scored. DTT's coherence is the magnitude-squared coherence, 0..1.
@@ -122,6 +128,86 @@ def _signal_names(suspension: str, channels_toml: str | None) -> dict[str, str]:
     return {channel: signal for signal, channel in cmap.items()}
 
 
+def _check_channels(
+    cells: builtins.list[dict[str, Any]],
+    filename: str,
+    suspension: str,
+    signals: dict[str, str],
+    *,
+    custom: bool,
+) -> None:
+    """Refuse a file none of whose channels is a channel of the suspension's map.
+
+    Such a file is a measurement of another suspension (or of channels the map does not
+    name): stored, it would line up with no model of ``suspension``.
+    """
+    channels = {c["channel_input"] for c in cells} | {c["channel_output"] for c in cells}
+    if channels & set(signals):
+        return
+    where = "the form field 'channels'" if custom else f"the built-in pattern for {suspension}"
+    example = next(iter(sorted(signals)), "")
+    raise InvalidInputError(
+        f"none of the channels of {filename} ({', '.join(sorted(channels))}) is a channel "
+        f"of suspension {suspension} in {where} (e.g. {example}); upload it as a reference "
+        "of the suspension it measured, or give its channel map in 'channels'"
+    )
+
+
+def check_reference(
+    model_suspension: str, model: StateSpaceModel, reference: dict[str, Any]
+) -> builtins.list[str]:
+    """Check that a reference belongs with a model before they are compared.
+
+    Parameters
+    ----------
+    model_suspension : str
+        The model's suspension (``""`` when its document names none).
+    model : StateSpaceModel
+        The model.
+    reference : dict
+        A stored reference (``ReferenceStore.get``).
+
+    Returns
+    -------
+    list of str
+        Sentences flagging what the comparison leaves out: a model without a suspension,
+        channels of the file no signal of the suspension names, cells the model lacks.
+
+    Raises
+    ------
+    InvalidInputError
+        When the reference is of another suspension than the model.
+    """
+    summary = reference["summary"]
+    ref_sus = str(summary.get("suspension", ""))
+    notes: builtins.list[str] = []
+    if model_suspension and ref_sus and model_suspension != ref_sus:
+        raise InvalidInputError(
+            f"reference {summary['id']} ({summary['name']}) was measured on suspension "
+            f"{ref_sus}, the model is of suspension {model_suspension}: compare a model "
+            "with a reference of its own suspension"
+        )
+    if not model_suspension:
+        notes.append(
+            f"the model names no suspension: not checked against the reference's {ref_sus}"
+        )
+    unmapped = summary.get("unmapped_channels") or []
+    if unmapped:
+        notes.append(
+            f"channels {', '.join(unmapped)} of the reference are not channels of "
+            f"suspension {ref_sus}: their cells are not compared"
+        )
+    outputs, inputs = set(model.output_names), set(model.input_names)
+    missing = [
+        f"{c['output']}/{c['input']}"
+        for c in reference["cells"]
+        if c["output"] not in outputs or c["input"] not in inputs
+    ]
+    if missing:
+        notes.append(f"reference cells {', '.join(missing)} are not cells of the model")
+    return notes
+
+
 class ReferenceStore:
     """References on disk, one ``<id>.json`` each (summary and cells)."""
 
@@ -148,7 +234,9 @@ class ReferenceStore:
         sus = suspension.strip()
         if not sus:
             raise InvalidInputError("a reference needs the form field 'suspension' (e.g. WE)")
-        cells = read_dtt(data, filename, signals=_signal_names(sus, channels_toml))
+        signals = _signal_names(sus, channels_toml)
+        cells = read_dtt(data, filename, signals=signals)
+        _check_channels(cells, filename, sus, signals, custom=bool((channels_toml or "").strip()))
         rid = uuid.uuid4().hex[:12]
         summary = {
             "id": rid,
@@ -163,6 +251,10 @@ class ReferenceStore:
                 }
                 for c in cells
             ],
+            "unmapped_channels": sorted(
+                {c["channel_input"] for c in cells if c["channel_input"] not in signals}
+                | {c["channel_output"] for c in cells if c["channel_output"] not in signals}
+            ),
         }
         payload = json.dumps({"summary": summary, "cells": cells}).encode()
         with self._lock:

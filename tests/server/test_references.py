@@ -177,3 +177,61 @@ def test_compare_needs_a_shared_cell_and_known_ids(client: TestClient, model_id:
     assert "no cell" in r.json()["detail"]
     assert client.get(f"/api/models/{model_id}/compare?reference=nope").status_code == 404
     assert client.get(f"/api/models/nope/compare?reference={rid}").status_code == 404
+
+
+def test_a_reference_of_another_suspension_is_refused_by_compare(
+    client: TestClient, model_id: str
+) -> None:
+    H = plant_response(FREQ)
+    ne = channel_map_from_pattern("NE")
+    rid = _upload(client, dtt_xml(FREQ, ne["xCorr"], {ne["xLvdt"]: H[0]}), suspension="NE")
+    assert rid["status"] == 201, rid
+    r = client.get(f"/api/models/{model_id}/compare", params={"reference": rid["body"]["id"]})
+    assert r.status_code == 422
+    detail = r.json()["detail"]
+    assert "suspension NE" in detail
+    assert "suspension WE" in detail
+
+
+def test_a_file_of_another_suspensions_channels_is_refused_at_upload(
+    client: TestClient, settings: Settings
+) -> None:
+    H = plant_response(FREQ)
+    ne = channel_map_from_pattern("NE")
+    r = _upload(client, dtt_xml(FREQ, ne["xCorr"], {ne["xLvdt"]: H[0]}), suspension="WE")
+    assert r["status"] == 422
+    detail = r["body"]["detail"]
+    assert ne["xCorr"] in detail
+    assert "suspension WE" in detail
+    assert client.get("/api/references").json() == []
+    assert not list((settings.data_dir / "references").iterdir())
+
+
+def test_channels_outside_the_map_and_missing_cells_are_flagged(
+    client: TestClient, model_id: str
+) -> None:
+    H = plant_response(FREQ)
+    odd = "V1:Sa_WE_F7_SPARE_500Hz"
+    rid = _upload(client, dtt_xml(FREQ, EXC, {OUTS["xLvdt"]: H[0], odd: H[1]}))
+    assert rid["body"]["unmapped_channels"] == [odd]
+    r = client.get(f"/api/models/{model_id}/compare", params={"reference": rid["body"]["id"]})
+    assert r.status_code == 200, r.json()
+    body = r.json()
+    assert [(c["output"], c["input"]) for c in body["cells"]] == [("xLvdt", "xCorr")]
+    assert any(odd in w and "not channels of suspension WE" in w for w in body["warnings"])
+    assert any(f"{odd}/xCorr" in w for w in body["warnings"])
+
+
+def test_a_model_without_suspension_is_compared_with_a_warning(client: TestClient) -> None:
+    doc = model_document()
+    doc.pop("suspension")
+    r = client.post("/api/models", json=doc)
+    assert r.status_code == 201, r.text
+    H = plant_response(FREQ)
+    rid = _upload(client, dtt_xml(FREQ, EXC, {OUTS["xLvdt"]: H[0]}))["body"]["id"]
+    body = client.get(f"/api/models/{r.json()['id']}/compare", params={"reference": rid}).json()
+    assert body["cells"]
+    assert body["cells"][0]["magnitude_error_db"] < 1e-5
+    assert body["warnings"] == [
+        "the model names no suspension: not checked against the reference's WE"
+    ]
