@@ -1,7 +1,8 @@
 """Importers: detector archive files (GWF, HDF5, CSV, NPZ) into the contract's layout.
 
-GWF and HDF5 are read with gwpy (LALFrame backend), imported only when such a file is
-read; the optional ``frames`` extra installs them.
+GWF files are read with gwpy (LALFrame backend), HDF5 files of gwpy's and LIGO's layouts
+with h5py, each imported only when such a file is read; the optional ``frames`` extra
+installs them.
 """
 
 from ._archive import ImportResult, import_archive

@@ -14,7 +14,12 @@ import numpy as np
 from ..errors import ArchiveError
 from ..writer import RecordingWriter
 from . import _frames
-from ._channels import DEFAULT_PATTERN, channel_map_from_pattern, check_channel_map
+from ._channels import (
+    DEFAULT_PATTERN,
+    channel_map_from_pattern,
+    check_channel_map,
+    check_one_suspension,
+)
 from ._sources import Segment, read_source, source_format
 from ._timeline import Run, crop, decimate, gps_text, intersect, join, slice_runs
 
@@ -85,7 +90,9 @@ def import_archive(
     output : str or Path
         The ``.mcap`` recording to write; replaced only once the import has succeeded.
     suspension : str
-        The suspension the channels belong to (``"WE"``).
+        The suspension the channels belong to (``"WE"``); one per import: channels of
+        other suspensions in the files are not read, and a map whose channels name the
+        suspension only in part is refused (:func:`check_one_suspension`).
     sample_rate_hz : float
         The monitor's rate, Hz; every channel's rate must be an integer multiple of it.
     channels : mapping of str to str, optional
@@ -120,6 +127,7 @@ def import_archive(
     cmap = (
         check_channel_map(channels) if channels else channel_map_from_pattern(suspension, pattern)
     )
+    check_one_suspension(cmap, suspension)
     out = Path(output)
     names = [str(s) for s in sources]
     paths = [Path(s) for s in sources]

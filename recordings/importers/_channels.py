@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
@@ -14,6 +15,7 @@ __all__ = [
     "DEFAULT_PATTERN",
     "channel_map_from_pattern",
     "check_channel_map",
+    "check_one_suspension",
     "parse_channel_map",
     "read_channel_map",
 ]
@@ -150,3 +152,32 @@ def check_channel_map(channels: Mapping[str, str], *, where: str = "channel map"
             )
         seen[channel] = name
     return {f: channels[f] for f in known if f in channels}
+
+
+def check_one_suspension(
+    channels: Mapping[str, str], suspension: str, *, where: str = "channel map"
+) -> None:
+    """Refuse a map whose channels name the suspension only in part.
+
+    A recording is one suspension's. When some channels carry the suspension's name as a
+    token of their name (``V1:Sa_WE_F0_LVDT_X_500Hz`` for ``WE``) and others do not, the
+    others are another suspension's (or a typing error); a map none of whose channels
+    names the suspension is the user's own naming and passes.
+
+    Raises
+    ------
+    ChannelMapError
+        Naming the channels that do not name the suspension.
+    """
+    sus = suspension.strip()
+    if not sus:
+        raise ChannelMapError("an import needs the suspension its channels belong to (e.g. WE)")
+    named = {s: c for s, c in channels.items() if sus in re.split(r"[^0-9A-Za-z]+", c)}
+    if not named or len(named) == len(channels):
+        return
+    others = [f"{s} = {c}" for s, c in channels.items() if s not in named]
+    raise ChannelMapError(
+        f"{where}: an import is one suspension's, and {', '.join(others)} "
+        f"{'does' if len(others) == 1 else 'do'} not name suspension {sus} as "
+        f"{', '.join(list(named.values())[:2])} do; import each suspension on its own"
+    )

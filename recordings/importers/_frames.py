@@ -1,4 +1,6 @@
-"""GWF frame files and HDF5 files through gwpy (LALFrame backend), and GPS to UTC.
+"""GWF files through gwpy (LALFrame), HDF5 files through h5py, and GPS to UTC.
+
+HDF5 files are read in gwpy's and LIGO's layouts (:data:`HDF5_LAYOUTS`).
 
 The only module of :mod:`recordings` that imports gwpy, lalsuite or h5py (the optional
 ``frames`` extra), and it does so inside its functions: ``import recordings`` (and the
@@ -13,13 +15,14 @@ from datetime import UTC, datetime
 from functools import cache
 from importlib.metadata import version
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 
 from ..errors import ArchiveError, MissingChannelError, NotAFrameFileError
 
 __all__ = [
+    "HDF5_LAYOUTS",
     "backend_versions",
     "check_channels",
     "check_gwf",
@@ -94,7 +97,9 @@ def check_gwf(path: Path) -> None:
     version = head[5]
     if version != _GWF_VERSION:
         raise NotAFrameFileError(
-            f"{path}: frame format version {version}; this importer reads version {_GWF_VERSION}"
+            f"{path}: frame format version {version}; this importer reads GWF version "
+            f"{_GWF_VERSION} only (the version LALFrame writes); convert the file to "
+            f"version {_GWF_VERSION} first, e.g. with FrameL's FrCopy"
         )
     n_bytes = int.from_bytes(tail[4:12], "little" if order == "<" else "big")
     if len(tail) < 32 or n_bytes != size:
@@ -104,22 +109,79 @@ def check_gwf(path: Path) -> None:
         )
 
 
+#: The HDF5 layouts read: a dataset per channel, anywhere in the file, whose attributes
+#: give its GPS start and sample spacing in seconds.
+HDF5_LAYOUTS: Final = (
+    ("gwpy TimeSeries/TimeSeriesDict", "x0", "dx"),
+    ("LIGO/GWOSC (e.g. strain/Strain)", "Xstart", "Xspacing"),
+)
+_HDF5_SUPPORTED = (
+    "a dataset per channel with its GPS start and sample spacing (s) as attributes: "
+    + "; ".join(f"{name}: {t0!r} and {dt!r}" for name, t0, dt in HDF5_LAYOUTS)
+)
+
+
+def _hdf5_catalogue(path: Path) -> tuple[dict[str, tuple[str, float, float]], list[str]]:
+    """Return the file's channels and the datasets of no supported layout.
+
+    Channels map name -> (dataset, gps_start_s, spacing_s).
+    A channel is known by its dataset's path (``grp/V1:X``, no leading ``/``) and by its
+    ``channel`` or ``name`` attribute.
+    """
+    import h5py
+
+    found: dict[str, tuple[str, float, float]] = {}
+    other: list[str] = []
+
+    def visit(name: str, obj: Any) -> None:
+        if not isinstance(obj, h5py.Dataset):
+            return
+        attrs = obj.attrs
+        for _, t0_key, dt_key in HDF5_LAYOUTS:
+            if t0_key in attrs and dt_key in attrs and obj.ndim == 1:
+                entry = (name, float(attrs[t0_key]), float(attrs[dt_key]))
+                for key in ("channel", "name"):
+                    label = attrs.get(key)
+                    if isinstance(label, bytes):
+                        label = label.decode("utf-8", "replace")
+                    if isinstance(label, str) and label and label != "None":
+                        found.setdefault(label, entry)
+                found[name] = entry
+                return
+        other.append(name)
+
+    with h5py.File(path, "r") as f:
+        f.visititems(visit)
+    return found, other
+
+
 def list_channels(path: Path, kind: str) -> list[str]:
-    """Return the channel names a GWF (``kind="gwf"``) or HDF5 file holds."""
-    _gwpy()
+    """Return the channel names a GWF (``kind="gwf"``) or HDF5 file holds.
+
+    Raises
+    ------
+    NotAFrameFileError
+        For a damaged file, a GWF file of another format version, or an HDF5 file with no
+        dataset of a supported layout (:data:`HDF5_LAYOUTS`, named in the message).
+    """
     if kind == "gwf":
-        check_gwf(path)
+        _gwpy()
+        check_gwf(path)  # raises NotAFrameFileError, a ValueError: outside the try
     try:
         if kind == "gwf":
             from gwpy.io.gwf import get_channel_names
 
             return [str(c) for c in get_channel_names(str(path), backend="lalframe")]
-        import h5py
-
-        with h5py.File(path, "r") as f:
-            return sorted(k for k, v in f.items() if isinstance(v, h5py.Dataset))
+        found, other = _hdf5_catalogue(path)
     except (OSError, RuntimeError, ValueError) as exc:
         raise NotAFrameFileError(f"{path}: not a readable {kind.upper()} file: {exc}") from None
+    if not found:
+        shown = ", ".join(other[:6]) + (" ..." if len(other) > 6 else "")
+        raise NotAFrameFileError(
+            f"{path}: no HDF5 layout this importer reads (datasets: {shown or 'none'}); "
+            f"it reads {_HDF5_SUPPORTED}"
+        )
+    return sorted(found)
 
 
 def check_channels(path: Path, present: Sequence[str], wanted: Sequence[str]) -> None:
@@ -142,17 +204,18 @@ def check_channels(path: Path, present: Sequence[str], wanted: Sequence[str]) ->
 def read_series(
     path: Path, kind: str, channels: Sequence[str]
 ) -> list[tuple[str, float, float, np.ndarray[Any, np.dtype[np.float64]]]]:
-    """Read channels of a GWF or HDF5 file with ``TimeSeriesDict.read``.
+    """Read channels of a GWF file (``TimeSeriesDict.read``, LALFrame) or an HDF5 file.
 
     Returns
     -------
     list of (channel, gps_start_s, sample_rate_hz, values)
     """
+    if kind == "hdf5":
+        return _read_hdf5(path, channels)
     tsd = _gwpy()
     check_channels(path, list_channels(path, kind), channels)
-    backend = {"backend": "lalframe"} if kind == "gwf" else {}
     try:
-        data = tsd.read(str(path), list(channels), format=kind, **backend)
+        data = tsd.read(str(path), list(channels), format=kind, backend="lalframe")
     except (OSError, RuntimeError, ValueError, KeyError) as exc:
         raise NotAFrameFileError(
             f"{path}: damaged {kind.upper()} file: cannot read {', '.join(channels)}: {exc}"
@@ -168,4 +231,33 @@ def read_series(
                 np.asarray(ts.value, dtype=np.float64),
             )
         )
+    return out
+
+
+def _read_hdf5(
+    path: Path, channels: Sequence[str]
+) -> list[tuple[str, float, float, np.ndarray[Any, np.dtype[np.float64]]]]:
+    """Read channels of an HDF5 file of a supported layout with h5py (as gwpy does)."""
+    import h5py
+
+    check_channels(path, list_channels(path, "hdf5"), channels)
+    found, _ = _hdf5_catalogue(path)
+    for c in channels:
+        name, t0, dt = found[c]
+        if not (np.isfinite(t0) and np.isfinite(dt) and dt > 0):
+            raise NotAFrameFileError(
+                f"{path}: channel {c} (dataset {name}) starts at GPS {t0} s with sample "
+                f"spacing {dt} s; both must be finite, the spacing positive"
+            )
+    out = []
+    try:
+        with h5py.File(path, "r") as f:
+            for c in channels:
+                name, t0, dt = found[c]
+                values = np.asarray(f[name][()], dtype=np.float64)
+                out.append((c, t0, 1.0 / dt, values))
+    except (OSError, RuntimeError, ValueError, TypeError) as exc:
+        raise NotAFrameFileError(
+            f"{path}: damaged HDF5 file: cannot read {', '.join(channels)}: {exc}"
+        ) from None
     return out
