@@ -4,7 +4,8 @@ Every group of the summary section is optional (MCAP specification, "Summary Sec
 a file may lack Statistics, Chunk Indexes, the repeated Schemas and Channels, the
 Attachment and Metadata Indexes, or the whole summary. What the summary holds is taken
 from it; what it lacks is found by scanning the data section (decompressing the chunks
-only when the channels or the message counts are needed from them). (The summary
+only when the channels or the message counts are needed from them: without Statistics,
+counts come from the Message Indexes the Chunk Indexes point to). (The summary
 itself is read in :mod:`recordings._summary`; :mod:`recordings._audit` compares it with
 what the data section holds.)
 
@@ -14,6 +15,7 @@ Reference: the MCAP format specification, https://mcap.dev/spec ("Summary Sectio
 
 from __future__ import annotations
 
+import struct
 from dataclasses import dataclass, field, replace
 
 from . import _mcap
@@ -21,6 +23,8 @@ from . import _records as rec
 from ._mcap import MAGIC, Buffer, ChunkRef
 from ._summary import Known, Summary, footer, read_summary
 from .errors import CorruptRecordingError, RecordingError, TruncatedRecordingError
+
+_MSG_INDEX = struct.Struct("<HI")  # Message Index: channel id, byte length of its records
 
 
 @dataclass(frozen=True)
@@ -127,8 +131,9 @@ def _from_summary(buf: Buffer, path: str, summary: Summary, stop: int, *, salvag
     known = Known.of(summary)
     if known.everything:
         return layout
+    indexed = None if known.counts or not known.chunks else _indexed_counts(buf, path, summary)
     data = Layout(complete=True)
-    open_chunks = not (known.channels and known.counts)
+    open_chunks = not (known.channels and (known.counts or indexed is not None))
     scan(buf, path, data, salvage=salvage, open_chunks=open_chunks, stop=stop)
     layout.damage = data.damage
     if not known.chunks:
@@ -140,12 +145,55 @@ def _from_summary(buf: Buffer, path: str, summary: Summary, stop: int, *, salvag
         layout.attachments = data.attachments
     if not known.metadata:
         layout.metadata = data.metadata
-    if not known.counts:
+    if not known.counts and indexed is not None:
+        layout.channel_counts = indexed.channel_counts
+        layout.message_count = indexed.message_count or 0
+        layout.start_ns, layout.end_ns = indexed.start_ns, indexed.end_ns
+    elif not known.counts:
         layout.message_count = data.message_count or 0
         layout.start_ns, layout.end_ns = data.start_ns, data.end_ns
         layout.channel_counts = data.channel_counts
     layout.library = data.library
     return layout
+
+
+def _indexed_counts(buf: Buffer, path: str, summary: Summary) -> Layout | None:
+    """Message counts and times from the Chunk and Message Indexes, no chunk opened.
+
+    Without Statistics, each chunk's Message Indexes (one per channel, after the chunk,
+    uncompressed: 16 bytes per message) give its counts, and its Chunk Index the log-time
+    span of its messages. ``None`` when a chunk with messages has no Message Index (its
+    counts are in its compressed records only).
+    """
+    out = Layout()
+    for ci in summary.chunk_indexes:
+        if not ci.message_index_offsets:
+            if ci.uncompressed_size == 0:
+                continue  # an empty chunk
+            return None
+        n = 0
+        for ch, offset in ci.message_index_offsets.items():
+            end = _mcap.record_end(buf, path, offset, expect=_mcap.OP_MESSAGE_INDEX)
+            if end - offset - 9 < 6:
+                raise CorruptRecordingError(
+                    _mcap.where(path, offset, "Message Index record too short for its fields")
+                )
+            got, size = _MSG_INDEX.unpack_from(buf, offset + 9)
+            if got != ch or size % 16 or offset + 15 + size > end:
+                raise CorruptRecordingError(
+                    _mcap.where(
+                        path,
+                        offset,
+                        f"Message Index of channel {got} ({size} bytes of records) where the "
+                        f"Chunk Index of the chunk at byte {ci.chunk_start_offset} names "
+                        f"channel {ch}",
+                    )
+                )
+            out.channel_counts[ch] = out.channel_counts.get(ch, 0) + size // 16
+            n += size // 16
+        if n:
+            out.add_times(n, ci.message_start_time, ci.message_end_time)
+    return out
 
 
 def scan(
