@@ -262,7 +262,7 @@ export function drawBode(el, inputs, outputs, cells, quantity) {
       if (ref && ref.values) {
         // The diaggui reference, the third trace: dashed, so it reads apart from model and dots.
         const [rx, ry] = quantity === "phase_deg" ? breakWraps(ref.freq_hz, ref.values) : [ref.freq_hz, ref.values];
-        traces.push({ type: "scatter", mode: "lines", x: rx, y: ry, xaxis: xa, yaxis: ya, line: { color: COLORS.reference, width: 1.4, dash: "dash" }, name: `reference ${ref.name} ${inp}→${out}`, hovertemplate: `%{x:.3g} Hz: %{y:.4g}<extra>${ref.name}</extra>` });
+        traces.push({ type: "scatter", mode: "lines", x: rx, y: ry, xaxis: xa, yaxis: ya, line: { color: COLORS.reference, width: 1.4, dash: "dash" }, name: `reference ${ref.name} ${inp}→${out}`, hovertemplate: "%{x:.3g} Hz: %{y:.4g}<extra>reference</extra>" });
       }
       // The model's line is drawn over the dots.
       if (cell.model && quantity !== "coherence") {
