@@ -25,14 +25,8 @@ from typing import Any, Literal
 
 from ...messages import AlarmInfo
 from ..errors import NotFoundError
-from .detectors import (
-    FrequencyCusum,
-    HealthDetector,
-    MedianDrift,
-    ModeDetector,
-    NoDataDetector,
-    TrackedValue,
-)
+from .detectors import FrequencyCusum, MedianDrift, ModeDetector, TrackedValue
+from .health import HealthDetector, NoDataDetector
 from .lifecycle import AlarmKey, Reading, Slot, step
 from .store import AlarmDB, utc_now
 from .thresholds import Thresholds
