@@ -13,6 +13,7 @@ from fastapi.staticfiles import StaticFiles
 
 from .handlers import install_error_handlers
 from .routes import health, identifications, models, recordings, references, sessions, ws
+from .routes.alarm_stats import router as alarm_stats_router
 from .services.clock import Clock
 from .services.hub import Hub
 from .settings import Settings
@@ -69,6 +70,7 @@ def create_app(settings: Settings | None = None, *, clock: Clock | None = None) 
     install_error_handlers(app)
     for mod in (health, models, recordings, references, identifications, sessions, ws):
         app.include_router(mod.router)
+    app.include_router(alarm_stats_router)
     _mount_frontend(app)
     _document_limits(app, settings)
     return app

@@ -172,6 +172,16 @@ class AlarmInfo(BaseModel):
     shelved_by: str | None = None
     shelve_reason: str | None = None
     message: str = ""
+    episodes: int = Field(
+        1,
+        description="How many times this alarm went pending: episodes that resolved without "
+        "firing are counted here, not given rows of their own (EEMUA 191, ISA-18.2).",
+    )
+    chattering: bool = Field(
+        False,
+        description="It fired and cleared 3 times within 10 min: it stays firing (latched) "
+        "until acknowledged.",
+    )
     pass_number: int = Field(
         1,
         description="Which pass over the data raised it: a looping replay (the demo) or a "

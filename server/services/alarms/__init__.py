@@ -2,13 +2,15 @@
 
 - :mod:`.store`: the SQLite table (:class:`AlarmDB`);
 - :mod:`.lifecycle`: the states (an enum), the transition table and a pure ``step``;
-- :mod:`.detectors`: one class per detector (frequency CUSUM, running-median drift,
-  observer health, no data);
+- :mod:`.detectors`: the mode detectors (frequency CUSUM, running-median drift);
+- :mod:`.health`: the model-wide detectors (observer health, no data);
+- :mod:`.stats`: alarm-system performance (rates, chattering, stale, bad actors);
 - :mod:`.engine`: :class:`AlarmEngine`, the alarms of one session.
 """
 
 from .engine import AlarmEngine
 from .lifecycle import TRANSITIONS, AlarmKey, AlarmState, Reading
+from .stats import AlarmStats, alarm_stats
 from .store import AlarmDB
 from .thresholds import Thresholds
 
@@ -18,6 +20,8 @@ __all__ = [
     "AlarmEngine",
     "AlarmKey",
     "AlarmState",
+    "AlarmStats",
     "Reading",
     "Thresholds",
+    "alarm_stats",
 ]

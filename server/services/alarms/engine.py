@@ -19,6 +19,7 @@ model's six) assumes Gaussian, calibrated medians; ``bench/detection.py`` measur
 from __future__ import annotations
 
 import builtins
+import dataclasses
 import math
 import uuid
 from typing import Any, Literal
@@ -53,10 +54,17 @@ class AlarmEngine:
         self.alarms: dict[str, AlarmInfo] = {a.id: a for a in db.load(session)}
         for a in self.alarms.values():
             if a.state != "resolved":
-                self._slots[AlarmKey(a.model, a.mode, a.kind)] = Slot(a)
+                latched = a.chattering and a.state == "firing"
+                self._slots[AlarmKey(a.model, a.mode, a.kind)] = Slot(a, latched=latched)
         # a session with history (the demo after a restart) goes on with a new pass
         self.pass_number = 1 + max((a.pass_number for a in self.alarms.values()), default=0)
         self._pass_has_data = False
+        # session time each pass has covered: first and last block seen (alarm-stats rates)
+        self._spans: dict[int, tuple[float, float]] = {}
+
+    def observed(self) -> dict[int, float]:
+        """Return the session time (s) this engine has seen data for, per pass number."""
+        return {p: hi - lo for p, (lo, hi) in self._spans.items()}
 
     def new_pass(self, t_s: float, reason: str) -> list[AlarmInfo]:
         """Start the session's data again (a replay looped or restarted from its start).
@@ -133,7 +141,7 @@ class AlarmEngine:
             r = det.observe(x, start_s=self._start_s, gate=gate, label=label)
         if r is None:
             return []
-        out = self._apply(key, r, t_s)
+        out = self._apply(key, self._suppressed(key, r, t_s, window_s), t_s)
         det.settled(self._slots[key].alarm, bool(out))
         return out
 
@@ -143,11 +151,54 @@ class AlarmEngine:
             self._start_s = t_s
         det = self._health.setdefault(model, HealthDetector(self.th))
         r = det.observe(t_s, self._start_s, model, nis_per_output)
-        return [] if r is None else self._apply(AlarmKey(model, None, "observer_health"), r, t_s)
+        if r is None:
+            return []
+        key = AlarmKey(model, None, "observer_health")
+        return self._apply(key, self._suppressed(key, r, t_s), t_s)
+
+    def _cause(self, key: AlarmKey, t_s: float, window_s: float) -> AlarmInfo | None:
+        """Return the active alarm that a reading of ``key`` is a consequence of, if any.
+
+        Designed suppression (ISA-18.2 section 11, EEMUA 191 section 8): a model whose
+        mode's frequency or damping has moved no longer fits the plant, so its observer's
+        NIS rises with it (the demo's chain step raises it from 1.3 to about 100 times);
+        and a mode's damping is fitted too high on every window that straddles a change of
+        its frequency (its line broadens: 0.25 against 0.0055 across the demo's step), for
+        up to a window plus the running median's span after it, taken as two windows.
+        """
+        for k, slot in self._slots.items():
+            a = slot.alarm
+            if a is None or k.model != key.model or k == key:
+                continue
+            if key.kind == "observer_health" and k.kind in ("frequency", "damping"):
+                if a.state != "resolved":
+                    return a
+            elif key.kind == "damping" and k == AlarmKey(key.model, key.mode, "frequency"):
+                recent = a.fired_s is not None and t_s - a.since_s < 2 * window_s
+                if a.state != "resolved" or recent:
+                    return a
+        return None
+
+    def _suppressed(
+        self, key: AlarmKey, r: Reading, t_s: float, window_s: float = math.nan
+    ) -> Reading:
+        """Count a consequential reading as clear, unless its own alarm already fires."""
+        slot = self._slots.get(key)
+        if slot is not None and slot.alarm is not None and slot.alarm.state == "firing":
+            return r
+        cause = self._cause(key, t_s, window_s)
+        if cause is None:
+            return r
+        what = f"{cause.kind} alarm of mode {cause.mode}"
+        return dataclasses.replace(
+            r, score=-math.inf, message=f"{r.message} (suppressed: the {what} is active)"
+        )
 
     def observe_data(self, t_s: float, present: bool) -> list[AlarmInfo]:
         """Record whether a block had data; a gap raises an INVALID ``no_data`` alarm."""
         self._pass_has_data = True
+        lo, hi = self._spans.get(self.pass_number, (t_s, t_s))
+        self._spans[self.pass_number] = (min(lo, t_s), max(hi, t_s))
         return self._apply(AlarmKey("*", None, "no_data"), self._no_data.observe(present), t_s)
 
     def _apply(self, key: AlarmKey, r: Reading, t_s: float) -> list[AlarmInfo]:
@@ -264,7 +315,7 @@ class AlarmEngine:
         self.alarms[a.id] = a
         for key, slot in self._slots.items():
             if slot.alarm is not None and slot.alarm.id == a.id:
-                self._slots[key] = Slot(a, slot.below_since)
+                self._slots[key] = dataclasses.replace(slot, alarm=a)
         self.db.save(self.session, a)
         return a
 

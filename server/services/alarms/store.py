@@ -37,10 +37,17 @@ _COLUMNS = (
     "message",
     "pass_number",
     "since_utc",
+    "episodes",
+    "chattering",
 )
 
 # columns added after the first release: (name, SQL type and default), added to older files
-_ADDED_COLUMNS = (("pass_number", "INTEGER DEFAULT 1"), ("since_utc", "TEXT"))
+_ADDED_COLUMNS = (
+    ("pass_number", "INTEGER DEFAULT 1"),
+    ("since_utc", "TEXT"),
+    ("episodes", "INTEGER DEFAULT 1"),
+    ("chattering", "INTEGER DEFAULT 0"),
+)
 
 
 def utc_now() -> str:
@@ -93,6 +100,8 @@ class AlarmDB:
             d.pop("session")
             d["acknowledged"] = bool(d["acknowledged"])
             d["pass_number"] = int(d["pass_number"] or 1)
+            d["episodes"] = int(d["episodes"] or 1)
+            d["chattering"] = bool(d["chattering"])
             out.append(AlarmInfo(**d))
         return out
 
