@@ -316,6 +316,8 @@ export const api = {
   control: async (id, action, extra = {}) => decodeSession(await request("POST", `/sessions/${enc(id)}/control`, { action, ...extra })),
   stopSession: (id) => request("DELETE", `/sessions/${enc(id)}`),
   alarms: async (id) => (await request("GET", `/sessions/${enc(id)}/alarms`)).map(decodeAlarm),
+  /** AlarmStats (GET /api/sessions/{id}/alarm-stats): rates, chattering, stale, bad actors. */
+  alarmStats: (id) => request("GET", `/sessions/${enc(id)}/alarm-stats`),
   ack: (id, alarm, reason) => request("POST", `/sessions/${enc(id)}/alarms/${enc(alarm)}/ack`, { author: OPERATOR, reason }),
   shelve: (id, alarm, reason, duration_s) => request("POST", `/sessions/${enc(id)}/alarms/${enc(alarm)}/shelve`, { author: OPERATOR, reason, duration_s }),
   /** Server trend bins; `series` (names) and `max_points` (the newest bins) narrow the answer. */

@@ -7,6 +7,7 @@ import { drawMessage } from "./plots.js";
 import { mark, start, timings, urgent } from "./scheduler.js";
 import { state } from "./state.js";
 import { $, toast } from "./ui.js";
+import { wireAlarmStats } from "./panels/alarm_stats.js";
 import { cue, refreshAlarms, renderAlarms, wireAlarms } from "./panels/alarms.js";
 import { renderBode, renderModal, wireBode } from "./panels/bode.js";
 import { renderTable } from "./panels/modes.js";
@@ -60,6 +61,7 @@ function wireModels() {
 function wire() {
   wireSession(onFrame);
   wireAlarms(apply);
+  wireAlarmStats();
   wireBode();
   wireModels();
   $("#trend-view").addEventListener("change", async (ev) => {
