@@ -55,10 +55,8 @@ def _record() -> None:
         setattr(AlarmEngine, name, wrapped)
 
 
-def _stationary(path: Path) -> None:
-    sim = simulate_ambient(
-        superattenuator_plant(0), 7200.0, seed=STATIONARY_SEED, excitation_rms=0.02
-    )
+def _stationary(path: Path, seed: int) -> None:
+    sim = simulate_ambient(superattenuator_plant(0), 7200.0, seed=seed, excitation_rms=0.02)
     write_simulation(sim, path, suspension="WE", description="stationary", chunk_duration_s=10.0)
 
 
@@ -113,6 +111,7 @@ def main() -> None:
     p.add_argument("--data-dir", type=Path, default=Path("data/bench-alarm-rate"))
     p.add_argument("--dump", type=Path, help="write the engine's inputs here (JSON lines)")
     p.add_argument("--inputs", type=Path, nargs="*", help="replay logged inputs, no server")
+    p.add_argument("--seed", type=int, default=STATIONARY_SEED, help="stationary noise seed")
     p.add_argument("--speed", type=float, default=0.0, help="replay speed (0: fastest)")
     p.add_argument("--only", choices=("demo", "stationary"), help="one of the two sessions")
     args = p.parse_args()
@@ -127,11 +126,12 @@ def main() -> None:
         t0 = time.monotonic()
         info = client.portal.call(hub.demo.ensure_built)
         print(f"demo set ready in {time.monotonic() - t0:.0f} s")
-        stat = args.data_dir / "stationary.mcap"
-        if "demo-stationary" not in {r["id"] for r in client.get("/api/recordings").json()}:
-            _stationary(stat)
-            hub.demo._register("stationary", str(stat))  # beside the demo's recordings
-        runs = {"demo": info["ambient_id"], "stationary": "demo-stationary"}
+        name = f"stationary-{args.seed}"
+        if f"demo-{name}" not in {r["id"] for r in client.get("/api/recordings").json()}:
+            path = args.data_dir / f"{name}.mcap"
+            _stationary(path, args.seed)
+            hub.demo._register(name, str(path))  # beside the demo's recordings
+        runs = {"demo": info["ambient_id"], "stationary": f"demo-{name}"}
         for name, rec in runs.items():
             if args.only and name != args.only:
                 continue

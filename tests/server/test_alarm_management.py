@@ -166,7 +166,7 @@ def test_health_has_a_deadband(db: AlarmDB, block_s: float) -> None:
 @pytest.mark.parametrize("block_s", [1.0, 10.0, 30.0])
 def test_health_on_and_off_delays_are_session_time(db: AlarmDB, block_s: float) -> None:
     eng = AlarmEngine(db, "s", Thresholds())
-    # the first 300 s (the observer's transient, 1000 times the level) do not calibrate
+    # the observer's start-up transient (1000 times the level) does not set the reference
     _health(eng, 0.0, 300.0, 1000.0, block_s)
     _health(eng, 300.0, 900.0, 1.0, block_s)
     pend, fire = _health(eng, 900.0, 1500.0, 10.0, block_s)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from observer import Calibration, calibrate
+from observer import Calibration
 
 from .lifecycle import Reading
 from .thresholds import Thresholds
@@ -27,25 +27,27 @@ class HealthDetector:
     threshold and fell back below clear on single noisy blocks: 145 pending episodes in
     the demo's 2 h pass):
 
-    - the score is the median of the blocks' NIS of the last ``smooth_s`` (120 s) over
-      the reference level; a non-finite NIS (a filter that diverged) scores infinity at
-      once;
-    - the reference level is the median over ``calibrate_s`` (300 s) after the first
-      ``settle_s`` (300 s): the observer starts from a zero state and its NIS takes the
-      slowest observer pole's few time constants to settle (the demo's first blocks are
-      6600, 160, 16, ... times the settled level, which inflated the old reference);
+    - the level is the median of the blocks' NIS of the last ``smooth_s`` (120 s); a
+      non-finite NIS (a filter that diverged) scores infinity at once;
+    - the reference is the lowest level seen during the reference period, first taken
+      ``min(reference_period_s, calibrate_s)`` (300 s) into the session: the observer
+      starts from a zero state and its NIS takes the slowest pole's few time constants to
+      settle (the demo's first 30 s blocks are 6600, 160, 16, ... times the settled level,
+      which inflated a median reference about 12-fold); the lowest level only falls as
+      the transient dies away, so a NIS rising within the reference period does not raise
+      its own reference;
     - it pends above ``health_set`` (4) times the reference, fires after ``on_delay_s``
       (120 s) above, and resolves after ``off_delay_s`` (300 s) below ``health_clear`` (2);
       INVALID from ``health_invalid`` (50) times.
     """
 
     th: Thresholds
-    settle_s: float = 300.0
     calibrate_s: float = 300.0
     smooth_s: float = 120.0
     on_delay_s: float = 120.0
     off_delay_s: float = 300.0
-    values: list[float] = field(default_factory=list)
+    lowest: float = math.inf
+    n: int = 0
     recent: list[tuple[float, float]] = field(default_factory=list)
     calibration: Calibration | None = None
 
@@ -56,8 +58,8 @@ class HealthDetector:
         self.recent.append((t_s, nis))
         self.recent = [(t, v) for t, v in self.recent if t > t_s - self.smooth_s]
         vals = sorted(v for _, v in self.recent)
-        n = len(vals)
-        return vals[n // 2] if n % 2 else 0.5 * (vals[n // 2 - 1] + vals[n // 2])
+        k = len(vals)
+        return vals[k // 2] if k % 2 else 0.5 * (vals[k // 2 - 1] + vals[k // 2])
 
     def observe(
         self, t_s: float, start_s: float, model: str, nis_per_output: float
@@ -65,17 +67,17 @@ class HealthDetector:
         """Feed one block's mean NIS per output; None while calibrating on finite values."""
         th = self.th
         finite = math.isfinite(nis_per_output)
-        if self.calibration is None:
-            age = t_s - start_s
-            if finite and age >= self.settle_s:
-                self.values.append(nis_per_output)
-            if age >= self.settle_s + self.calibrate_s and self.values:
-                self.calibration = calibrate(self.values)
-            if finite:
-                return None
-        base = self.calibration.baseline if self.calibration else 1.0
-        base = base if base > 0 else 1.0
         level = self._smooth(t_s, nis_per_output) if finite else math.inf
+        age = t_s - start_s
+        first = min(th.reference_period_s, self.calibrate_s)
+        if finite and age <= max(th.reference_period_s, first) and level > 0:
+            self.lowest = min(self.lowest, level)
+            self.n += 1
+        if math.isfinite(self.lowest) and age >= first:
+            self.calibration = Calibration(self.lowest, 0.0, self.n)
+        if self.calibration is None and finite:
+            return None
+        base = self.calibration.baseline if self.calibration else 1.0
         ratio = level / base
         return Reading(
             score=ratio,
