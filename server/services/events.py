@@ -21,7 +21,8 @@ class BlockEvent:
     over the block (in the order of the model's static mode table); ``nis`` the block's
     mean normalised innovation squared over ``n`` samples of ``p`` outputs; ``whiteness``
     the largest normalised innovation autocorrelation over the last ``whiteness_n``
-    samples (NaN while too few).
+    samples (NaN while too few); ``sensor_faults`` the faulty readouts ``(channel, reason)``
+    (:mod:`server.services.sensor_check`).
     """
 
     t: float
@@ -33,6 +34,7 @@ class BlockEvent:
     p: int
     whiteness: float
     whiteness_n: int
+    sensor_faults: tuple[tuple[str, str], ...] = ()
 
 
 @dataclass(frozen=True)

@@ -38,6 +38,7 @@ from observer import (
 from .buffers import Ring, Stage
 from .errors import InvalidInputError
 from .events import BlockEvent, BodeEvent, Event, NoDataEvent, TrackEvent
+from .sensor_check import SensorCheck
 from .sources import SignalSource, open_source
 from .wire import complex_parts
 
@@ -183,6 +184,9 @@ class Pipeline:
                     not_tracked=shadowed_modes(modal, res),
                 )
             )
+        # every readout a model takes is checked for a dead, saturated or stepping sensor
+        self._sensor_rows = sorted({i for rt in self.models for i in rt.out_idx})
+        self.sensors = SensorCheck([names[i] for i in self._sensor_rows])
         keep = cfg.tracking_window_s + 10.0
         q1 = max(1, round(self.fs / 10.0))
         self.stage1 = Stage(len(names), self.fs, q1, keep)
@@ -247,6 +251,7 @@ class Pipeline:
             rt.last_track_s.clear()
         self.stage1.reset()
         self.stage2.reset()
+        self.sensors.reset()
         self._last_bode_s = -math.inf
 
     def feed(self, signals: dict[str, list[float]]) -> None:
@@ -301,6 +306,8 @@ class Pipeline:
         events: list[Event] = []
         if bad.mean() > 0.5:
             return [NoDataEvent(t=t_end)]
+        checked = self.sensors.check(t_end, data[self._sensor_rows])
+        faults = tuple((f.channel, f.reason) for f in checked)
         if bad.any():
             data = np.where(bad, 0.0, data)
         self.stage2.push(self.stage1.push(data))
@@ -321,6 +328,7 @@ class Pipeline:
                     p=rt.model.n_outputs,
                     whiteness=whiteness(rt.innovations.last(rt.innovations.count)),
                     whiteness_n=rt.innovations.count,
+                    sensor_faults=faults,
                 )
             )
             events.extend(self._track(rt, t_end))

@@ -383,6 +383,7 @@ class Session:
                 case BlockEvent():
                     changed += self._on_block(ev)
                     changed += self.alarms.observe_data(ev.t, True)
+                    changed += self.alarms.observe_sensors(ev.t, ev.sensor_faults)
                 case TrackEvent():
                     changed += self._on_track(ev)
                 case BodeEvent() if ev.model in self._static:

@@ -4,6 +4,8 @@
 - :mod:`.lifecycle`: the states (an enum), the transition table and a pure ``step``;
 - :mod:`.detectors`: one class per detector (frequency CUSUM, running-median drift,
   observer health, no data);
+- :mod:`.sensors`: readout faults (dead, saturated, stepping sensor): INVALID, and the
+  frequency and damping estimates whose window holds one are not judged;
 - :mod:`.engine`: :class:`AlarmEngine`, the alarms of one session.
 """
 

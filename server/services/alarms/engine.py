@@ -21,6 +21,7 @@ from __future__ import annotations
 import builtins
 import math
 import uuid
+from collections.abc import Sequence
 from typing import Any, Literal
 
 from ...messages import AlarmInfo
@@ -34,6 +35,7 @@ from .detectors import (
     TrackedValue,
 )
 from .lifecycle import AlarmKey, Reading, Slot, step
+from .sensors import SensorDetector
 from .store import AlarmDB, utc_now
 from .thresholds import Thresholds
 
@@ -54,6 +56,7 @@ class AlarmEngine:
         self._modes: dict[AlarmKey, FrequencyCusum | MedianDrift] = {}
         self._health: dict[str, HealthDetector] = {}
         self._no_data = NoDataDetector(self.th)
+        self._sensors = SensorDetector()
         self._slots: dict[AlarmKey, Slot] = {}
         self._start_s: float | None = None
         self.alarms: dict[str, AlarmInfo] = {a.id: a for a in db.load(session)}
@@ -89,6 +92,7 @@ class AlarmEngine:
             self.db.save(self.session, a)
             changed.append(a)
         self._modes, self._health, self._slots = {}, {}, {}
+        self._sensors = SensorDetector()
         self._start_s = None
         if self._pass_has_data:
             self.pass_number += 1
@@ -121,6 +125,8 @@ class AlarmEngine:
         """
         if self._start_s is None:
             self._start_s = t_s
+        if self._sensors.contaminated(t_s, window_s):
+            return []  # a faulty readout in the window: the estimate says nothing of the mode
         key = AlarmKey(model, mode, kind)
         det: FrequencyCusum | MedianDrift | None = self._modes.get(key)
         if det is None:
@@ -150,6 +156,11 @@ class AlarmEngine:
         det = self._health.setdefault(model, HealthDetector(self.th))
         r = det.observe(t_s, self._start_s, model, nis_per_output)
         return [] if r is None else self._apply(AlarmKey(model, None, "observer_health"), r, t_s)
+
+    def observe_sensors(self, t_s: float, faults: Sequence[tuple[str, str]]) -> list[AlarmInfo]:
+        """Feed one block's faulty readouts ``(channel, reason)``; return changed alarms."""
+        r = self._sensors.observe(t_s, faults)
+        return self._apply(AlarmKey("*", None, "observer_health"), r, t_s)
 
     def observe_data(self, t_s: float, present: bool) -> list[AlarmInfo]:
         """Record whether a block had data; a gap raises an INVALID ``no_data`` alarm."""
