@@ -1,28 +1,41 @@
-"""Detection floors of the drift alarms, measured on the simulator's ambient sessions.
+"""Drift alarms in operation on hold-out plants: the table of issue 11, point 5.
 
-Run by hand (not a test): ``OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/detection.py``.
-It identifies the demo model (N4SID, order 30) from three simulated excitations, then
-replays ambient sessions through the server's own :class:`Pipeline` and
-:class:`AlarmEngine` (as fast as possible, no server) and prints each floor of issue 4
-with PASS/FAIL and the numbers:
+Run by hand (not a test)::
 
-- an IP frequency drift of 3 % spread over 30 minutes fires within 60 minutes of its onset;
-- a 1 % frequency step of a well-excited chain mode above 0.3 Hz fires within 10 minutes;
-- no alarm over 2 hours of stationary data (several seeds).
+    OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/detection.py            # full: hours
+    OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/detection.py --quick    # shorter runs
 
-It also prints, for every tracked mode of the stationary runs, the observed scatter of
-the tracked frequency against the physics limit ``sqrt(zeta / (2 pi f T))``.
+Each plant is a member of the family (``superattenuator_plant(seed, variation=1)``; seed 0
+the nominal demo plant). Its model is identified as a new user would (three 1800 s
+open-loop excitations, ``identify_recordings`` with the server's defaults, order 30) and
+cached per seed under ``bench/results/detection_models`` so re-runs only replay. Every
+session is ambient only (no calibration drive), replayed through the server's own
+:class:`Pipeline` and :class:`AlarmEngine` as fast as possible, loops open and closed
+(:func:`recordings.sim.damping_loops`):
+
+- ``drift``: the IP flex joints warm so that IP-x drifts -3 % over 30 min from ``T_ON``;
+  every IP mode drifting 2.5 % or more must fire within 45 min (open) or 3 h (closed);
+- ``step``: the best-excited chain mode above 0.3 Hz steps by +1 % at ``T_ON``: 10 min;
+- ``stationary``: 8 h (``--quick``: 2 h): no frequency or damping alarm at all.
+
+A frequency or damping alarm on a mode that did not move, in any run, is a false alarm.
+Beside each measured delay the table gives the delay of an estimator at the physics
+bound ``sigma_f / f = sqrt(zeta / (2 pi f T))`` (``zeta`` as operated, ``T`` the mode's
+window) through the same CUSUM (:func:`bound_delay`), and for every tracked mode of the
+stationary run the measured window-to-window scatter over that bound.
+
+The hold-out seeds (:data:`HOLDOUT_SEEDS`) are never used to tune anything; tuning used
+:data:`TUNING_SEEDS` only (``--seeds 0,201,202``).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
-import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -30,306 +43,166 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import numpy as np
-
-from recordings.sim import (
-    INPUT_NAMES,
-    Plant,
-    Scenario,
-    scenario_named,
-    simulate_ambient,
-    simulate_experiment,
-    superattenuator_plant,
-    write_simulation,
+from detection_runs import (
+    CACHE_DIR,
+    T_ON,
+    bound_delay,
+    case_plan,
+    identify,
+    run_case,
 )
-from server.services.alarms import AlarmDB, AlarmEngine, Thresholds
-from server.services.events import TrackEvent
-from server.services.identification import default_signals, identify_recordings
-from server.services.pipeline import Pipeline, PipelineConfig
-from server.services.sources import open_source
+
+from observer import cusum_arl, cusum_threshold
+from server.services.alarms import Thresholds
 from server.settings import Settings
 
-T_ON = 2700.0  # onset of every change: after the 1800 s reference period and a margin
+#: Plants no tuning ever looked at.
+HOLDOUT_SEEDS = (301, 302, 303, 304, 305)
+#: Plants the detectors were tuned on (0: the nominal demo plant).
+TUNING_SEEDS = (0, 201, 202)
+
+FLOOR_S = {"open": 45 * 60.0, "closed": 3 * 3600.0}
+STEP_FLOOR_S = 600.0
 
 
-def identify(
-    tmp: Path, experiment_s: float, plant: Plant, cache: Path | None = None
-) -> dict[str, Any]:
-    if cache is not None and cache.is_file():
-        cached: dict[str, Any] = json.loads(cache.read_text())
-        print(f"the model from {cache} (identified earlier from 3 x {experiment_s:.0f} s)")
-        return cached
-    # the demo's three excitations (write_demo's seeds), of the plant under test
-    paths = []
-    for j, drive in enumerate(INPUT_NAMES):
-        sim = simulate_experiment(plant, drive, experiment_s, seed=1 + j)
-        path, _ = write_simulation(sim, tmp / f"exc_{drive}.mcap", chunk_duration_s=10.0)
-        paths.append(str(path))
-    ins, outs = default_signals(open_source(Path(paths[0])).signals)
-    t = time.perf_counter()
-    res = identify_recordings(paths, ins, outs, order=30)
-    print(f"identified the model from 3 x {experiment_s:.0f} s in {time.perf_counter() - t:.1f} s")
-    doc: dict[str, Any] = res.document
-    if cache is not None:
-        cache.write_text(json.dumps(doc))
-    return doc
+def _minutes(s: float) -> str:
+    return "none" if not math.isfinite(s) else f"{s / 60:.0f}m"
 
 
-def replay(
-    tmp: Path,
-    doc: dict[str, Any],
-    scenario: Scenario,
-    duration_s: float,
-    seed: int,
-    excitation_rms: float = 0.02,
-    plant: Plant | None = None,
-    loops: str = "open",
-) -> dict[str, Any]:
-    """Replay one ambient session; return the alarms and the tracked estimates."""
-    sim = simulate_ambient(
-        plant or superattenuator_plant(0),
-        duration_s,
-        scenario=scenario,
-        seed=seed,
-        excitation_rms=excitation_rms,
-        loops=loops,
+def _row(seed: int, loops: str, res: dict[str, dict[str, Any]]) -> tuple[list[str], bool]:
+    """One table row from the seed's three runs in one loop condition; and PASS."""
+    ok = True
+    drift, step, stat = res["drift"], res["step"], res["stationary"]
+    cells = []
+    for m in drift["drifting"]:
+        passed = m["delay_s"] <= FLOOR_S[loops]
+        ok &= passed
+        why = "" if m["tracked"] else " untracked"
+        cells.append(
+            f"{m['name']} {100 * m['drift']:+.1f}% {_minutes(m['delay_s'])}"
+            f" (bound {_minutes(m['bound_s'])}){why}{'' if passed else ' FAIL'}"
+        )
+    sm = step["stepped"]
+    s_ok = sm is None or sm["delay_s"] <= STEP_FLOOR_S
+    ok &= s_ok
+    step_cell = (
+        "no chain mode"
+        if sm is None
+        else f"{sm['name']} {_minutes(sm['delay_s'])} (bound {_minutes(sm['bound_s'])})"
+        + ("" if s_ok else " FAIL")
     )
-    path, _ = write_simulation(sim, tmp / f"amb_{scenario.name}_{seed}.mcap", chunk_duration_s=10.0)
-    st = Settings()  # the server's own defaults, as SessionManager builds them
-    cfg = PipelineConfig(
-        session_id="bench",
-        source_path=str(path),
-        models=(("m", doc),),
-        block_s=st.block_s,
-        fast_block_s=max(st.block_s, 30.0),
-        tracking_window_s=st.tracking_window_s,
-        tracking_step_s=st.tracking_step_s,
+    fa_stat = len(stat["false"])
+    fa_other = len(drift["false"]) + len(step["false"])
+    ok &= fa_stat == 0 and fa_other == 0
+    ratios = [f"{r['name']} {r['ratio']:.2f}" for r in stat["scatter"]]
+    worst = max((r["ratio"] for r in stat["scatter"]), default=math.nan)
+    ok &= bool(worst <= 1.5)
+    return [
+        f"{seed}",
+        loops,
+        "; ".join(cells) or "no IP mode drifts 2.5 %",
+        step_cell,
+        f"{fa_stat} / {fa_other}",
+        f"max {worst:.2f}: " + ", ".join(ratios),
+        "PASS" if ok else "FAIL",
+    ], ok
+
+
+def _arl_statement(th: Thresholds, window_s: float) -> str:
+    """The CUSUM's calibrated false-alarm rate from its run-length calculation."""
+    fa = th.false_alarms_per_day or math.inf
+    per_day = 86400.0 / window_s
+    k = 0.5  # the allowance whenever the unit exceeds half the design shift (every IP mode)
+    h = max(th.cusum_min_h, cusum_threshold(k, 2.0 * per_day / fa))
+    arl = cusum_arl(k, h)
+    rate = 2.0 * per_day / arl  # two one-sided sums
+    return (
+        f"CUSUM calibration (Siegmund's ARL0, observer.drift.cusum_arl): k = {k}, h = {h:.2f} "
+        f"for {window_s:.0f} s windows ({per_day:.0f} independent a day): one-sided ARL0 = "
+        f"{arl:.3g} windows = {arl / per_day:.0f} days, two-sided rate {rate:.4f} per mode per "
+        f"day = {30 * rate:.2f} per mode per 30 days (floor <= 1)"
     )
-    pipe = Pipeline(cfg)
-    info = pipe.info()
-    refs = {r["index"]: r for r in info["models"][0]["modes"]}
-    db = AlarmDB(tmp / f"alarms_{scenario.name}_{seed}.sqlite")
-    eng = AlarmEngine(db, "bench", Thresholds(reference_period_s=st.reference_period_s))
-    fired: list[dict[str, Any]] = []
-    tracks: dict[int, list[tuple[float, float, float, float, float]]] = {}
-    for ev in pipe.advance(duration_s, fast=True):
-        if not isinstance(ev, TrackEvent):
-            continue
-        mode = ev.mode
-        ref = refs[mode]
-        t = ev.t
-        f = ev.frequency_hz
-        fit_sigma = ev.fit_frequency_sigma_hz
-        tracks.setdefault(mode, []).append((t, f, ev.frequency_sigma_hz, ev.window_s, fit_sigma))
-        for kind, value, refv, sig, fit in (
-            (
-                "frequency",
-                f,
-                ref["frequency_hz"],
-                ev.frequency_sigma_hz,
-                fit_sigma,
-            ),
-            ("damping", ev.damping_ratio, ref["damping_ratio"], ev.damping_sigma, math.nan),
-        ):
-            for a in eng.observe_mode(
-                t, "m", mode, kind, float(value), refv, float(sig), ev.window_s, fit
-            ):  # type: ignore[arg-type]
-                if a.state == "firing":
-                    fired.append(  # noqa: PERF401
-                        {
-                            "t": t,
-                            "mode": mode,
-                            "kind": kind,
-                            "f_ref": ref["frequency_hz"],
-                            "value": a.value,
-                            "severity": a.severity,
-                        }
-                    )
-    db.close()
-    return {"fired": fired, "tracks": tracks, "refs": refs, "truth": sim.truth, "engine": eng}
-
-
-def nearest(refs: dict[int, Any], f_hz: float) -> int:
-    return min(refs, key=lambda k: abs(math.log(refs[k]["frequency_hz"] / f_hz)))
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--experiment-s", type=float, default=900.0)
-    ap.add_argument("--stationary-seeds", type=int, default=2)
-    ap.add_argument("--only", choices=["ip", "chain", "stationary"], default=None)
-    ap.add_argument(
-        "--model-cache",
-        type=Path,
-        default=None,
-        help="JSON file to keep the identified model in between runs (identified if absent)",
-    )
-    ap.add_argument(
-        "--chain",
-        default="4,7,8",
-        help="plant modes to step by +1 %% (comma-separated indices), or 'all' above 0.3 Hz",
-    )
-    ap.add_argument(
-        "--excitation-rms",
-        type=float,
-        default=0.02,
-        help="rms of the sessions' calibration drive (0: pure ambient, outputs-only tracking)",
-    )
-    ap.add_argument(
-        "--loops", choices=["open", "closed"], default="open", help="the IP damping loops"
-    )
-    ap.add_argument("--plant-seed", type=int, default=0, help="the plant's seed")
-    ap.add_argument(
-        "--variation",
-        type=float,
-        default=0.0,
-        help="0: the nominal plant (the demo's); 1: the seed's member of the plant family "
-        "(give it its own --model-cache)",
-    )
+    ap.add_argument("--seeds", default=",".join(map(str, HOLDOUT_SEEDS)))
+    ap.add_argument("--loops", default="open,closed")
+    ap.add_argument("--quick", action="store_true", help="shorter runs (2 h stationary)")
+    ap.add_argument("--jobs", type=int, default=2, help="replays run side by side")
+    ap.add_argument("--cache-dir", type=Path, default=CACHE_DIR)
+    ap.add_argument("--only", choices=["drift", "step", "stationary"], default=None)
     args = ap.parse_args()
-    plant = superattenuator_plant(args.plant_seed, variation=args.variation)
-    play = {"plant": plant, "loops": args.loops}
-    print(f"plant seed {args.plant_seed}, variation {args.variation:g}, loops {args.loops}")
-    results: list[tuple[str, bool | None, str]] = []
-    with tempfile.TemporaryDirectory() as d:
-        tmp = Path(d)
-        doc = identify(tmp, args.experiment_s, plant, args.model_cache)
-        if args.only in (None, "ip"):
-            # IP-x: -0.684 % per K, so 4.4 K is -3 %, spread over 30 minutes from t = 900 s
-            ix = next(m.index for m in plant.modes if m.name == "IP-x")
-            iz = next(m.index for m in plant.modes if m.name == "IP-z")
-            coef = plant.modes[ix].frequency_hz
-            warm = plant.rebuilt(ip_temperature_k=1.0).modes[ix].frequency_hz
-            dk = 0.03 / abs(1 - warm / coef)
-            sc = scenario_named("temperature_drift", start_s=T_ON, ramp_s=1800.0, temperature_k=dk)
-            r = replay(tmp, doc, sc, 7200.0, 11, args.excitation_rms, **play)
-            # each IP plant mode names the model mode within 2 % of it, if any (one-to-one:
-            # a missing IP-ty must not relabel a neighbour, nor a spurious pole pair)
-            ip: dict[int, str] = {}
-            for m in plant.modes[:3]:
-                k = nearest(r["refs"], m.frequency_hz)
-                if abs(math.log(r["refs"][k]["frequency_hz"] / m.frequency_hz)) <= 0.02:
-                    ip[k] = m.name
-            hits = [a for a in r["fired"] if a["mode"] in ip and a["kind"] == "frequency"]
-            first = {ip[a["mode"]]: a["t"] - T_ON for a in reversed(hits)}
-            ok = "IP-x" in first and first["IP-x"] <= 3600.0
-            others = [a for a in r["fired"] if a["mode"] not in ip]
-            results.append(
-                (
-                    "IP-x -3 % over 30 min fires within 60 min of onset",
-                    ok,
-                    f"first firing after onset: {first or 'none'} s; "
-                    f"IP-z (drifts {100 * (1 - plant.rebuilt(ip_temperature_k=dk).modes[iz].frequency_hz / plant.modes[iz].frequency_hz):.1f} %) too; "
-                    f"{len(others)} alarms of non-IP modes",
-                )
-            )
-        if args.only in (None, "chain"):
-            # chain-ty2 (0.33 Hz), chain-x1 (0.62 Hz), chain-z1 (0.67 Hz) by default, or every
-            # plant mode above 0.3 Hz: +1 % at T_ON, one run each
-            chain = (
-                [
-                    m.index
-                    for m in plant.modes
-                    if m.frequency_hz > 0.3 and m.name.startswith("chain")
-                ]
-                if args.chain == "all"
-                else [int(k) for k in args.chain.split(",")]
-            )
-            for pm in chain:
-                sc = scenario_named(
-                    "frequency_step", start_s=T_ON, ramp_s=0.0, mode=pm, frequency_factor=1.01
-                )
-                r = replay(tmp, doc, sc, T_ON + 900.0, 20 + pm, args.excitation_rms, **play)
-                k = nearest(r["refs"], plant.modes[pm].frequency_hz)
-                if (
-                    abs(math.log(r["refs"][k]["frequency_hz"] / plant.modes[pm].frequency_hz))
-                    > 0.02
-                ):
-                    results.append(
-                        (
-                            f"{plant.modes[pm].name} ({plant.modes[pm].frequency_hz:.3f} Hz): "
-                            "not in the identified model",
-                            None,
-                            f"nearest model mode {k} at {r['refs'][k]['frequency_hz']:.3f} Hz",
-                        )
-                    )
-                    continue
-                gate = r["engine"].tracking_status("m", k)
-                hits = [a for a in r["fired"] if a["mode"] == k and a["kind"] == "frequency"]
-                dt = min((a["t"] - T_ON for a in hits if a["t"] >= T_ON), default=math.inf)
-                false = [a for a in r["fired"] if a["mode"] != k or a["t"] < T_ON]
-                for a in false:
-                    print(f"  other alarm ({plant.modes[pm].name} run): {a}")
-                results.append(
-                    (
-                        f"{plant.modes[pm].name} ({plant.modes[pm].frequency_hz:.3f} Hz) +1 % step fires within 10 min",
-                        dt <= 600.0 if gate[0] else None,
-                        f"fired {dt:.0f} s after the step; other alarms: {len(false)}"
-                        + ("" if gate[0] else f"; not tracked: {gate[1]}"),
-                    )
-                )
-        if args.only in (None, "stationary"):
-            n_false = 0
-            rows: dict[int, list[tuple[float, ...]]] = {}
-            for s in range(args.stationary_seeds):
-                r = replay(
-                    tmp,
-                    doc,
-                    scenario_named("stationary"),
-                    7200.0,
-                    100 + s,
-                    args.excitation_rms,
-                    **play,
-                )
-                n_false += len(r["fired"])
-                for a in r["fired"]:
-                    print(f"  false alarm seed {100 + s}: {a}")
-                for k, tr in r["tracks"].items():
-                    arr = np.array(
-                        [(f, fit, w) for t, f, _, w, fit in tr if t > 1800 and math.isfinite(f)]
-                    )
-                    if arr.shape[0] < 5:
-                        continue
-                    ref = r["refs"][k]
-                    f0, z0 = ref["frequency_hz"], ref["damping_ratio"]
-                    win = float(np.median(arr[:, 2]))
-                    lim = math.sqrt(z0 / (2 * math.pi * f0 * win))  # sigma_f / f, issue 4
-                    obs = float(np.std(arr[:, 0]) / f0)
-                    fit = (
-                        float(np.nanmedian(arr[:, 1]) / f0)
-                        if np.isfinite(arr[:, 1]).any()
-                        else math.nan
-                    )
-                    bias = float(np.mean(arr[:, 0]) / f0 - 1)
-                    rows.setdefault(k, []).append((f0, z0, win, lim, obs, fit, bias))
-            hours = 2.0 * args.stationary_seeds
-            results.append(
-                (
-                    f"no alarm over 2 h of stationary data ({args.stationary_seeds} seeds)",
-                    n_false == 0,
-                    f"{n_false} firing alarms in {hours:.0f} h",
-                )
-            )
+    seeds = [int(s) for s in args.seeds.split(",")]
+    loops = args.loops.split(",")
+    tuned = [s for s in seeds if s in TUNING_SEEDS]
+    print(
+        f"seeds {seeds} ({'TUNING seeds: not a hold-out result' if tuned else 'hold-out'}),"
+        f" loops {loops}, {'quick' if args.quick else 'full'} runs, ambient only"
+    )
+    t0 = time.perf_counter()
+    docs = {s: identify(s, args.cache_dir) for s in seeds}
+    cases = [
+        c
+        for s in seeds
+        for lp in loops
+        for c in case_plan(s, lp, quick=args.quick)
+        if args.only in (None, c.kind)
+    ]
+    total_h = sum(c.duration_s for c in cases) / 3600
+    print(f"{len(cases)} sessions, {total_h:.1f} h of data, {args.jobs} at a time")
+    results: dict[tuple[int, str], dict[str, dict[str, Any]]] = {}
+    with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
+        futs = [(c, pool.submit(run_case, c, docs[c.seed])) for c in cases]
+        for i, (c, fut) in enumerate(futs):
+            r = fut.result()
+            results.setdefault((c.seed, c.loops), {})[c.kind] = r
             print(
-                "tracked frequency scatter against the physics limit sigma_f/f = sqrt(zeta/(2 pi f T))"
-                f" (stationary, t > 30 min, mean of {args.stationary_seeds} seeds; drive rms"
-                f" {args.excitation_rms:g}):"
+                f"  [{i + 1}/{len(cases)}] seed {c.seed} {c.loops} {c.kind} "
+                f"{c.duration_s / 3600:.1f} h: {r['summary']}  ({time.perf_counter() - t0:.0f} s)",
+                flush=True,
             )
-            print(
-                f"  {'mode':>4} {'plant':>10} {'f_hz':>7} {'zeta':>7} {'T_s':>5} {'limit':>8}"
-                f" {'scatter':>8} {'ratio':>6} {'fit_sig':>8} {'bias':>9}"
-            )
-            for k in sorted(rows):
-                f0, z0, win, lim, obs, fit, bias = np.mean(np.array(rows[k]), axis=0)
-                name = min(plant.modes, key=lambda m: abs(math.log(m.frequency_hz / f0))).name
-                print(
-                    f"  {k:>4} {name:>10} {f0:7.4f} {z0:7.4f} {win:5.0f} {100 * lim:7.3f}%"
-                    f" {100 * obs:7.3f}% {obs / lim:6.3f} {100 * fit:7.3f}% {100 * bias:+8.3f}%"
-                )
+    _print_table(results, args.only)
+    th = Thresholds(reference_period_s=Settings().reference_period_s)
+    for w in (900.0, 120.0):  # the IP's window (the longest) and the shortest
+        print(_arl_statement(th, w))
+    print(
+        f"onset of every change at {T_ON:.0f} s; delays from the onset; bound: {bound_delay.__doc__.splitlines()[0]}"
+    )
+    return 0
+
+
+def _print_table(
+    results: dict[tuple[int, str], dict[str, dict[str, Any]]], only: str | None
+) -> None:
+    head = [
+        "seed",
+        "loops",
+        "IP drift: delay (bound)",
+        "chain +1 % step",
+        "FA stat/other",
+        "scatter/bound",
+        "",
+    ]
+    rows = []
+    all_ok = True
+    for (seed, loops), res in sorted(results.items()):
+        if only is not None:
+            print(f"seed {seed} {loops}: {res}")
+            continue
+        row, ok = _row(seed, loops, res)
+        rows.append(row)
+        all_ok &= ok
+    if not rows:
+        return
+    widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
     print()
-    for name, ok, detail in results:
-        print(f"{'N/A ' if ok is None else 'PASS' if ok else 'FAIL'}  {name}: {detail}")
-    return 0 if all(ok is not False for _, ok, _ in results) else 1
+    for r in [head, *rows]:
+        print(" | ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)))
+    print(
+        f"\nfloors: IP drift open <= 45 min, closed <= 3 h; chain step <= 10 min; 0 false "
+        f"alarms; scatter <= 1.5 bound: {'PASS' if all_ok else 'FAIL'}"
+    )
 
 
 if __name__ == "__main__":

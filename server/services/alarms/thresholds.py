@@ -30,7 +30,8 @@ class Thresholds:
     hold_estimates: int = 2
     max_excess: float = 1.5
     min_gate_points: int = 10
-    false_alarms_per_day: float | None = 0.1
+    #: the CUSUM's calibrated rate per mode (issue 11: at most 1 per mode per 30 days)
+    false_alarms_per_day: float | None = 1.0 / 30.0
     max_damping_ratio_error: float = 3.0
     max_reference_damping: float = MAX_RESONANCE_DAMPING
     frequency_statistic: Literal["cusum", "median"] = "cusum"
