@@ -108,11 +108,10 @@ def _row(seed: int, loops: str, res: dict[str, dict[str, Any]]) -> tuple[list[st
     ], ok
 
 
-def _arl_statement(th: Thresholds, window_s: float) -> str:
+def _arl_statement(th: Thresholds, window_s: float, k: float) -> str:
     """The CUSUM's calibrated false-alarm rate from its run-length calculation."""
     fa = th.false_alarms_per_day or math.inf
     per_day = 86400.0 / window_s
-    k = 0.5  # the allowance whenever the unit exceeds half the design shift (every IP mode)
     h = max(th.cusum_min_h, cusum_threshold(k, 2.0 * per_day / fa))
     arl = cusum_arl(k, h)
     rate = 2.0 * per_day / arl  # two one-sided sums
@@ -164,8 +163,10 @@ def main() -> int:
             )
     _print_table(results, args.only)
     th = Thresholds(reference_period_s=Settings().reference_period_s)
-    for w in (900.0, 120.0):  # the IP's window (the longest) and the shortest
-        print(_arl_statement(th, w))
+    # the IP's window (the longest; k = 0.5 for any unit over half the design shift) and
+    # the shortest (a chain mode with a 0.33 % unit: k = 1.5)
+    for w, k in ((900.0, 0.5), (120.0, 1.5)):
+        print(_arl_statement(th, w, k))
     print(
         f"onset of every change at {T_ON:.0f} s; delays from the onset; bound: {bound_delay.__doc__.splitlines()[0]}"
     )
