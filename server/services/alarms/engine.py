@@ -11,9 +11,11 @@ period the tracked damping's median within a factor 3 of the model's, and the si
 frequency scatter at most 1.5 times its physics limit. The rest (weakly excited or spurious
 modes of an identified model) are tracked and published but never alarm.
 
-False-alarm rate: the stated 0.1 per trackable mode per day (0.6 a day for the demo
-model's six) assumes Gaussian, calibrated medians; ``bench/detection.py`` measured none in
-4 h of stationary data and one in 3 h of the step sessions' other modes.
+False-alarm rate: the frequency CUSUM is calibrated for 1 per trackable mode per 30 days
+(``Thresholds.false_alarms_per_day``, from Siegmund's run length), assuming Gaussian
+estimates at the calibrated unit; ``bench/detection.py`` counts them on hold-out plants.
+A readout fault (:mod:`.sensors`) is an INVALID observer-health alarm of the session, and
+no estimate whose window holds it is judged.
 """
 
 from __future__ import annotations
