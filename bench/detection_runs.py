@@ -192,8 +192,10 @@ def _replay(case: Case, doc: dict[str, Any], tmp: Path, scenario: Any) -> dict[s
         if a.fired_s is not None and a.kind in ("frequency", "damping")
     ]
     status = {k: eng.tracking_status("m", k) for k in refs}
+    # a sound simulated readout must never be taken for a faulty one (it would gate)
+    sensor = sum(1 for a in eng.list() if a.model == "*" and a.kind == "observer_health")
     eng.db.close()
-    return {"fired": fired, "tracks": tracks, "refs": refs, "status": status}
+    return {"fired": fired, "tracks": tracks, "refs": refs, "status": status, "sensor": sensor}
 
 
 def run_case(case: Case, doc: dict[str, Any]) -> dict[str, Any]:
@@ -233,7 +235,7 @@ def run_case(case: Case, doc: dict[str, Any]) -> dict[str, Any]:
         out["stepped"] = judged(next(iter(moved)), 0.01)
     else:
         out["scatter"] = _scatter(plant, op, r)
-    parts = [f"{len(false)} false alarms"]
+    parts = [f"{len(false)} false alarms, {r['sensor']} readout-fault alarms"]
     parts += [f"{m['name']} {m['delay_s'] / 60:.0f} min" for m in out["drifting"]]
     if out["stepped"]:
         parts.append(f"{out['stepped']['name']} {out['stepped']['delay_s'] / 60:.1f} min")
