@@ -181,3 +181,20 @@ def test_sound_readouts_leave_the_alarms_quiet(tmp_path: Path) -> None:
     alarms = _replay(tmp_path, None)
     assert not [a for a in alarms if a.model == "*"]
     assert not [a for a in alarms if a.kind in ("frequency", "damping") and a.fired_s]
+
+
+@pytest.mark.parametrize("loops", ["open", "closed"])
+def test_sound_superattenuator_readouts_raise_no_fault(loops: str) -> None:
+    """The simulator's LVDTs at 50 Hz, ambient, loops open and closed: never faulty."""
+    from recordings.sim import scenario_named, simulate_ambient, superattenuator_plant
+
+    sim = simulate_ambient(
+        superattenuator_plant(201, variation=1.0),
+        600.0,
+        scenario=scenario_named("stationary"),
+        seed=5,
+        excitation_rms=0.0,
+        loops=loops,
+    )
+    check = SensorCheck(["xLvdt", "zLvdt", "tyLvdt"])
+    assert all(check.check(k + 1.0, b) == () for k, b in enumerate(_blocks(sim.y, 50)))
