@@ -200,6 +200,11 @@ def _print_table(
     print()
     for r in [head, *rows]:
         print(" | ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)))
+    for (seed, loops), res in sorted(results.items()):
+        stepped = res["step"]["stepped"]
+        for m in [*res["drift"]["drifting"], *([stepped] if stepped else [])]:
+            if not m["tracked"]:
+                print(f"  untracked: seed {seed} {loops} {m['name']}: {m['why']}")
     print(
         f"\nfloors: IP drift open <= 45 min, closed <= 3 h; chain step <= 10 min; 0 false "
         f"alarms; scatter <= 1.5 bound: {'PASS' if all_ok else 'FAIL'}"
