@@ -5,6 +5,8 @@
 - :mod:`.detectors`: the mode detectors (frequency CUSUM, running-median drift);
 - :mod:`.health`: the model-wide detectors (observer health, no data);
 - :mod:`.stats`: alarm-system performance (rates, chattering, stale, bad actors);
+- :mod:`.sensors`: readout faults (dead, saturated, stepping sensor): INVALID, and the
+  frequency and damping estimates whose window holds one are not judged;
 - :mod:`.engine`: :class:`AlarmEngine`, the alarms of one session.
 """
 

@@ -11,9 +11,11 @@ period the tracked damping's median within a factor 3 of the model's, and the si
 frequency scatter at most 1.5 times its physics limit. The rest (weakly excited or spurious
 modes of an identified model) are tracked and published but never alarm.
 
-False-alarm rate: the stated 0.1 per trackable mode per day (0.6 a day for the demo
-model's six) assumes Gaussian, calibrated medians; ``bench/detection.py`` measured none in
-4 h of stationary data and one in 3 h of the step sessions' other modes.
+False-alarm rate: the frequency CUSUM is calibrated for 1 per trackable mode per 30 days
+(``Thresholds.false_alarms_per_day``, from Siegmund's run length), assuming Gaussian
+estimates at the calibrated unit; ``bench/detection.py`` counts them on hold-out plants.
+A readout fault (:mod:`.sensors`) is an INVALID observer-health alarm of the session, and
+no estimate whose window holds it is judged.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import builtins
 import dataclasses
 import math
 import uuid
+from collections.abc import Sequence
 from typing import Any, Literal
 
 from ...messages import AlarmInfo
@@ -29,6 +32,7 @@ from ..errors import NotFoundError
 from .detectors import FrequencyCusum, MedianDrift, ModeDetector, TrackedValue
 from .health import HealthDetector, NoDataDetector
 from .lifecycle import AlarmKey, Reading, Slot, step
+from .sensors import SensorDetector
 from .store import AlarmDB, utc_now
 from .thresholds import Thresholds
 
@@ -49,6 +53,7 @@ class AlarmEngine:
         self._modes: dict[AlarmKey, FrequencyCusum | MedianDrift] = {}
         self._health: dict[str, HealthDetector] = {}
         self._no_data = NoDataDetector(self.th)
+        self._sensors = SensorDetector()
         self._slots: dict[AlarmKey, Slot] = {}
         self._start_s: float | None = None
         self.alarms: dict[str, AlarmInfo] = {a.id: a for a in db.load(session)}
@@ -91,6 +96,7 @@ class AlarmEngine:
             self.db.save(self.session, a)
             changed.append(a)
         self._modes, self._health, self._slots = {}, {}, {}
+        self._sensors = SensorDetector()
         self._start_s = None
         if self._pass_has_data:
             self.pass_number += 1
@@ -123,6 +129,8 @@ class AlarmEngine:
         """
         if self._start_s is None:
             self._start_s = t_s
+        if self._sensors.contaminated(t_s, window_s):
+            return []  # a faulty readout in the window: the estimate says nothing of the mode
         key = AlarmKey(model, mode, kind)
         det: FrequencyCusum | MedianDrift | None = self._modes.get(key)
         if det is None:
@@ -193,6 +201,11 @@ class AlarmEngine:
         return dataclasses.replace(
             r, score=-math.inf, message=f"{r.message} (suppressed: the {what} is active)"
         )
+
+    def observe_sensors(self, t_s: float, faults: Sequence[tuple[str, str]]) -> list[AlarmInfo]:
+        """Feed one block's faulty readouts ``(channel, reason)``; return changed alarms."""
+        r = self._sensors.observe(t_s, faults)
+        return self._apply(AlarmKey("*", None, "observer_health"), r, t_s)
 
     def observe_data(self, t_s: float, present: bool) -> list[AlarmInfo]:
         """Record whether a block had data; a gap raises an INVALID ``no_data`` alarm."""
