@@ -94,27 +94,41 @@ def prediction_residuals(
     """One-step prediction errors of the predictor ``x+ = A x + B u + K (y - C x - D u)``.
 
     From ``x[0] = 0`` in each segment, each output's mean error removed (as for the
-    simulation). Evaluated in the eigenbasis of ``A - K C`` (one
-    first-order filter per eigenvalue); when that basis is ill conditioned (condition
-    number above 1e8, where the rounding would show) by the plain recursion.
+    simulation). Evaluated in the eigenbasis ``F = A - K C = V L V^-1``: the predicted
+    output is ``Re(C V z)`` with one first-order filter ``z_k`` per eigenvalue driven by
+    ``(V^-1 G)_k [u; y]``, and of each conjugate pair only one is filtered (the real
+    ``F`` makes the other its conjugate), so the cost is ``n/2`` filters and
+    ``(m + p) n / 2 + p n / 2`` multiply-adds per sample; forming the states
+    (``V z``, ``n^2`` per sample) and solving with ``V`` for each sample's drive cost
+    ten times that on the bench's 30 states. When the basis is ill conditioned
+    (condition number above 1e8, where the rounding would show) by the plain recursion.
     """
     F = A - K @ C
-    out = []
+    G = np.hstack([B - K @ D, K])
     lam, V = la.eig(F)
     cond = np.linalg.cond(V)
+    out = []
+    if cond < 1e8:
+        # la.eig of a real matrix returns exact conjugate pairs: keep the upper half
+        # and the real ones, and count each kept pair member twice
+        keep = lam.imag >= 0.0
+        weight = np.where(lam.imag[keep] > 0.0, 2.0, 1.0)
+        drive_map = la.solve(V, G.astype(np.complex128))[keep]
+        CV = (C @ V)[:, keep] * weight[None, :]
+        lam_k = lam[keep]
     for u, y in zip(us, ys, strict=True):
         w = np.vstack([u, y])
-        G = np.hstack([B - K @ D, K])
         if cond < 1e8:
-            drive = la.solve(V.astype(np.complex128), (G @ w).astype(np.complex128))
-            z = np.empty_like(drive)
-            for k in range(len(lam)):
-                z[k] = sig.lfilter(np.array([0.0, 1.0 + 0j]), np.array([1.0, -lam[k]]), drive[k])
-            x = (V @ z).real
+            drive = drive_map @ w
+            yhat = np.zeros_like(y)
+            for k in range(len(lam_k)):
+                z = sig.lfilter(np.array([0.0, 1.0 + 0j]), np.array([1.0, -lam_k[k]]), drive[k])
+                yhat += np.outer(CV[:, k].real, z.real) - np.outer(CV[:, k].imag, z.imag)
         else:
             x = np.zeros((A.shape[0], w.shape[1]))
             for t in range(w.shape[1] - 1):
                 x[:, t + 1] = F @ x[:, t] + G @ w[:, t]
-        e = y - C @ x - D @ u
+            yhat = C @ x
+        e = y - yhat - D @ u
         out.append(e - e.mean(axis=1, keepdims=True))
     return out

@@ -108,8 +108,7 @@ def _check_content(us: list[FloatArray], ys: list[FloatArray]) -> list[str]:
         for s in us:
             x = s[ch] - s[ch].mean()
             if x.size >= 64 and np.any(x != 0):
-                _, P = sig.welch(x, nperseg=min(256, x.size // 4))
-                P = P[1:]
+                P = _welch_shape(x, min(256, x.size // 4))[1:]
                 flat.append(float(np.exp(np.mean(np.log(np.maximum(P, 1e-300)))) / np.mean(P)))
         if flat and max(flat) < 0.05:
             warn.append(
@@ -117,3 +116,18 @@ def _check_content(us: list[FloatArray], ys: list[FloatArray]) -> list[str]:
                 f"modes outside its band are not identified"
             )
     return warn
+
+
+def _welch_shape(x: FloatArray, nper: int) -> FloatArray:
+    """Welch's one-sided spectrum of ``x`` up to a constant factor, all segments at once.
+
+    The same estimate as ``scipy.signal.welch(x, nperseg=nper)`` (periodic Hann window,
+    half overlap, each segment's mean removed) without its per-segment Python loop, which
+    cost 0.1 s of CPU on a 90,000-sample input for a number whose scale does not matter.
+    """
+    segs = np.lib.stride_tricks.sliding_window_view(x, nper)[:: nper // 2]
+    segs = segs - segs.mean(axis=1, keepdims=True)
+    P = np.mean(np.abs(np.fft.rfft(segs * sig.get_window("hann", nper), axis=1)) ** 2, axis=0)
+    P[1 : (nper + 1) // 2] *= 2.0  # one-sided: every bin but DC and Nyquist counted twice
+    out: FloatArray = P
+    return out
