@@ -11,14 +11,21 @@ the first half) and the whole record is simulated from rest, then scored on the 
   result reports describes the returned model (the issue's floor: not more than 1 point
   above what the model achieves).
 
+Hold-out: the CD player arm (DaISy 96-006, 2 inputs, 2 outputs, 2048 samples; SLICOT's
+``cmp_ident.m`` protocol: order 8, 15 block rows; first half to estimate) was never used to
+tune ``n4sid``. It is not in the shared data: copy ``CD_player_arm_dat.mat`` from the
+SLICOT/SLICOT-SystemIdentification repository (BSD-3) into ``--holdout`` (default
+``bench/results/daisy-holdout``). ``--code DIR`` measures another checkout's observer as
+"ours" (e.g. the previous release, for before/after figures in one run).
+
 Each method runs in its own subprocess (ours in this interpreter's environment, the
 anchors in ``bench/.anchors``, created by ``bench/identify.py``) so that its time and
 peak RSS are its own. Methods: ours at the demo order and with ``order=None``, sippy
 N4SID, MOESP, CVA, PARSIM-K (``SS_f`` = the demo's block rows, 21 and 20) and nfoursid.
 PARSIM-K takes about two minutes on the flexible structure: ``--skip sippy-PARSIM-K``.
 
-Usage: ``.venv/bin/python bench/real_data.py [--data DIR] [--skip a,b] [--only ours]
-[--scan 16,24,32,40]`` (``--scan``: ours at more fixed orders, for order=None's check).
+Usage: ``.venv/bin/python bench/real_data.py [--data DIR] [--holdout DIR] [--code DIR]
+[--records 'robot arm,CD player arm'] [--skip a,b] [--only ours] [--scan 16,24,32,40]`` (``--scan``: ours at more fixed orders, for order=None's check).
 Threads: OPENBLAS/OMP set to 1 for every process (``--threads 0`` leaves them).
 """
 
@@ -42,17 +49,24 @@ ANCHOR_PY = ROOT / "bench" / ".anchors" / "bin" / "python"
 RECORDS: dict[str, tuple[str, int, float, float, int, int]] = {
     "flexible structure": ("flexible_structure_dat", 2, 2 / 3, 1 / 1024, 20, 21),
     "robot arm": ("robot_arm_dat", 1, 0.5, 1.0, 4, 20),
+    # hold-out: never used to tune n4sid (SLICOT's cmp_ident.m: order 8, 15 block rows)
+    "CD player arm (hold-out)": ("CD_player_arm_dat", 2, 0.5, 1.0, 8, 15),
 }
+HOLDOUT = {"CD player arm (hold-out)"}
 METHODS = ["ours", "ours order=None", "sippy-N4SID", "sippy-MOESP", "sippy-CVA"]
 METHODS += ["sippy-PARSIM-K", "nfoursid"]
 
 
-def load(data: Path, record: str) -> tuple[np.ndarray, np.ndarray, int]:
+def record_path(data: Path, holdout: Path, record: str) -> Path:
+    return (holdout if record in HOLDOUT else data) / f"{RECORDS[record][0]}.mat"
+
+
+def load(data: Path, holdout: Path, record: str) -> tuple[np.ndarray, np.ndarray, int]:
     import scipy.io as sio
     import scipy.signal as sig
 
     name, m, frac, _, _, _ = RECORDS[record]
-    d = np.asarray(sio.loadmat(str(data / f"{name}.mat"))[name], dtype=np.float64)
+    d = np.asarray(sio.loadmat(str(record_path(data, holdout, record)))[name], dtype=np.float64)
     d = sig.detrend(d, axis=0)
     return d[:, :m].T.copy(), d[:, m:].T.copy(), int(frac * d.shape[0])
 
@@ -63,13 +77,13 @@ def load(data: Path, record: str) -> tuple[np.ndarray, np.ndarray, int]:
 def worker(args: argparse.Namespace) -> None:
     """Identify one record with one method, print one JSON line (matrices and costs)."""
     record, method = args.record, args.method
-    u, y, ne = load(Path(args.data), record)
+    u, y, ne = load(Path(args.data), Path(args.holdout), record)
     _, _, _, dt, order, rows = RECORDS[record]
     ue, ye = u[:, :ne], y[:, :ne]
     extra: dict[str, Any] = {}
     t0 = time.perf_counter()
     if method.startswith("ours"):
-        sys.path.insert(0, str(ROOT))
+        sys.path.insert(0, str(Path(args.code).resolve()))
         from observer import n4sid
 
         if "=" in method and "None" not in method:
@@ -127,10 +141,10 @@ def worker(args: argparse.Namespace) -> None:
     print(json.dumps(out))
 
 
-def run(record: str, method: str, data: Path, env: dict[str, str]) -> dict[str, Any]:
+def run(record: str, method: str, args: argparse.Namespace, env: dict[str, str]) -> dict[str, Any]:
     py = sys.executable if method.startswith("ours") else str(ANCHOR_PY)
     cmd = [py, __file__, "--worker", "--record", record, "--method", method]
-    cmd += ["--data", str(data)]
+    cmd += ["--data", args.data, "--holdout", args.holdout, "--code", args.code]
     p = subprocess.run(cmd, capture_output=True, text=True, env=env, check=False)
     if p.returncode:
         return {"error": (p.stderr or p.stdout).strip().splitlines()[-1][-160:]}
@@ -186,9 +200,12 @@ def main() -> int:
     ap.add_argument("--record", default="robot arm", help=argparse.SUPPRESS)
     ap.add_argument("--method", default="ours", help=argparse.SUPPRESS)
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "daisy"))
+    ap.add_argument("--holdout", default=str(ROOT / "bench" / "results" / "daisy-holdout"))
+    ap.add_argument("--code", default=str(ROOT), help="repository whose observer is 'ours'")
     ap.add_argument("--skip", default="", help="methods to leave out, comma separated")
     ap.add_argument("--only", default="", help="only these methods, comma separated")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--records", default="", help="only these records, e.g. 'robot arm'")
     ap.add_argument(
         "--scan", default="", help="also ours at these fixed orders (order=None's check)"
     )
@@ -197,6 +214,7 @@ def main() -> int:
         worker(args)
         return 0
     data = Path(args.data).resolve()
+    args.data, args.holdout = str(data), str(Path(args.holdout).resolve())
     env = dict(os.environ)
     if args.threads:
         for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -209,8 +227,14 @@ def main() -> int:
         print("no bench/.anchors: run bench/identify.py once to create it; ours only")
         methods = [m for m in methods if m.startswith("ours")]
     print(f"data {data}; simulation and prediction fits on the validation part (mean %)")
+    print(f"ours: the observer of {Path(args.code).resolve()}")
     for record in RECORDS:
-        u, y, ne = load(data, record)
+        if args.records and record.split(" (")[0] not in args.records.split(","):
+            continue
+        if not record_path(data, Path(args.holdout), record).exists():
+            print(f"\n### {record}: no {record_path(data, Path(args.holdout), record)}")
+            continue
+        u, y, ne = load(data, Path(args.holdout), record)
         order = RECORDS[record][4]
         print(f"\n### {record} (order {order}; estimate on {ne} of {u.shape[1]} samples)\n")
         print(
@@ -218,7 +242,7 @@ def main() -> int:
             "| peak RSS MB | max abs eig A |\n|---|---|---|---|---|---|---|---|"
         )
         for method in methods:
-            r = run(record, method, data, env)
+            r = run(record, method, args, env)
             if "error" in r:
                 print(f"| {method} | FAILED: {r['error']} | | | | | | |", flush=True)
                 continue

@@ -255,15 +255,6 @@ def _live_inputs(U: NDArray[Any]) -> NDArray[np.bool_]:
     return out
 
 
-def _blocks(poles: _Poles) -> list[slice]:
-    out, x = [], 0
-    for r in poles.real:
-        w = 1 if r else 2
-        out.append(slice(x, x + w))
-        x += w
-    return out
-
-
 def _mode_columns(lay: _Layout, k: int) -> NDArray[np.intp]:
     """Every column of mode k: its input responses and its transient in each segment."""
     parts = [np.arange(lay.in_slices[k].start, lay.in_slices[k].stop)]

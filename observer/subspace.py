@@ -39,8 +39,8 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._modal_regression import _blocks, _Poles
-from ._model_fit import fit_percent, simulation_residuals
+from ._modal_regression import _Poles
+from ._model_fit import _modal_blocks, fit_percent, simulation_residuals
 from ._noise import _stochastic
 from ._order import _choose_order
 from ._realisation import _realise
@@ -276,22 +276,22 @@ def _best_realisation(
     list[FloatArray],
     FloatArray,
     list[str],
-    _Poles,
 ]:
     """Realise each pole set, keep the one whose returned model fits best.
 
     ``variants`` runs from the most processed (refined, damping floors) to the least
     (the subspace step's poles); a step is kept only when its model's mean simulation
     fit on the estimation data is not lower (ties keep it). Returns the matrices, the
-    residual per segment, the fit per output, the steps' account and the poles.
+    residual per segment, the fit per output and the steps' account (the kept variant,
+    the residue ranks).
     """
     best: tuple[float, int] | None = None
     out = []
     for k, (_, poles, shapes) in enumerate(variants):
-        A, B, C, D, _ = _realise(data.us, data.ys, poles, shapes, dt)
+        A, B, C, D, ranks = _realise(data.us, data.ys, poles, shapes, dt)
         res = simulation_residuals(A, B, C, D, data.us, data.ys)
         fit = fit_percent(res, data.ys)
-        out.append(((A, B, C, D), res, fit, poles))
+        out.append(((A, B, C, D), res, fit, ranks))
         score = float(np.mean(fit))
         if best is None or score > best[0] + 1e-9:
             best = (score, k)
@@ -302,9 +302,9 @@ def _best_realisation(
         for (label, _, _), o in zip(variants, out, strict=True)
     )
     steps = [f"{variants[k][0]} kept (mean simulation fit on the estimation data: {scores})"]
-    steps.append("rank-one residue per mode (one state pair per mode)")
-    mats, res, fit, poles = out[k]
-    return mats, res, fit, steps, poles
+    mats, res, fit, ranks = out[k]
+    steps.append(ranks)
+    return mats, res, fit, steps
 
 
 # --------------------------------------------------------------------------- public
@@ -443,10 +443,10 @@ def n4sid(
             variants.insert(0, ("refined poles with damping floors", floored, shapes_r))
     timer.tick("refine", 0.75)
 
-    (A, B, C, D), res_segs, fit, steps, poles = _best_realisation(data, variants, dt)
+    (A, B, C, D), res_segs, fit, steps = _best_realisation(data, variants, dt)
     timer.tick("native", 0.85)
     K, Re, noise_reason, pred_fit = _stochastic(
-        (A, B, C, D), data.us, data.ys, res_segs, _blocks(poles)
+        (A, B, C, D), data.us, data.ys, res_segs, _modal_blocks(A)
     )
     steps.append(noise_reason)
     timer.tick("stochastic", 1.0)

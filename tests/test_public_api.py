@@ -162,6 +162,8 @@ def test_names_imported_from_a_package_root_are_public() -> None:
     bad = []
     for folder in ("observer", "recordings", "server", "bench", "tests"):
         for path in sorted((ROOT / folder).rglob("*.py")):
+            if any(part.startswith(".") for part in path.relative_to(ROOT).parts):
+                continue  # bench/.anchors: the anchors' virtual environment, not ours
             for line, pkg, name in _root_imports(path):
                 if path.is_relative_to(ROOT / pkg):
                     continue  # a package's own modules may use its internals

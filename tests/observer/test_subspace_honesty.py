@@ -169,3 +169,40 @@ def test_robot_arm_reported_fit_is_the_models_and_the_floors_hold() -> None:
     ref = np.linalg.norm(y[:, ne:] - y[:, ne:].mean())
     assert 100 * (1 - np.linalg.norm(y[:, ne:] - ys[:, ne:]) / ref) >= 84.0
     assert any("far from white" in w for w in res.warnings)  # a periodic sine sweep
+
+
+# --------------------------------------------------------------------------- residue ranks
+
+
+def test_a_repeated_mode_keeps_a_full_rank_residue_and_says_why() -> None:
+    # two modes at one pole with independent shapes (a symmetric structure): one pole of
+    # order 4 stands for both, and its 3x2 residue has rank 2; rank one would lose one
+    rng = np.random.default_rng(7)
+    plant = modal_plant(
+        rng, [1.0, 1.0, 2.3], [0.01, 0.01, 0.02], n_inputs=2, n_outputs=3, dt_s=0.05
+    )
+    u = rng.standard_normal((2, 8000))
+    y = simulate(plant, u, rng, noise_rel=0.01)
+    res = n4sid(u, y, dt_s=0.05, order=4)
+    assert res.model.n_states == 6  # the 1 Hz pair twice, the 2.3 Hz pair once
+    ranks = next(s for s in res.steps if s.startswith("residues"))
+    assert "1 keep more" in ranks
+    assert "rank 2" in ranks
+    assert "chi2" in ranks
+    assert res.fit_percent.min() > 98.0
+    np.testing.assert_allclose(res.fit_percent, sim_fit(res.model, u, y), atol=1e-6)
+    # what rank one would have returned: the second singular value of the residue lost
+    z = np.linalg.eigvals(res.model.A)
+    assert np.sum(np.abs(z - z[np.argmin(np.abs(np.angle(z) - 2 * np.pi * 0.05))]) < 1e-9) == 2
+
+
+def test_well_separated_classically_damped_modes_keep_rank_one_residues() -> None:
+    rng = np.random.default_rng(7)
+    plant = modal_plant(
+        rng, [0.6, 1.3, 2.3], [0.01, 0.02, 0.02], n_inputs=2, n_outputs=3, dt_s=0.05
+    )
+    u = rng.standard_normal((2, 8000))
+    y = simulate(plant, u, rng, process_std=0.2, noise_rel=0.01)
+    res = n4sid(u, y, dt_s=0.05, order=6)
+    assert res.model.n_states == 6
+    assert any("rank one for all 3 modes" in s for s in res.steps)
