@@ -18,7 +18,9 @@ Usage: ``.venv/bin/python bench/identify.py [--reps 3] [--anchors a,b] [--decima
 threads for every process of the run, ours and the anchors' alike: 1 by default, because
 on these shared 2-core machines OpenBLAS's spinning threads cost ours 2-4x in wall time
 and CPU (measured: 5 s wall, 7 s CPU with 2 threads vs 1.8 s, 1.6 s with one); 0 leaves
-the environment as it is. ``--quick`` runs ours only.
+the environment as it is. ``--quick`` runs ours only. ``--baseline DIR`` runs the
+observer of another checkout (e.g. the previous release: ``git archive <commit> observer``
+unpacked into DIR) as one more anchor, interleaved, with its time and CPU ratios.
 """
 
 from __future__ import annotations
@@ -99,7 +101,7 @@ def worker(args: argparse.Namespace) -> None:
     import numpy as np
     import scipy.linalg as la
 
-    sys.path.insert(0, str(ROOT))
+    sys.path.insert(0, str(Path(args.code or ROOT).resolve()))
     sys.path.insert(0, str(Path(args.shared)))
     from bench_id import score  # the yardstick's definition of "found"
 
@@ -155,10 +157,16 @@ def worker(args: argparse.Namespace) -> None:
 
 
 def run_ours(
-    exp: str, reps: int, data: Path, shared: Path, env: dict[str, str], order: str = "30"
+    exp: str,
+    reps: int,
+    data: Path,
+    shared: Path,
+    env: dict[str, str],
+    order: str = "30",
+    code: str | None = None,
 ) -> dict[str, Any]:
     cmd = [sys.executable, __file__, "--worker", "--exp", exp, "--reps", str(reps)]
-    cmd += ["--order", order]
+    cmd += ["--order", order] + (["--code", code] if code else [])
     cmd += ["--data", str(data), "--shared", str(shared)]
     p = subprocess.run(cmd, capture_output=True, text=True, env=env, check=False)
     if p.returncode:
@@ -224,6 +232,12 @@ def main() -> int:
     ap.add_argument("--shared", default=None)
     ap.add_argument("--quick", action="store_true", help="ours only")
     ap.add_argument("--json", default=None, help="write every result here")
+    ap.add_argument(
+        "--baseline",
+        default=None,
+        help="another checkout (e.g. the previous release) run as an anchor, interleaved",
+    )
+    ap.add_argument("--code", default=None, help=argparse.SUPPRESS)
     args, _unknown = ap.parse_known_args()
     if args.worker:
         worker(args)
@@ -245,6 +259,8 @@ def main() -> int:
         print(f"\n### experiment {exp}\n\n{HEADER}", flush=True)
         rows: list[tuple[str, dict[str, Any]]] = []
         jobs: list[tuple[str, str | None, int]] = [("modescope n4sid (50 Hz)", None, 1)]
+        if args.baseline:
+            jobs.append(("baseline n4sid (50 Hz)", "baseline", 1))
         jobs.append(("modescope n4sid, order=None (50 Hz)", "auto", 1))
         jobs += [(f"{a} (50 Hz)", a, 1) for a in native]
         jobs += [(f"{a} (10 Hz, q=5)", a, 5) for a in decim]
@@ -253,6 +269,8 @@ def main() -> int:
                 r = run_ours(exp, args.reps, data, shared, env)
             elif anchor == "auto":
                 r = run_ours(exp, args.reps, data, shared, env, order="auto")
+            elif anchor == "baseline":
+                r = run_ours(exp, args.reps, data, shared, env, code=args.baseline)
             else:
                 r = run_anchor(anchor, exp, args.anchor_reps, q, data, shared, env)
             rows.append((label, r))
@@ -266,6 +284,10 @@ def main() -> int:
     results.append({"label": "modescope merged", **merged})
     print(f"\n### merged 3-input model (all 15 modes)\n\n{HEADER}")
     print(row(merged, "modescope n4sid, 3 segments (50 Hz)"))
+    if args.baseline:
+        base = run_ours("merged", args.reps, data, shared, env, code=args.baseline)
+        print(row(base, "baseline n4sid, 3 segments (50 Hz)"))
+        print_ratios([("merged", merged), ("baseline merged", base)])
     print_totals(summary, merged)
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=1))
@@ -287,6 +309,11 @@ def print_ratios(rows: list[tuple[str, dict[str, Any]]]) -> None:
             f"{label}: found {s0['n_found_1pct_30pct']} vs {s['n_found_1pct_30pct']}, "
             f"ζ err median {s['z_err_median'] / max(s0['z_err_median'], 1e-12):.1f}x lower, "
             f"time {r['time_median_s'] / t0:.2f}x"
+            + (
+                f", CPU {r['cpu_median_s'] / ours['cpu_median_s']:.2f}x"
+                if r.get("cpu_median_s") and ours.get("cpu_median_s")
+                else ""
+            )
         )
     print("\nratios (ours vs each):\n  " + "\n  ".join(out))
 

@@ -12,7 +12,7 @@ from .types import FloatArray
 
 def _choose_order(
     ud: list[FloatArray], yd: list[FloatArray], n_cap: int
-) -> tuple[int, str, FloatArray, FloatArray, int]:
+) -> tuple[int, str, FloatArray, FloatArray, int, bool]:
     """Order from Bauer's singular value criterion on the CVA canonical correlations.
 
     ``SVC(n) = sigma_(n+1)^2 + d(n) log(T) / T`` with ``d(n) = 2 n (m + p)`` and ``T``
@@ -21,7 +21,9 @@ def _choose_order(
     1561-1573, eq. 9 and Theorem 4, p. 1566: consistent for ``C(T) = log T``). The
     canonical correlations are those of the future outputs (the future inputs projected
     out) with the past, on a horizon of 40 block rows (the slow modes need the span).
-    Returns the order, the reason, the correlations, the criterion and the horizon.
+    Returns the order, the reason, the correlations, the criterion, the horizon, and
+    whether the choice is doubtful (the criterion is lowest at no state at all, with no
+    saturated correlation to explain it: the record's dynamics are not resolved).
     """
     m, p = ud[0].shape[0], yd[0].shape[0]
     n_dec = max(a.shape[1] for a in ud)
@@ -29,6 +31,17 @@ def _choose_order(
     _, cc = _subspace(ud, yd, i, "CVA")
     cc = np.clip(cc, 0.0, 1.0)
     T = sum(max(0, a.shape[1] - 2 * i + 1) for a in ud)
+    n, reason, crit, doubtful = _pick_order(cc, m, p, T, n_cap, i)
+    return n, reason, cc.astype(np.float64), crit, i, doubtful
+
+
+def _pick_order(
+    cc: FloatArray, m: int, p: int, T: int, n_cap: int, i: int
+) -> tuple[int, str, FloatArray, bool]:
+    """Bauer's minimiser for canonical correlations ``cc`` (largest first) of ``T`` columns.
+
+    Returns the order, the reason, the criterion and whether the choice is doubtful.
+    """
     n_top = int(min(n_cap, i * p - 1, cc.size - 1))
     nn = np.arange(n_top + 1)
     price = 2.0 * (m + p) * math.log(T) / T
@@ -43,7 +56,14 @@ def _choose_order(
         f"Bauer's singular value criterion (Automatica 37, 2001) on the canonical "
         f"correlations of {i} block rows, T = {T}"
     )
-    if n_bauer >= n_sat or n_sat >= n_top:
+    doubtful = int(np.argmin(crit)) == 0 and n_sat == 0
+    if doubtful:
+        n = 1
+        why = (
+            "minimum at order 0 (no state lowers the next squared correlation by its "
+            "price, and none is saturated), clamped to 1; doubtful: give the order"
+        )
+    elif n_bauer >= n_sat or n_sat >= n_top:
         n = min(max(n_bauer, n_sat, 1), n_top)
         why = f"minimum at order {n} of {n_top}"
     else:
@@ -57,4 +77,4 @@ def _choose_order(
         f"a state is kept when it lowers the next squared correlation by more than "
         f"{price:.2g}"
     )
-    return n, reason, cc.astype(np.float64), crit.astype(np.float64), i
+    return n, reason, crit.astype(np.float64), doubtful

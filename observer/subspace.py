@@ -423,6 +423,8 @@ def n4sid(
     U, s = _subspace(data.ud, data.yd, i, weighting)
     if n_choice is not None:
         n, reason = min(n_choice[0], i * data.p - 1), n_choice[1]
+        if n_choice[5]:
+            data_warnings.append(f"order=None is doubtful here: {reason}")
     else:
         n, reason = int(order or 0), "given by the caller"
     timer.tick("subspace", 0.35)
@@ -450,6 +452,12 @@ def n4sid(
     )
     steps.append(noise_reason)
     timer.tick("stochastic", 1.0)
+    for j in np.nonzero(np.maximum(fit, pred_fit) < 5.0)[0]:
+        data_warnings.append(
+            f"output {j} is almost unexplained: simulation fit {fit[j]:.1f} %, one-step "
+            f"prediction fit {pred_fit[j]:.1f} % on the estimation data (is it driven "
+            f"by these inputs?)"
+        )
 
     model = _unscale(
         data,

@@ -206,3 +206,31 @@ def test_well_separated_classically_damped_modes_keep_rank_one_residues() -> Non
     res = n4sid(u, y, dt_s=0.05, order=6)
     assert res.model.n_states == 6
     assert any("rank one for all 3 modes" in s for s in res.steps)
+
+
+def test_outputs_the_model_does_not_explain_are_warned() -> None:
+    rng = np.random.default_rng(4)
+    u = rng.standard_normal((1, 4000))
+    y = rng.standard_normal((2, 4000))  # not driven by u, white: nothing to identify
+    res = n4sid(u, y, dt_s=0.05, order=None)
+    assert any("output 0 is almost unexplained" in w for w in res.warnings), res.warnings
+    assert any("output 1 is almost unexplained" in w for w in res.warnings)
+
+
+def test_an_order_criterion_lowest_at_no_state_is_called_doubtful() -> None:
+    from observer._order import _pick_order
+
+    # correlations falling slowly from just below 1 (none saturated): every state costs
+    # more than it lowers the criterion, which is lowest at n = 0
+    cc = np.linspace(0.9992, 0.95, 60)
+    n, reason, crit, doubtful = _pick_order(cc, 2, 2, 945, 60, 40)
+    assert doubtful
+    assert n == 1
+    assert int(np.argmin(crit)) == 0
+    assert "doubtful" in reason
+    # saturated correlations are explained: the minimum is taken above them
+    sat = np.concatenate([np.full(10, 0.99999), np.linspace(0.9, 0.1, 50)])
+    n, reason, _, doubtful = _pick_order(sat, 2, 2, 945, 60, 40)
+    assert not doubtful
+    assert n >= 10
+    assert "saturated" in reason
