@@ -119,11 +119,10 @@ def prediction_residuals(
     for u, y in zip(us, ys, strict=True):
         w = np.vstack([u, y])
         if cond < 1e8:
-            drive = drive_map @ w
-            yhat = np.zeros_like(y)
+            Z = drive_map @ w
             for k in range(len(lam_k)):
-                z = sig.lfilter(np.array([0.0, 1.0 + 0j]), np.array([1.0, -lam_k[k]]), drive[k])
-                yhat += np.outer(CV[:, k].real, z.real) - np.outer(CV[:, k].imag, z.imag)
+                Z[k] = sig.lfilter(np.array([0.0, 1.0 + 0j]), np.array([1.0, -lam_k[k]]), Z[k])
+            yhat = CV.real @ Z.real - CV.imag @ Z.imag
         else:
             x = np.zeros((A.shape[0], w.shape[1]))
             for t in range(w.shape[1] - 1):
