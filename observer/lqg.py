@@ -29,6 +29,7 @@ from numpy.typing import ArrayLike
 
 from . import _lqg_loop as loop
 from . import _validation as check
+from ._lqg_compare import LoopComparison, ModeComparison, compare_loops
 from ._lqg_export import (
     ControllerSections,
     controller_document,
@@ -50,10 +51,13 @@ from .types import ComplexArray, FloatArray, ModalModel, StateSpaceModel
 __all__ = [
     "ControllerDesignError",
     "ControllerSections",
+    "LoopComparison",
     "LqgController",
+    "ModeComparison",
     "ModeDamping",
     "NonRobustLoopError",
     "NotStabilizableError",
+    "compare_loops",
     "controller_document",
     "controller_sections",
     "lqg_regulator",
