@@ -23,11 +23,13 @@ from .errors import (
 from .importers import ImportResult, channel_map_from_pattern, import_archive, parse_channel_map
 from .reader import Attachment, ChannelInfo, Recording, TimingIssue, TimingReport, open_recording
 from .sim import (
+    DampingLoops,
     DemoSet,
     Plant,
     PlantMode,
     Scenario,
     Simulation,
+    damping_loops,
     simulate_ambient,
     simulate_experiment,
     superattenuator_plant,
@@ -42,6 +44,7 @@ __all__ = [
     "ChannelInfo",
     "ChannelMapError",
     "CorruptRecordingError",
+    "DampingLoops",
     "DemoSet",
     "ImportResult",
     "InvalidMessageError",
@@ -68,6 +71,7 @@ __all__ = [
     "UnknownSignalError",
     "UnsupportedRecordingError",
     "channel_map_from_pattern",
+    "damping_loops",
     "import_archive",
     "mapping_option",
     "open_recording",

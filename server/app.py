@@ -12,7 +12,16 @@ from fastapi.responses import FileResponse, HTMLResponse
 from fastapi.staticfiles import StaticFiles
 
 from .handlers import install_error_handlers
-from .routes import health, identifications, models, recordings, references, sessions, ws
+from .routes import (
+    controller,
+    health,
+    identifications,
+    models,
+    recordings,
+    references,
+    sessions,
+    ws,
+)
 from .services.clock import Clock
 from .services.hub import Hub
 from .settings import Settings
@@ -67,7 +76,7 @@ def create_app(settings: Settings | None = None, *, clock: Clock | None = None) 
     app.state.settings = settings
     app.state.hub = hub
     install_error_handlers(app)
-    for mod in (health, models, recordings, references, identifications, sessions, ws):
+    for mod in (health, models, controller, recordings, references, identifications, sessions, ws):
         app.include_router(mod.router)
     _mount_frontend(app)
     _document_limits(app, settings)

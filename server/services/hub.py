@@ -13,6 +13,7 @@ from typing import Any
 from ..messages import AlarmInfo
 from ..settings import Settings
 from .clock import Clock, SystemClock
+from .controller import ControllerStore
 from .demo import DemoRunner
 from .errors import NotFoundError
 from .identify import IdentificationManager
@@ -37,6 +38,7 @@ class Hub:
             root / "recordings", max_upload_bytes=settings.max_upload_bytes
         )
         self.references = ReferenceStore(root / "references")
+        self.controllers = ControllerStore()
         self.sessions = SessionManager(
             settings=settings, clock=self.clock, models=self.models, recordings=self.recordings
         )

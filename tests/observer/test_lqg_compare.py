@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 import scipy.linalg as la
 import scipy.signal as sig
+from lqg_plant import plant_model
 
 from observer import (
     ControllerDesignError,
     DimensionError,
     StateSpaceModel,
     compare_loops,
-    steady_state_kalman,
     tune_lqg,
 )
 from recordings.sim import DampingLoops, closed_loop_modes, damping_loops, superattenuator_plant
@@ -87,30 +87,12 @@ def test_rms_scales_with_the_innovations():
     np.testing.assert_allclose(b.rms_reference, 2 * a.rms_reference, rtol=1e-9)
 
 
-def _plant_model(plant) -> StateSpaceModel:
-    """The simulator's plant with the Kalman gain of its ground motion and LVDT noise."""
-    ss = plant.state_space()
-    pr = plant.params
-    Sg = np.diag(np.array([pr.ground_microseism_m, pr.ground_microseism_m, pr.ground_yaw_rad]) ** 2)
-    Q = plant.G_d @ Sg @ plant.G_d.T
-    R = plant.S_g @ Sg @ plant.S_g.T + np.diag(plant.lvdt_noise**2)
-    S = -plant.G_d @ Sg @ plant.S_g.T
-    c = 1.0 / float(np.max(np.diag(R)))
-    Q = Q * c + 1e-10 * float(np.abs(Q * c).max()) * np.eye(Q.shape[0])
-    g = steady_state_kalman(ss, process_noise=Q, measurement_noise=R * c, cross_covariance=S * c)
-    return StateSpaceModel(
-        ss.A, ss.B, ss.C, ss.D, ss.dt_s, K=g.predictor_gain,
-        noise_covariance=g.innovation_covariance / c,
-        input_names=ss.input_names, output_names=ss.output_names,
-    )  # fmt: skip
-
-
 def test_reference_damping_is_the_simulators_on_its_own_plant():
     plant = superattenuator_plant(0)
     loops = damping_loops(plant)
     Ak, Bk, Ck, Dk = loops.state_space()
     siso = StateSpaceModel(Ak, Bk, Ck, Dk, plant.dt_s)
-    model = _plant_model(plant)
+    model = plant_model(plant)
     ip = [m for m in plant.modes if m.name.startswith("IP-")]
     lqg = tune_lqg(model, {m.index: 0.15 for m in ip}, [1.0, 1.0, 1.0])
     cmp_ = compare_loops(lqg, siso)
