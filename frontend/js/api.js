@@ -325,6 +325,8 @@ export const api = {
     if (max_points !== null) q.set("max_points", String(max_points));
     return decodeTrends(await request("GET", `/sessions/${enc(id)}/trends?${q}`));
   },
+  /** ControllerDesign (POST /api/models/{id}/controller): used as the server answers it. */
+  designController: (id, body) => request("POST", `/models/${enc(id)}/controller`, body),
   /** The names of one mode's trend series, as the server's trend store calls them. */
   modeSeries: (model, index) => QUANTITIES.map((q) => `${model}/${index}/${q}`),
 };

@@ -8,6 +8,7 @@ import { mark, start, timings, urgent } from "./scheduler.js";
 import { state } from "./state.js";
 import { $, toast } from "./ui.js";
 import { cue, refreshAlarms, renderAlarms, wireAlarms } from "./panels/alarms.js";
+import { wireController } from "./panels/controller.js";
 import { renderBode, renderModal, wireBode } from "./panels/bode.js";
 import { renderTable } from "./panels/modes.js";
 import { loadModels, renderHsv, renderModels, startIdentification, uploadFiles } from "./panels/models.js";
@@ -62,6 +63,7 @@ function wire() {
   wireAlarms(apply);
   wireBode();
   wireModels();
+  wireController();
   $("#trend-view").addEventListener("change", async (ev) => {
     if (ev.target.value.startsWith("history")) await loadHistory();
     mark("trendFull");
