@@ -16,7 +16,21 @@ the disk margins (on the model, and on the true plant), and the RMS displacement
 top ring (inertial, ``C_y x``) per degree of freedom in the 0.05-0.5 Hz microseism band
 from one closed-loop simulation with ground motion and LVDT noise (the same draw for open
 loop, SISO and LQG). Then the floor: every IP mode within 10 % of its target, disk margin
->= 0.5, and each IP degree of freedom's band RMS below the SISO loops'.
+>= 0.5, and each IP degree of freedom's band RMS below the SISO loops'. Seeds 0-3 are the
+plants the targets were tuned on; ``--holdout`` (default 301-305) are reported apart.
+
+Why yaw misses (measured with a frequency-domain twin of ``band_rms`` on the exact models,
+which agrees with the time-domain figures to a few %): the excess ring yaw sits at
+0.15-0.26 Hz, on the microseismic peak, and it is the *observer's* error, not the
+regulator's: the yaw RMS is driven by ground yaw through ``A - K C`` (an estimator pole near
+chain-ty1, 0.228 Hz, damping 0.14 on the nominal plant), which no state feedback sees.
+Regulator-side levers saturate: twice the SISO damping on the in-band chain modes takes
+LQG/SISO from 1.28 to 1.15 (nominal) and 1.18 to 1.04 (seed 1); adding an output weight on
+the ring's yaw up to 1e6 times the modal weights reaches 1.01, never below 1. Observer-side
+levers (a K that trusts the LVDTs more: 10x the ground variance in the Kalman design, or the
+ground's colour as states) would remove the error but take the disk margin to 0.38 and 0.09,
+below the floor's 0.5, where the collocated SISO damper has 1.3-1.5. So within "the
+identified K" and "disk margin >= 0.5" the yaw floor is not reachable on these plants.
 """
 
 from __future__ import annotations
@@ -39,6 +53,7 @@ from scipy.optimize import linear_sum_assignment
 from observer import (
     ControllerDesignError,
     LqgController,
+    ObserverError,
     StateSpaceModel,
     modal_form,
     n4sid,
@@ -198,12 +213,17 @@ def run_plant(label: str, plant: Plant, args: argparse.Namespace) -> list[bool]:
     rms_siso = band_rms(plant, siso, g, noise, warm)
     by_name = {m.name: m for m in plant.modes}
     ip = {k for k in by_name if k.startswith("IP-")}
-    models: dict[str, StateSpaceModel] = {"exact": exact_model(plant)}
+    ok: list[bool] = []
+    models: dict[str, StateSpaceModel] = {}
+    try:
+        models["exact"] = exact_model(plant)
+    except ObserverError as exc:  # the DARE of a member can be too ill-conditioned
+        print(f"-- exact model: NOT BUILT: {exc}")
+        ok.append(False)
     if not args.exact_only:
         t = time.perf_counter()
         models["n4sid"] = identified_model(plant, args.experiment_s)
         print(f"n4sid: 3 x {args.experiment_s:.0f} s identified in {time.perf_counter() - t:.1f} s")
-    ok: list[bool] = []
     for kind, model in models.items():
         tg = targeted(plant, args, siso_modes)
         idx = model_modes(plant, model, list(tg))
@@ -251,7 +271,11 @@ def run_plant(label: str, plant: Plant, args: argparse.Namespace) -> list[bool]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, nargs="*", default=[1, 2, 3], help="family members")
+    ap.add_argument("--seeds", type=int, nargs="*", default=[1, 2, 3], help="tuning members")
+    ap.add_argument(
+        "--holdout", type=int, nargs="*", default=[301, 302, 303, 304, 305],
+        help="hold-out members (not tuned on; reported apart)",
+    )  # fmt: skip
     ap.add_argument("--target", type=float, default=0.15, help="IP modes' target damping")
     ap.add_argument("--chain-target", type=float, default=0.0, help="in-band chain modes' floor")
     ap.add_argument("--siso-factor", type=float, default=1.2, help="chain modes vs SISO")
@@ -261,13 +285,22 @@ def main() -> None:
     ap.add_argument("--exact-only", action="store_true", help="skip the n4sid models")
     args = ap.parse_args()
     t0 = time.perf_counter()
-    ok = run_plant("nominal plant (seed 0)", superattenuator_plant(0), args)
+    ok = run_plant("tuning: nominal plant (seed 0)", superattenuator_plant(0), args)
     for s in args.seeds:
-        ok += run_plant(f"family member seed {s}", superattenuator_plant(s, variation=1.0), args)
-    verdict = "PASS" if all(ok) else "FAIL"
-    print(f"\nfloor (every IP mode within 10 % of its target, disk margin >= 0.5, band RMS of "
-          f"each IP dof below the SISO loops'): {verdict} ({sum(ok)}/{len(ok)} checks) "
-          f"in {time.perf_counter() - t0:.0f} s")  # fmt: skip
+        ok += run_plant(f"tuning: member seed {s}", superattenuator_plant(s, variation=1.0), args)
+    held: list[bool] = []
+    for s in args.holdout:
+        held += run_plant(
+            f"hold-out: member seed {s}", superattenuator_plant(s, variation=1.0), args
+        )
+    for label, checks in (("tuning plants", ok), ("hold-out plants", held)):
+        if not checks:
+            continue
+        verdict = "PASS" if all(checks) else "FAIL"
+        print(f"\nfloor on the {label} (every IP mode within 10 % of its target, disk margin "
+              f">= 0.5, band RMS of each IP dof below the SISO loops'): {verdict} "
+              f"({sum(checks)}/{len(checks)} checks)")  # fmt: skip
+    print(f"in {time.perf_counter() - t0:.0f} s")
 
 
 if __name__ == "__main__":
