@@ -9,6 +9,7 @@ import { state } from "./state.js";
 import { $, toast } from "./ui.js";
 import { wireAlarmStats } from "./panels/alarm_stats.js";
 import { cue, refreshAlarms, renderAlarms, wireAlarms } from "./panels/alarms.js";
+import { wireController } from "./panels/controller.js";
 import { renderBode, renderModal, wireBode } from "./panels/bode.js";
 import { renderTable } from "./panels/modes.js";
 import { loadModels, renderHsv, renderModels, startIdentification, uploadFiles } from "./panels/models.js";
@@ -64,6 +65,7 @@ function wire() {
   wireAlarmStats();
   wireBode();
   wireModels();
+  wireController();
   $("#trend-view").addEventListener("change", async (ev) => {
     if (ev.target.value.startsWith("history")) await loadHistory();
     mark("trendFull");
