@@ -12,11 +12,20 @@ The JSON schema of :data:`Message` is pinned by ``tests/contract/messages.schema
 
 from __future__ import annotations
 
+from datetime import UTC, datetime
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, TypeAdapter
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    TypeAdapter,
+    computed_field,
+    model_validator,
+)
 
 __all__ = [
+    "ISA_STATES",
     "VERSION",
     "AlarmInfo",
     "AlarmMessage",
@@ -25,6 +34,7 @@ __all__ = [
     "DroppedMessage",
     "HealthMessage",
     "HsvMessage",
+    "IsaState",
     "Message",
     "ModeSample",
     "ModesMessage",
@@ -32,6 +42,7 @@ __all__ = [
     "TrendMessage",
     "TrendPoint",
     "dump",
+    "isa_state",
     "message_adapter",
     "message_schema",
 ]
@@ -151,6 +162,64 @@ class HsvMessage(_Frame):
     values: list[float]
 
 
+IsaState = Literal[
+    "normal",
+    "pending",
+    "firing_unacknowledged",
+    "firing_acknowledged",
+    "cleared_unacknowledged",
+    "shelved",
+    "suppressed",
+]
+"""An alarm's state as the operator sees it (ISA-18.2 section 6.3, EEMUA 191 section 5)."""
+
+ISA_STATES: tuple[IsaState, ...] = (
+    "firing_unacknowledged",
+    "firing_acknowledged",
+    "pending",
+    "cleared_unacknowledged",
+    "shelved",
+    "suppressed",
+    "normal",
+)
+"""The ISA states in the order the active list shows them (``normal`` is not active)."""
+
+
+def _utc(text: str | None) -> datetime | None:
+    return None if text is None else datetime.fromisoformat(text)
+
+
+def isa_state(
+    *,
+    state: str,
+    fired_s: float | None,
+    acknowledged: bool,
+    shelved_until_utc: str | None,
+    suppressed_by: str | None,
+    now: datetime,
+) -> IsaState:
+    """Return the ISA-18.2 state of an alarm at wall-clock time ``now`` (the one place).
+
+    Resolved and acknowledged (or never fired) is ``normal``; a shelve in force (its
+    wall-clock expiry after ``now``) outranks a suppression by design (a per-mode alarm of a
+    model whose observer health or data is in alarm), which outranks the lifecycle:
+    ``pending`` (the delay-on timer), firing acknowledged or not, cleared and not yet
+    acknowledged (ISA-18.2 "return to normal unacknowledged").
+    """
+    if state == "resolved" and (fired_s is None or acknowledged):
+        return "normal"
+    until = _utc(shelved_until_utc)
+    if until is not None and until > now:
+        return "shelved"
+    if suppressed_by is not None:
+        return "suppressed"
+    if state == "pending":
+        return "pending"
+    if state == "firing":
+        return "firing_acknowledged" if acknowledged else "firing_unacknowledged"
+    return "cleared_unacknowledged"
+
+
 class AlarmInfo(BaseModel):
     """An alarm as ``GET /api/sessions/{id}/alarms`` lists it."""
 
@@ -168,9 +237,32 @@ class AlarmInfo(BaseModel):
     reference: Num
     acknowledged: bool = False
     acknowledged_by: str | None = None
-    shelved_until_s: Num = None
+    ack_reason: str | None = Field(None, description="Why the operator acknowledged it.")
+    acknowledged_utc: str | None = Field(
+        None, description="UTC wall-clock time (ISO 8601) it was acknowledged."
+    )
+    shelved_until_s: Num = Field(
+        None,
+        description="Not written any more (a shelve counts in wall-clock time, "
+        "shelved_until_utc); null.",
+    )
+    shelved_until_utc: str | None = Field(
+        None,
+        description="UTC wall-clock time (ISO 8601) the shelve ends: shelves count in "
+        "wall-clock time, for replays too.",
+    )
+    shelved_until_replay_s: Num = Field(
+        None,
+        description="Replays: the session time the shelve ends at, at the speed it was set "
+        "at; null when that is past the recording's end (or the replay runs at max speed).",
+    )
     shelved_by: str | None = None
     shelve_reason: str | None = None
+    suppressed_by: str | None = Field(
+        None,
+        description="The model-wide alarm (observer health, no data) that suppresses this "
+        "per-mode alarm while it is active.",
+    )
     message: str = ""
     pass_number: int = Field(
         1,
@@ -180,6 +272,32 @@ class AlarmInfo(BaseModel):
     since_utc: str | None = Field(
         None, description="UTC wall-clock time (ISO 8601) the current state began."
     )
+    raised_s: Num = Field(
+        None,
+        description="Session time of its pass (pass_number) the alarm was first raised: "
+        "kept when the alarm changes state or a loop closes it (since_s moves).",
+    )
+
+    @model_validator(mode="after")
+    def _first_time(self) -> AlarmInfo:
+        if self.raised_s is None:  # a new alarm: raised now (copies keep the first time)
+            object.__setattr__(self, "raised_s", self.since_s)
+        return self
+
+    @computed_field(  # type: ignore[prop-decorator]
+        description="The ISA-18.2 state at the time it is sent (see isa_state)."
+    )
+    @property
+    def isa_state(self) -> IsaState:
+        """The ISA-18.2 state now (wall clock: a shelve ends on time with no event)."""
+        return isa_state(
+            state=self.state,
+            fired_s=self.fired_s,
+            acknowledged=self.acknowledged,
+            shelved_until_utc=self.shelved_until_utc,
+            suppressed_by=self.suppressed_by,
+            now=datetime.now(UTC),
+        )
 
 
 class AlarmMessage(_Frame):

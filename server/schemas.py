@@ -312,8 +312,8 @@ class AckRequest(BaseModel):
 
     model_config = ConfigDict(extra="forbid", strict=True)
 
-    author: str = "operator"
-    reason: str = ""
+    author: str = Field("operator", min_length=1, max_length=80, description="Who acknowledges.")
+    reason: str = Field("", max_length=500, description="Why; stored and shown with the alarm.")
 
 
 class ShelveRequest(BaseModel):
@@ -321,9 +321,13 @@ class ShelveRequest(BaseModel):
 
     model_config = ConfigDict(extra="forbid", strict=True)
 
-    author: str = Field(min_length=1)
-    reason: str = Field(min_length=1)
-    duration_s: float = Field(gt=0, le=7 * 86400, description="Shelved for this session time.")
+    author: str = Field(min_length=1, max_length=80)
+    reason: str = Field(min_length=1, max_length=500)
+    duration_s: float = Field(
+        gt=0,
+        le=7 * 86400,
+        description="Shelved for this long in wall-clock time (replays too), up to 7 days.",
+    )
 
 
 class Trends(_Open):

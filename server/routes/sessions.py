@@ -18,6 +18,9 @@ from ..schemas import (
     Trends,
     errors,
 )
+from ..services.alarms.query import AlarmQuery, query_alarms
+from ..services.errors import NotFoundError
+from ..services.hub import Hub
 from ..services.translate import trend_points
 from ._deps import HubDep
 
@@ -80,10 +83,88 @@ async def delete_session(session_id: str, hub: HubDep) -> Response:
     return Response(status_code=204)
 
 
-@router.get("/{session_id}/alarms", summary="All alarms so far", responses=errors(404, 422))
-async def list_alarms(session_id: str, hub: HubDep) -> list[AlarmInfo]:
-    """Every alarm of the session, oldest first (persisted across restarts)."""
-    return hub.alarm_list(session_id)
+#: The most alarms one page of ``GET /api/sessions/{id}/alarms`` holds.
+MAX_ALARM_PAGE = 1000
+AlarmStateName = Literal[
+    "pending",
+    "firing",
+    "resolved",
+    "firing_unacknowledged",
+    "firing_acknowledged",
+    "cleared_unacknowledged",
+    "shelved",
+    "suppressed",
+    "normal",
+]
+AlarmKind = Literal["frequency", "damping", "observer_health", "no_data"]
+Severity = Literal["NO_ALARM", "MINOR", "MAJOR", "INVALID"]
+
+
+@router.get(
+    "/{session_id}/alarms",
+    summary="Alarms so far, filtered and paged",
+    responses={
+        **errors(404, 422),
+        200: {
+            "description": "One page; the header X-Total-Count gives how many match.",
+            "headers": {"X-Total-Count": {"schema": {"type": "integer"}}},
+        },
+    },
+)
+async def list_alarms(
+    session_id: str,
+    hub: HubDep,
+    response: Response,
+    model: list[str] | None = Query(None, description="Only these models' alarms."),  # noqa: B008
+    mode: list[int] | None = Query(None, description="Only these modes' alarms."),  # noqa: B008
+    kind: list[AlarmKind] | None = Query(None, description="Only these kinds."),  # noqa: B008
+    severity: list[Severity] | None = Query(None, description="Only these severities."),  # noqa: B008
+    state: list[AlarmStateName] | None = Query(  # noqa: B008
+        None,
+        description="Only alarms in these states: lifecycle states (pending, firing, "
+        "resolved) or ISA-18.2 states (firing_unacknowledged, firing_acknowledged, "
+        "cleared_unacknowledged, shelved, suppressed, normal).",
+    ),
+    order: Literal["oldest", "newest"] = Query(
+        "oldest", description="oldest: in the order raised; newest: latest pass and time first."
+    ),
+    offset: int = Query(0, ge=0, description="Skip this many matching alarms."),
+    limit: int = Query(
+        500, ge=1, le=MAX_ALARM_PAGE, description=f"At most this many (1-{MAX_ALARM_PAGE})."
+    ),
+) -> list[AlarmInfo]:
+    """Return the session's alarms that pass every filter given (persisted across restarts).
+
+    Repeat a parameter to accept several values (``state=shelved&state=suppressed``). Each
+    alarm carries its ISA-18.2 state (``isa_state``), computed when it is sent.
+    """
+    q = AlarmQuery(
+        model=frozenset(model or ()),
+        mode=frozenset(mode or ()),
+        kind=frozenset(kind or ()),
+        severity=frozenset(severity or ()),
+        state=frozenset(state or ()),
+        order=order,
+        offset=offset,
+        limit=limit,
+    )
+    page, total = query_alarms(hub.alarm_list(session_id), q)
+    response.headers["X-Total-Count"] = str(total)
+    return page
+
+
+def _alarm(hub: Hub, session_id: str, alarm_id: str) -> AlarmInfo:
+    """One alarm as the list shows it (with its suppression); NotFoundError when unknown."""
+    for a in hub.alarm_list(session_id):
+        if a.id == alarm_id:
+            return a
+    raise NotFoundError(f"session {session_id} has no alarm {alarm_id!r}")
+
+
+@router.get("/{session_id}/alarms/{alarm_id}", summary="One alarm", responses=errors(404, 422))
+async def get_alarm(session_id: str, alarm_id: str, hub: HubDep) -> AlarmInfo:
+    """Return the alarm with its acknowledgement (author, reason, time) and shelve."""
+    return _alarm(hub, session_id, alarm_id)
 
 
 @router.post(
@@ -98,9 +179,11 @@ async def ack_alarm(
     hub: HubDep,
     body: AckRequest | None = Body(None),  # noqa: B008
 ) -> AlarmInfo:
-    """Mark the alarm acknowledged (``author`` optional)."""
+    """Mark the alarm acknowledged; ``author`` and ``reason`` are stored with the time."""
     sess = hub.sessions.get(session_id)
-    a = sess.alarms.acknowledge(alarm_id, author=(body.author if body else "operator"))
+    body = body or AckRequest()
+    sess.alarms.acknowledge(alarm_id, author=body.author, reason=body.reason)
+    a = _alarm(hub, session_id, alarm_id)
     sess.publish_alarm(a)
     return a
 
@@ -114,11 +197,21 @@ async def ack_alarm(
 async def shelve_alarm(
     session_id: str, alarm_id: str, body: ShelveRequest, hub: HubDep
 ) -> AlarmInfo:
-    """Shelve the alarm for ``duration_s`` of session time, with author and reason."""
+    """Shelve the alarm for ``duration_s`` of wall-clock time, with author and reason.
+
+    For a replay the answer also says the session time the shelve ends at, at the current
+    speed (``shelved_until_replay_s``; null past the recording's end).
+    """
     sess = hub.sessions.get(session_id)
-    a = sess.alarms.shelve(
-        alarm_id, author=body.author, reason=body.reason, until_s=sess.position_s + body.duration_s
+    replay = (sess.position_s, sess.speed, sess.duration_s) if sess.kind == "replay" else None
+    sess.alarms.shelve(
+        alarm_id,
+        author=body.author,
+        reason=body.reason,
+        duration_s=body.duration_s,
+        replay=replay,
     )
+    a = _alarm(hub, session_id, alarm_id)
     sess.publish_alarm(a)
     return a
 

@@ -392,7 +392,7 @@ class Session:
         # the newest rows go first, as they did uncoalesced: behind 50 clients' trend frames
         # they reached them ~70 ms later (bench/server.py p95 latency 83 -> 154 ms)
         self.publisher.end_batch()
-        for a in changed:
+        for a in self.alarms.views(changed):
             self.publish(AlarmMessage(t=self.position_s, alarm=a))
         fresh = {res: self.trends.take_fresh(res) for res in ("1s", "1m")}
         for msg in trend_messages(fresh, self.position_s):

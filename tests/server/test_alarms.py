@@ -155,8 +155,8 @@ def test_alarms_survive_a_restart_with_ack_and_shelve(db: AlarmDB, tmp_path: Pat
     rng = np.random.default_rng(4)
     _feed(eng, 0, 1800, 0.0, rng)
     fired = _feed(eng, 1800, 2100, 0.02, rng)[-1]
-    eng.acknowledge(fired.id, author="ada")
-    eng.shelve(fired.id, author="ada", reason="maintenance", until_s=5000)
+    eng.acknowledge(fired.id, author="ada", reason="known drift")
+    eng.shelve(fired.id, author="ada", reason="maintenance", duration_s=3600)
     db.close()
     eng2 = AlarmEngine(AlarmDB(tmp_path / "alarms.sqlite"), "s", TH)
     [a] = eng2.list()
@@ -164,8 +164,10 @@ def test_alarms_survive_a_restart_with_ack_and_shelve(db: AlarmDB, tmp_path: Pat
     assert a.state == "firing"
     assert a.acknowledged
     assert a.acknowledged_by == "ada"
+    assert a.ack_reason == "known drift"
     assert a.shelve_reason == "maintenance"
-    assert a.shelved_until_s == 5000
+    assert a.isa_state == "shelved"
+    assert a.shelved_until_utc is not None
     assert AlarmEngine(AlarmDB(tmp_path / "alarms.sqlite"), "other", TH).list() == []
 
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 import builtins
 import math
 import uuid
+from datetime import UTC, datetime, timedelta
 from typing import Any, Literal
 
 from ...messages import AlarmInfo
@@ -34,6 +35,7 @@ from .detectors import (
     TrackedValue,
 )
 from .lifecycle import AlarmKey, Reading, Slot, step
+from .query import with_suppression
 from .store import AlarmDB, utc_now
 from .thresholds import Thresholds
 
@@ -274,23 +276,77 @@ class AlarmEngine:
         self.db.save(self.session, a)
         return a
 
-    def acknowledge(self, alarm_id: str, *, author: str) -> AlarmInfo:
-        """Mark an alarm acknowledged by ``author``."""
-        a = self.get(alarm_id)
-        return self._replace(a.model_copy(update={"acknowledged": True, "acknowledged_by": author}))
-
-    def shelve(self, alarm_id: str, *, author: str, reason: str, until_s: float) -> AlarmInfo:
-        """Shelve an alarm until session time ``until_s`` (author and reason kept)."""
+    def acknowledge(self, alarm_id: str, *, author: str, reason: str = "") -> AlarmInfo:
+        """Mark an alarm acknowledged by ``author`` for ``reason`` (both kept, with the time)."""
         a = self.get(alarm_id)
         return self._replace(
             a.model_copy(
-                update={"shelved_until_s": until_s, "shelved_by": author, "shelve_reason": reason}
+                update={
+                    "acknowledged": True,
+                    "acknowledged_by": author,
+                    "ack_reason": reason or None,
+                    "acknowledged_utc": utc_now(),
+                }
             )
         )
 
-    def list(self) -> list[AlarmInfo]:
-        """Every alarm so far, oldest first."""
-        return list(self.alarms.values())
+    def shelve(
+        self,
+        alarm_id: str,
+        *,
+        author: str,
+        reason: str,
+        duration_s: float,
+        replay: tuple[float, float, float | None] | None = None,
+    ) -> AlarmInfo:
+        """Shelve an alarm for ``duration_s`` of wall-clock time (author and reason kept).
+
+        An operator shelves for a time of their own day, whatever the replay speed: the
+        shelve ends at ``shelved_until_utc``. For a replay, ``replay`` is its
+        ``(position_s, speed, duration_s)`` and the alarm also says the session time the
+        shelve ends at at that speed (``shelved_until_replay_s``), or null when that is past
+        the recording's end or the speed is "as fast as possible" (0).
+        """
+        a = self.get(alarm_id)
+        until = datetime.now(UTC) + timedelta(seconds=duration_s)
+        replay_end: float | None = None
+        if replay is not None:
+            position_s, speed, length_s = replay
+            end = position_s + duration_s * speed
+            if speed > 0 and (length_s is None or end <= length_s):
+                replay_end = end
+        return self._replace(
+            a.model_copy(
+                update={
+                    "shelved_until_s": None,
+                    "shelved_until_utc": until.strftime("%Y-%m-%dT%H:%M:%SZ"),
+                    "shelved_until_replay_s": replay_end,
+                    "shelved_by": author,
+                    "shelve_reason": reason,
+                }
+            )
+        )
+
+    def list(self) -> builtins.list[AlarmInfo]:
+        """Every alarm so far, oldest first, with its suppression by design (see query)."""
+        return with_suppression(builtins.list(self.alarms.values()))
+
+    def views(self, changed: builtins.list[AlarmInfo]) -> builtins.list[AlarmInfo]:
+        """Return the changed alarms as the list shows them, for their frames.
+
+        A model-wide alarm that changed changes the suppression of its model's per-mode
+        alarms (every model's, for ``no_data``): those open ones come too.
+        """
+        if not changed:
+            return []
+        ids = {a.id for a in changed}
+        wide = {a.model for a in changed if a.mode is None}
+        return [
+            a
+            for a in self.list()
+            if a.id in ids
+            or (a.mode is not None and a.state != "resolved" and (a.model in wide or "*" in wide))
+        ]
 
     def limits(
         self, model: str, mode: int, kind: str, reference: float

@@ -31,16 +31,29 @@ _COLUMNS = (
     "reference",
     "acknowledged",
     "acknowledged_by",
+    "ack_reason",
+    "acknowledged_utc",
     "shelved_until_s",
+    "shelved_until_utc",
+    "shelved_until_replay_s",
     "shelved_by",
     "shelve_reason",
     "message",
     "pass_number",
     "since_utc",
+    "raised_s",
 )
 
 # columns added after the first release: (name, SQL type and default), added to older files
-_ADDED_COLUMNS = (("pass_number", "INTEGER DEFAULT 1"), ("since_utc", "TEXT"))
+_ADDED_COLUMNS = (
+    ("pass_number", "INTEGER DEFAULT 1"),
+    ("since_utc", "TEXT"),
+    # the operator's word: when acknowledged, and a shelve's wall-clock end (issue 15)
+    ("acknowledged_utc", "TEXT"),
+    ("shelved_until_utc", "TEXT"),
+    ("shelved_until_replay_s", "REAL"),
+    ("raised_s", "REAL"),
+)
 
 
 def utc_now() -> str:
