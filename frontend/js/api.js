@@ -3,10 +3,12 @@
 // tests/contract/messages.schema.json). It reads exactly those shapes, and nothing else: a
 // frame of another type or version is refused (counted in `stats.refused`), not guessed at.
 
+import { alarmQuery, decodeAlarm } from "./api_alarms.js";
 import { QUANTITIES } from "./state.js";
 
+export { decodeAlarm };
+
 const API = "/api";
-const OPERATOR = "dashboard";
 /** The message-format version this dashboard reads (messages.VERSION). */
 export const VERSION = 1;
 
@@ -35,7 +37,7 @@ try {
   token = null; // no storage (private mode, or no window at all)
 }
 
-async function request(method, path, body, { form = false } = {}) {
+async function request(method, path, body, { form = false, total = false } = {}) {
   const headers = {};
   if (token) headers.Authorization = `Bearer ${token}`;
   const init = { method, headers };
@@ -57,7 +59,8 @@ async function request(method, path, body, { form = false } = {}) {
     parsed = text; // a proxy's HTML error page: shown as it is
   }
   if (!res.ok) throw new ApiError(res.status, typeof parsed === "string" && parsed ? parsed : detailText(parsed, res.status));
-  return parsed;
+  // A paged list says how many match in X-Total-Count.
+  return total ? { body: parsed, total: Number(res.headers.get("X-Total-Count")) } : parsed;
 }
 
 /** A number the wire writes as null when it is NaN or infinite. */
@@ -96,29 +99,6 @@ export function decodeRecording(r) {
     description: metadata.description || "",
     excitation: metadata.excitation || "",
     demo: r.demo,
-  };
-}
-
-/** AlarmInfo (CONTRACT section 3; the `alarm` frame carries the same). */
-export function decodeAlarm(a) {
-  return {
-    id: a.id,
-    model: a.model,
-    mode: a.mode,
-    kind: a.kind,
-    state: a.state,
-    severity: a.severity,
-    since_s: num(a.since_s),
-    fired_s: num(a.fired_s),
-    value: num(a.value),
-    reference: num(a.reference),
-    acknowledged: a.acknowledged,
-    shelved_until_s: num(a.shelved_until_s),
-    shelve_reason: a.shelve_reason || "",
-    message: a.message,
-    // Which pass over the data raised it (a looping replay starts session time again each pass).
-    pass_number: a.pass_number,
-    since_utc: a.since_utc,
   };
 }
 
@@ -315,9 +295,13 @@ export const api = {
   getSession: async (id) => decodeSession(await request("GET", `/sessions/${enc(id)}`)),
   control: async (id, action, extra = {}) => decodeSession(await request("POST", `/sessions/${enc(id)}/control`, { action, ...extra })),
   stopSession: (id) => request("DELETE", `/sessions/${enc(id)}`),
-  alarms: async (id) => (await request("GET", `/sessions/${enc(id)}/alarms`)).map(decodeAlarm),
-  ack: (id, alarm, reason) => request("POST", `/sessions/${enc(id)}/alarms/${enc(alarm)}/ack`, { author: OPERATOR, reason }),
-  shelve: (id, alarm, reason, duration_s) => request("POST", `/sessions/${enc(id)}/alarms/${enc(alarm)}/shelve`, { author: OPERATOR, reason, duration_s }),
+  /** One page of the session's alarms that pass `filters` (api_alarms.alarmQuery): {alarms, total}. */
+  alarms: async (id, filters = {}) => {
+    const { body, total } = await request("GET", `/sessions/${enc(id)}/alarms?${alarmQuery(filters)}`, undefined, { total: true });
+    return { alarms: body.map(decodeAlarm), total };
+  },
+  ack: (id, alarm, { author, reason }) => request("POST", `/sessions/${enc(id)}/alarms/${enc(alarm)}/ack`, { author, reason }),
+  shelve: (id, alarm, { author, reason, duration_s }) => request("POST", `/sessions/${enc(id)}/alarms/${enc(alarm)}/shelve`, { author, reason, duration_s }),
   /** Server trend bins; `series` (names) and `max_points` (the newest bins) narrow the answer. */
   trends: async (id, resolution, { series = null, max_points = null } = {}) => {
     const q = new URLSearchParams({ resolution });

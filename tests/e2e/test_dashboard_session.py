@@ -273,6 +273,7 @@ def test_drift_fires_an_alarm_that_can_be_acknowledged(
     tab.screenshot("firing")
 
     li.locator("[data-testid=ack]").click()
+    p.fill("[data-testid=alarm-author]", "e2e operator")
     p.fill("[data-testid=alarm-reason]", "e2e: known temperature drift")
     p.click("[data-testid=alarm-confirm]")
     p.locator(f"[data-testid=alarm-active] li[data-alarm='{alarm_id}'].acked").wait_for()
@@ -297,12 +298,12 @@ def test_drift_fires_an_alarm_that_can_be_acknowledged(
     assert "reason" in p.inner_text("#alarm-dialog-error")
     p.fill("[data-testid=alarm-reason]", "e2e: IP heater work until noon")
     p.click("[data-testid=alarm-confirm]")
-    li.locator(".pill:text-matches('shelved to')").wait_for()
+    li.locator(".pill:text-matches('shelved until')").wait_for()
     shelved = [
         a for a in server.http.get(f"/api/sessions/{sid}/alarms").json() if a["id"] == alarm_id
     ]
     assert shelved[0]["shelve_reason"] == "e2e: IP heater work until noon"
-    assert shelved[0]["shelved_until_s"] is not None
+    assert shelved[0]["isa_state"] == "shelved"
     tab.screenshot("shelved")
 
     # The server's 1 s trend bins of the same mode end on the tracked value the table shows.

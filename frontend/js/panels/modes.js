@@ -2,8 +2,9 @@
 // and damping, amplitude sparkline, severity), updated in place; a click selects its trend.
 
 import { mark, urgent } from "../scheduler.js";
-import { keyOf, modelName, state, worstAlarm } from "../state.js";
-import { $, el, fmt, onEnter, sevBadge, warmupLeft } from "../ui.js";
+import { SEV_RANK, keyOf, modelName, state } from "../state.js";
+import { $, el, fmt, onEnter, reconcile, sevBadge, warmupLeft } from "../ui.js";
+import { ISA, KIND_TEXT, isaChip } from "./alarm_view.js";
 import { focusOn } from "./models.js";
 import { seedFromHistory } from "./trend.js";
 
@@ -46,14 +47,30 @@ function makeRow(key, r) {
   return { tr, cells, sev: null };
 }
 
+/** The ISA states a mode row shows (a shelved or suppressed alarm is not annunciated). */
+const ROW_STATES = new Set(["firing_unacknowledged", "firing_acknowledged", "cleared_unacknowledged", "pending"]);
+
+/**
+ * The worst alarm of this mode itself, firing before cleared: the model-wide alarms (observer
+ * health, no data) show once, at the model (renderModelAlarms), never on every mode row.
+ */
+function worstOwn(model, index) {
+  let worst = null;
+  for (const a of state.alarms.values()) {
+    if (a.model !== model || a.mode !== index || !ROW_STATES.has(a.isa_state)) continue;
+    const firing = (x) => x.state === "firing";
+    if (!worst || firing(a) > firing(worst) || (firing(a) === firing(worst) && SEV_RANK[a.severity] > SEV_RANK[worst.severity])) worst = a;
+  }
+  return worst;
+}
+
 /** The severity cell: the worst alarm's badge, or why there is none (untracked, warming up). */
 function updateSeverity(row, r) {
   const c = row.cells;
-  // An untracked row says so; the model's own alarms (observer health) show on its other rows.
-  const a = worstAlarm(state, r.model, r.index, { ownOnly: r.tracked === false || r.warming_up });
+  const a = worstOwn(r.model, r.index);
   const leftText = warmupLeft(r.warmup_left_s, state.session?.speed ?? null);
   const left = leftText ? ` (${leftText})` : "";
-  const sevKey = a ? `${a.severity}|${a.state}|${a.acknowledged}` : r.tracked === false ? "UNTRACKED" : r.warming_up ? `WARMING${left}` : "NO_ALARM";
+  const sevKey = a ? `${a.severity}|${a.isa_state}` : r.tracked === false ? "UNTRACKED" : r.warming_up ? `WARMING${left}` : "NO_ALARM";
   if (row.sev !== sevKey) {
     row.sev = sevKey;
     const sev = a ? a.severity : "NO_ALARM";
@@ -62,10 +79,11 @@ function updateSeverity(row, r) {
         ? el("span", { class: "sev sev-untracked", text: "untracked" })
         : sevKey.startsWith("WARMING")
           ? el("span", { class: "sev sev-warming", "data-testid": "warming", text: `warming up${left}` })
-          : sevBadge(sev, { pending: a?.state === "pending", unacked: a?.state === "firing" && !a.acknowledged }),
+          : sevBadge(sev, { pending: a?.state === "pending", unacked: a?.isa_state === "firing_unacknowledged" }),
     );
+    c.sev.title = a ? `${ISA[a.isa_state].word}: ${KIND_TEXT[a.kind]}` : "";
     row.tr.classList.remove("row-MINOR", "row-MAJOR", "row-INVALID");
-    if (a && a.state !== "pending") row.tr.classList.add(`row-${sev}`);
+    if (a && a.state === "firing") row.tr.classList.add(`row-${sev}`);
     row.tr.dataset.severity = sev;
     c.df.className = a && a.kind === "frequency" ? `delta-${sev}` : "";
   }
@@ -135,7 +153,34 @@ function renderHint(keys) {
   hint.title = untracked.length ? `Only resonances are tracked (oscillating, lightly damped, well below Nyquist). Not tracked:\n${untracked.join("\n")}` : "";
 }
 
+/** A model-wide alarm (observer health; the session's no data) shown once, above the rows. */
+const modelAlarmEls = new Map();
+
+function renderModelAlarms() {
+  const wide = [...state.alarms.values()].filter((a) => a.mode === null && a.isa_state !== "normal");
+  wide.sort((a, b) => SEV_RANK[b.severity] - SEV_RANK[a.severity] || a.model.localeCompare(b.model));
+  const nodes = wide.map((a) => {
+    let e = modelAlarmEls.get(a.id);
+    if (!e) {
+      e = el("div", { class: "model-alarm", "data-alarm": a.id, "data-model": a.model });
+      modelAlarmEls.set(a.id, e);
+    }
+    const who = a.model === "*" ? "session" : modelName(state, a.model);
+    const key = `${a.isa_state}|${a.severity}|${who}`;
+    if (e.dataset.key !== key) {
+      e.dataset.key = key;
+      e.dataset.isa = a.isa_state;
+      e.replaceChildren(sevBadge(a.severity, { pending: a.state === "pending", unacked: a.isa_state === "firing_unacknowledged" }), isaChip(a), el("span", { class: "what", text: `${who}: ${KIND_TEXT[a.kind]}` }));
+      e.title = a.message || "";
+    }
+    return e;
+  });
+  for (const id of modelAlarmEls.keys()) if (!wide.some((a) => a.id === id)) modelAlarmEls.delete(id);
+  reconcile($("#model-alarms"), nodes);
+}
+
 export function renderTable() {
+  renderModelAlarms();
   const tbody = $("#mode-table tbody");
   const keys = [...state.modeRows.keys()].sort((a, b) => {
     const ra = state.modeRows.get(a);
