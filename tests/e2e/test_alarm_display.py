@@ -15,9 +15,11 @@ from __future__ import annotations
 
 import json
 import re
+import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -29,7 +31,13 @@ pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 
 FREQS_HZ = (0.5, 1.3)
 DAMPING = (0.02, 0.03)
-SHOTS = "/tmp/modescope-alarm-shots"
+# Screenshots of the three sizes go outside the repository (the closing note describes them).
+SHOTS = Path(tempfile.gettempdir()) / "modescope-alarm-shots"
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _shots() -> None:
+    SHOTS.mkdir(exist_ok=True)
 
 
 @dataclass(frozen=True)
@@ -343,6 +351,7 @@ def test_wall_layout_shows_12_active_rows_and_every_column_without_scrolling(
                     cut, cells, buttons, heads: heads.map((th) => th.textContent)};
         }"""
     )
+    p.screenshot(path=f"{SHOTS}/wall-2560x1440.png")
     assert fit["scroll"] <= fit["inner"], fit
     assert fit["rows"] >= 12, fit
     assert "ref" in fit["heads"]
@@ -350,7 +359,6 @@ def test_wall_layout_shows_12_active_rows_and_every_column_without_scrolling(
     assert fit["cut"] == [], fit
     assert fit["cells"] == 0, fit
     assert fit["buttons"] == 0, fit
-    p.screenshot(path=f"{SHOTS}/wall-2560x1440.png")
 
 
 def _tab_to(page: Any, selector: str, limit: int = 80) -> int:
