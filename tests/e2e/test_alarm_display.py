@@ -204,6 +204,11 @@ def test_isa_states_each_a_shape_and_word_firing_first_and_a_click_opens_the_tre
     # the count puts firing first
     assert p.inner_text("[data-testid=alarm-count]").startswith("4 firing · 1 cleared unacked")
     tab.screenshot("isa-states")
+    p.screenshot(path=str(SHOTS / "alarms-1280x800.png"))
+    p.set_viewport_size({"width": 1440, "height": 900})
+    p.wait_for_timeout(300)
+    p.screenshot(path=str(SHOTS / "alarms-1440x900.png"))
+    p.set_viewport_size({"width": 1280, "height": 800})
 
     # One click opens the alarm's mode and its trend; Enter on another row opens its own.
     p.click("li[data-alarm='fu-minor'] .what")
@@ -351,7 +356,7 @@ def test_wall_layout_shows_12_active_rows_and_every_column_without_scrolling(
                     cut, cells, buttons, heads: heads.map((th) => th.textContent)};
         }"""
     )
-    p.screenshot(path=f"{SHOTS}/wall-2560x1440.png")
+    p.screenshot(path=str(SHOTS / "wall-2560x1440.png"))
     assert fit["scroll"] <= fit["inner"], fit
     assert fit["rows"] >= 12, fit
     assert "ref" in fit["heads"]
@@ -393,7 +398,7 @@ def test_operator_task_with_the_keyboard_alone(tab: Page, setup: Setup, server: 
     p.keyboard.press("Tab")
     p.keyboard.type("known warming of the IP: keyboard task")
     p.keyboard.press("Enter")  # OK is the form's default button
-    p.wait_for_selector("#alarm-dialog:not([open])")
+    p.wait_for_function("() => !document.querySelector('#alarm-dialog').open")
     # the focus is back on the alarm's row; Enter opens its mode's trend
     p.wait_for_function(
         "(id) => document.activeElement.dataset.alarm === id"
@@ -437,3 +442,6 @@ def test_operator_task_with_the_keyboard_alone(tab: Page, setup: Setup, server: 
     assert got["shelved_until_replay_s"] is None
     assert got["shelve_reason"] == "heater work"
     assert got["shelved_by"] == "kb operator"
+    p.set_viewport_size({"width": 1440, "height": 900})
+    p.wait_for_timeout(300)
+    p.screenshot(path=str(SHOTS / "real-alarm-shelved-1440x900.png"))
