@@ -436,6 +436,10 @@ def test_operator_task_with_the_keyboard_alone(tab: Page, setup: Setup, server: 
     note = p.locator(f"li[data-alarm='{alarm_id}'][data-isa=shelved] .note")
     note.wait_for()
     assert "past the replay's end" in note.inner_text()
+    # its mode row no longer annunciates it but says it is shelved
+    p.locator(
+        f"[data-testid=mode-table] tr[data-model='{setup.model}'][data-mode='{mode}'] .isa-shelved"
+    ).wait_for()
     got = server.http.get(f"/api/sessions/{sid}/alarms/{alarm_id}").json()
     until = datetime.fromisoformat(got["shelved_until_utc"])
     assert abs((until - t0).total_seconds() - 95 * 60) < 10

@@ -47,8 +47,10 @@ function makeRow(key, r) {
   return { tr, cells, sev: null };
 }
 
-/** The ISA states a mode row shows (a shelved or suppressed alarm is not annunciated). */
-const ROW_STATES = new Set(["firing_unacknowledged", "firing_acknowledged", "cleared_unacknowledged", "pending"]);
+/** The ISA states a mode row shows, most telling first: a shelved or suppressed alarm is not
+ * annunciated (no colour, no severity), but the row says it is there. */
+const ROW_RANK = { firing_unacknowledged: 0, firing_acknowledged: 0, cleared_unacknowledged: 1, pending: 1, shelved: 2, suppressed: 2 };
+const QUIET = new Set(["shelved", "suppressed"]);
 
 /**
  * The worst alarm of this mode itself, firing before cleared: the model-wide alarms (observer
@@ -57,9 +59,9 @@ const ROW_STATES = new Set(["firing_unacknowledged", "firing_acknowledged", "cle
 function worstOwn(model, index) {
   let worst = null;
   for (const a of state.alarms.values()) {
-    if (a.model !== model || a.mode !== index || !ROW_STATES.has(a.isa_state)) continue;
-    const firing = (x) => x.state === "firing";
-    if (!worst || firing(a) > firing(worst) || (firing(a) === firing(worst) && SEV_RANK[a.severity] > SEV_RANK[worst.severity])) worst = a;
+    if (a.model !== model || a.mode !== index || !(a.isa_state in ROW_RANK)) continue;
+    const d = worst ? ROW_RANK[a.isa_state] - ROW_RANK[worst.isa_state] : -1;
+    if (d < 0 || (d === 0 && SEV_RANK[a.severity] > SEV_RANK[worst.severity])) worst = a;
   }
   return worst;
 }
@@ -73,9 +75,12 @@ function updateSeverity(row, r) {
   const sevKey = a ? `${a.severity}|${a.isa_state}` : r.tracked === false ? "UNTRACKED" : r.warming_up ? `WARMING${left}` : "NO_ALARM";
   if (row.sev !== sevKey) {
     row.sev = sevKey;
-    const sev = a ? a.severity : "NO_ALARM";
+    const quiet = a && QUIET.has(a.isa_state);
+    const sev = a && !quiet ? a.severity : "NO_ALARM";
     c.sev.replaceChildren(
-      sevKey === "UNTRACKED"
+      quiet
+        ? isaChip(a)
+        : sevKey === "UNTRACKED"
         ? el("span", { class: "sev sev-untracked", text: "untracked" })
         : sevKey.startsWith("WARMING")
           ? el("span", { class: "sev sev-warming", "data-testid": "warming", text: `warming up${left}` })
@@ -83,9 +88,9 @@ function updateSeverity(row, r) {
     );
     c.sev.title = a ? `${ISA[a.isa_state].word}: ${KIND_TEXT[a.kind]}` : "";
     row.tr.classList.remove("row-MINOR", "row-MAJOR", "row-INVALID");
-    if (a && a.state === "firing") row.tr.classList.add(`row-${sev}`);
+    if (a && !quiet && a.state === "firing") row.tr.classList.add(`row-${sev}`);
     row.tr.dataset.severity = sev;
-    c.df.className = a && a.kind === "frequency" ? `delta-${sev}` : "";
+    c.df.className = a && !quiet && a.kind === "frequency" ? `delta-${sev}` : "";
   }
   return left;
 }
