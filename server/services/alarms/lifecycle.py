@@ -241,10 +241,6 @@ def step(
         return new_slot, None
     if a is None or changed.id != a.id or changed.since_s != a.since_s:
         changed = changed.model_copy(update={"since_utc": now_utc()})
-    if changed.shelved_until_s is not None and t >= changed.shelved_until_s:
-        changed = changed.model_copy(
-            update={"shelved_until_s": None, "shelved_by": None, "shelve_reason": None}
-        )
     return replace(new_slot, alarm=changed), changed
 
 

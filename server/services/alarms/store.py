@@ -31,7 +31,11 @@ _COLUMNS = (
     "reference",
     "acknowledged",
     "acknowledged_by",
+    "ack_reason",
+    "acknowledged_utc",
     "shelved_until_s",
+    "shelved_until_utc",
+    "shelved_until_replay_s",
     "shelved_by",
     "shelve_reason",
     "message",
@@ -39,6 +43,7 @@ _COLUMNS = (
     "since_utc",
     "episodes",
     "chattering",
+    "raised_s",
 )
 
 # columns added after the first release: (name, SQL type and default), added to older files
@@ -47,6 +52,11 @@ _ADDED_COLUMNS = (
     ("since_utc", "TEXT"),
     ("episodes", "INTEGER DEFAULT 1"),
     ("chattering", "INTEGER DEFAULT 0"),
+    # the operator's word: when acknowledged, and a shelve's wall-clock end (issue 15)
+    ("acknowledged_utc", "TEXT"),
+    ("shelved_until_utc", "TEXT"),
+    ("shelved_until_replay_s", "REAL"),
+    ("raised_s", "REAL"),
 )
 
 
