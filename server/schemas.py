@@ -147,25 +147,55 @@ class ModeEntry(_Open):
     index: int
     frequency_hz: float
     damping_ratio: float
+    is_real: bool = False
 
 
 class ModelSummary(_Open):
-    """What ``POST /api/models`` answers and ``GET /api/models`` lists."""
+    """What ``POST /api/models`` answers and ``GET /api/models`` lists.
+
+    The fields of ``observer.summarize_model`` and, for an identified model, how its order
+    was chosen (``singular_values``, ``order_reason``, ``identified_from``).
+    """
 
     id: str
     order: int
     modes: list[ModeEntry]
-    hankel_singular_values: list[float]
+    hankel_singular_values: list[float] = Field(
+        description="Hankel singular values of the model, descending (balanced truncation)."
+    )
     observable: bool
     name: str = ""
     suspension: str = ""
+    sample_rate_hz: float
+    n_inputs: int
+    n_outputs: int
+    inputs: list[str] = Field(description="One name per column of B, in the model's order.")
+    outputs: list[str] = Field(description="One name per row of C.")
+    stable: bool
+    spectral_radius: float
+    detectable: bool
+    has_kalman_gain: bool
+    observability_condition_number: float | None = None
+    observer_spectral_radius: float | None = None
+    warnings: list[str] = Field(default_factory=list)
+    singular_values: list[float] | None = Field(
+        None,
+        description="Identified models: the subspace (N4SID) singular values the order was "
+        "chosen from; not Hankel singular values.",
+    )
+    order_reason: str | None = Field(None, description="Identified models: why this order.")
+    identified_from: list[str] | None = Field(
+        None, description="Identified models: the recordings identified together."
+    )
 
 
 class ModelDetail(_Open):
-    """``GET /api/models/{id}``: the document and its summary."""
+    """``GET /api/models/{id}``: the document and its summary; uploads again as it is."""
 
     id: str
-    document: dict[str, Any]
+    document: dict[str, Any] = Field(
+        description="The model document (CONTRACT section 2, modescope.model/1)."
+    )
     summary: ModelSummary
 
 

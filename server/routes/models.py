@@ -18,7 +18,7 @@ from ..services.models import (
     MAX_RESPONSE_POINTS,
     frequency_grid,
     model_response,
-    parse_document,
+    parse_json_upload,
     parse_upload,
 )
 from ._deps import HubDep
@@ -29,7 +29,25 @@ _UPLOAD_BODY: dict[str, Any] = {
     "requestBody": {
         "required": True,
         "content": {
-            "application/json": {"schema": MODEL_DOCUMENT_SCHEMA},
+            "application/json": {
+                "schema": {
+                    "anyOf": [
+                        MODEL_DOCUMENT_SCHEMA,
+                        {
+                            "type": "object",
+                            "description": "What GET /api/models/{id} answers, uploaded "
+                            "again as it is: the document inside, the summary's "
+                            "identification fields kept.",
+                            "required": ["document"],
+                            "properties": {
+                                "id": {"type": "string"},
+                                "document": MODEL_DOCUMENT_SCHEMA,
+                                "summary": {"type": "object"},
+                            },
+                        },
+                    ]
+                }
+            },
             "multipart/form-data": {
                 "schema": {
                     "type": "object",
@@ -80,8 +98,7 @@ async def upload_model(request: Request, hub: HubDep) -> ModelSummary:
             doc = json.loads(data)
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise BadRequestError(f"the request body is not valid JSON: {exc}") from None
-        model = parse_document(doc)
-        extra = doc if isinstance(doc, dict) else {}
+        model, extra = parse_json_upload(doc)
     elif ctype == "multipart/form-data":
         size = int(request.headers.get("content-length") or 0)
         if size > limit:

@@ -31,6 +31,7 @@ __all__ = [
     "frequency_grid",
     "model_response",
     "parse_document",
+    "parse_json_upload",
     "parse_upload",
     "validated_summary",
 ]
@@ -89,8 +90,13 @@ def parse_upload(data: bytes, filename: str) -> tuple[StateSpaceModel, dict[str,
             doc = json.loads(data)
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise InvalidInputError(f"{filename} is not valid JSON: {exc}") from None
-        return parse_document(doc), doc if isinstance(doc, dict) else {}
+        return parse_json_upload(doc)
     return observer.load_model_file(data, filename), {}
+
+
+#: What a ``GET /api/models/{id}`` summary carries that the document does not: kept when
+#: the answer is uploaded again, so the model comes back with how it was identified.
+_IDENTIFICATION_KEYS = ("singular_values", "order_reason", "identified_from")
 
 
 def parse_document(doc: Any) -> StateSpaceModel:
@@ -98,6 +104,38 @@ def parse_document(doc: Any) -> StateSpaceModel:
     if not isinstance(doc, dict):
         raise InvalidInputError(f"a model document must be a JSON object, got {type(doc).__name__}")
     return observer.model_from_document(doc)
+
+
+def parse_json_upload(doc: Any) -> tuple[StateSpaceModel, dict[str, Any]]:
+    """Validate a JSON upload; return the model and the fields the store keeps beside it.
+
+    The upload is a model document (CONTRACT section 2) or what ``GET /api/models/{id}``
+    answers (``{"id", "document", "summary"}``): a download uploads again as it is. From
+    that answer the identification fields of its summary are kept (the singular values the
+    order was chosen from, the reason, the recordings); the rest of the summary is
+    computed again from the document, never trusted.
+
+    Raises
+    ------
+    InvalidInputError
+        When the upload is not a JSON object, or its ``document`` or ``summary`` is not one.
+    observer.ObserverError
+        For a document that does not describe a valid model.
+    """
+    if not isinstance(doc, dict):
+        raise InvalidInputError(f"a model document must be a JSON object, got {type(doc).__name__}")
+    extra: dict[str, Any] = {}
+    if "document" in doc and "A" not in doc:
+        inner, summary = doc["document"], doc.get("summary") or {}
+        if not isinstance(inner, dict):
+            raise InvalidInputError(
+                f"document must be a model document (a JSON object), got {type(inner).__name__}"
+            )
+        if not isinstance(summary, dict):
+            raise InvalidInputError(f"summary must be a JSON object, got {type(summary).__name__}")
+        extra = {k: summary[k] for k in _IDENTIFICATION_KEYS if summary.get(k) is not None}
+        doc = inner
+    return parse_document(doc), {**extra, **doc}
 
 
 def validated_summary(model: StateSpaceModel) -> dict[str, Any]:
@@ -159,11 +197,7 @@ class ModelStore:
         if extra.get("name"):
             doc["name"] = str(extra["name"])
         mid = model_id or uuid.uuid4().hex[:12]
-        ident = {
-            k: extra[k]
-            for k in ("singular_values", "order_reason", "identified_from")
-            if k in extra
-        }
+        ident = {k: extra[k] for k in _IDENTIFICATION_KEYS if k in extra}
         summary = _finite_json(
             {**summary, **ident, "id": mid, "name": doc.get("name", ""), "suspension": suspension}
         )

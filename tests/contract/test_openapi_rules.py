@@ -69,7 +69,10 @@ def test_the_model_document_schema_requires_what_the_observer_requires(
 ) -> None:
     doc = client.get("/openapi.json").json()
     body = doc["paths"]["/api/models"]["post"]["requestBody"]["content"]["application/json"]
-    schema = body["schema"]
+    # a document, or what GET /api/models/{id} answers with the document inside (issue 15)
+    schema, detail = body["schema"]["anyOf"]
+    assert detail["required"] == ["document"]
+    assert detail["properties"]["document"] == schema
     assert schema["required"] == ["sample_rate_hz", "A", "B", "C"]
     assert [b["required"] for b in schema["anyOf"]] == [
         ["K", "noise_covariance"],
