@@ -89,10 +89,12 @@ class IdentificationManager:
                 f"order {order} is above this server's limit of {self.settings.max_model_order}"
             )
         summaries = [self.recordings.get(r) for r in recordings]
-        common = set(summaries[0]["signals"])
+        # the first recording's order (xCorr, zCorr, tyCorr), not sorted: the model's input
+        # and output order is the one given to identification
+        common = list(summaries[0]["signals"])
         for s in summaries[1:]:
-            common &= set(s["signals"])
-        d_in, d_out = default_signals(sorted(common))
+            common = [c for c in common if c in set(s["signals"])]
+        d_in, d_out = default_signals(common)
         ins = list(inputs) if inputs else d_in
         outs = list(outputs) if outputs else d_out
         missing = [s for s in (*ins, *outs) if s not in common]
