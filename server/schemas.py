@@ -139,6 +139,11 @@ class Health(_Open):
     version: str
     demo: dict[str, Any] = Field(default_factory=dict, description="Demo state and progress.")
     sessions: int = 0
+    max_upload_bytes: int = Field(
+        description="The largest file POST /api/models, /api/recordings and /api/references "
+        "take (MODESCOPE_MAX_UPLOAD_BYTES): the dashboard checks a file against it before "
+        "sending it."
+    )
 
 
 class ModeEntry(_Open):
@@ -332,7 +337,9 @@ class ControlRequest(BaseModel):
 
     model_config = ConfigDict(extra="forbid", strict=True)
 
-    action: Literal["play", "pause", "seek", "speed"]
+    action: Literal["play", "pause", "seek", "restart", "speed"] = Field(
+        description="restart: from zero, playing, the open alarms closed (a new pass)."
+    )
     position_s: float | None = Field(None, ge=0)
     speed: float | None = Field(None, ge=0, le=10000)
 

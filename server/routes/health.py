@@ -13,4 +13,4 @@ router = APIRouter(prefix="/api", tags=["health"])
 @router.get("/health", summary="Liveness and demo progress")
 async def health(hub: HubDep) -> Health:
     """Answer at once, even while the demo is being generated."""
-    return Health(**hub.health())
+    return Health(**hub.health(), max_upload_bytes=hub.settings.max_upload_bytes)

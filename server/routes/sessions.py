@@ -56,7 +56,7 @@ async def get_session(session_id: str, hub: HubDep) -> SessionState:
 
 @router.post(
     "/{session_id}/control",
-    summary="Play, pause, seek or change speed",
+    summary="Play, pause, seek, restart from zero or change speed",
     dependencies=[Depends(require_token)],
     responses=errors(400, 401, 404, 409, 422),
 )

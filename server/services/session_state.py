@@ -1,7 +1,9 @@
 """A session's states and the table of the actions that move between them.
 
 A replay: ``starting`` -> ``playing`` <-> ``paused`` -> ``finished`` (or ``failed``), with
-seek in any state but ``failed`` (a finished replay sought back is paused there). A live
+seek in any state but ``failed`` (a finished replay sought back is paused there), and
+restart (from zero, playing, a new pass of the alarms) from any state a replay plays
+from or is paused or finished in. A live
 session is ``live`` until it fails. Every change is one lookup in :data:`TRANSITIONS`;
 an action absent for the current state is refused (409).
 """
@@ -27,11 +29,12 @@ class SessionState(StrEnum):
 
 
 class Action(StrEnum):
-    """What moves a session: an operator's ``play``/``pause``/``seek``, or the driver's."""
+    """What moves a session: the operator's play, pause, seek and restart, or the driver's."""
 
     PLAY = "play"
     PAUSE = "pause"
     SEEK = "seek"
+    RESTART = "restart"
     END = "end"
     FAIL = "fail"
 
@@ -52,6 +55,9 @@ TRANSITIONS: dict[tuple[SessionState, Action], SessionState] = {
     (_S.PLAYING, _A.SEEK): _S.PLAYING,
     (_S.PAUSED, _A.SEEK): _S.PAUSED,
     (_S.FINISHED, _A.SEEK): _S.PAUSED,
+    (_S.PLAYING, _A.RESTART): _S.PLAYING,
+    (_S.PAUSED, _A.RESTART): _S.PLAYING,
+    (_S.FINISHED, _A.RESTART): _S.PLAYING,
     (_S.PLAYING, _A.END): _S.FINISHED,
     # a broken recording, model or driver fails the session from wherever it was
     (_S.STARTING, _A.FAIL): _S.FAILED,

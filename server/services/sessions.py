@@ -305,7 +305,7 @@ class Session:
     async def control(
         self, action: str, *, position_s: float | None = None, speed: float | None = None
     ) -> dict[str, Any]:
-        """Apply play / pause / seek / speed; return the new state."""
+        """Apply play / pause / seek / restart / speed; return the new state."""
         if self.kind == "live":
             raise ConflictError("a live session cannot be paused, sought or sped up")
         if self.state is SessionState.FAILED:
@@ -326,6 +326,8 @@ class Session:
             self._target_s = self.position_s
             self._windows_restart(self.position_s)
             self._transition(Action.SEEK)
+        elif action == "restart":
+            await self._restart()
         elif action == "speed":
             if speed is None:
                 raise InvalidInputError("speed needs speed (1 = real time, 0 = fast as possible)")
@@ -335,6 +337,17 @@ class Session:
         self._wake.set()
         self._status()
         return self.state_dict()
+
+    async def _restart(self) -> None:
+        """From zero, playing: what a loop does at the end, on the operator's word."""
+        async with self._lock:
+            self._transition(Action.RESTART)
+            await self.worker.seek(0.0)
+            closed = self.alarms.new_pass(0.0, "closed: the replay was restarted from zero")
+        self._target_s = 0.0
+        self._windows_restart(0.0)
+        for a in closed:
+            self.publish(AlarmMessage(t=0.0, alarm=a))
 
     async def ingest(self, signals: dict[str, list[float]]) -> None:
         """Feed live samples (live sessions only)."""

@@ -108,3 +108,12 @@ def test_the_summary_schema_names_what_the_server_answers(client: TestClient) ->
     )
     assert answered["id"] == entry.id
     assert set(schemas["ModeEntry"]["properties"]) >= set(answered["modes"][0])
+
+
+def test_health_advertises_the_upload_limit(client: TestClient) -> None:
+    limit = client.app.state.hub.settings.max_upload_bytes  # type: ignore[attr-defined]
+    h = client.get("/api/health").json()
+    assert h["max_upload_bytes"] == limit == 200_000
+    too_big = b"\0" * (limit + 70_000)
+    r = client.post("/api/recordings", files={"file": ("big.mcap", too_big)})
+    assert r.status_code == 413  # what the dashboard spares the operator from waiting for
