@@ -301,12 +301,21 @@ export const api = {
   /** The model's own responses (no session needed). */
   modelResponse: async (id, { n = null } = {}) => decodeModelResponse(await request("GET", `/models/${enc(id)}/response${n === null ? "" : `?n=${n}`}`)),
   deleteModel: (id) => request("DELETE", `/models/${enc(id)}`),
+  /** Where a model downloads (GET /api/models/{id}: document and summary, which uploads again). */
+  modelUrl: (id) => `${API}/models/${enc(id)}`,
   uploadModelFile: async (file) => {
     const fd = new FormData();
     fd.append("file", file, file.name);
     return decodeModel(await request("POST", "/models", fd, { form: true }));
   },
   listRecordings: async () => (await request("GET", "/recordings")).map(decodeRecording),
+  /** POST /api/recordings: an .mcap, or a frame file converted into one (`suspension` needed). */
+  uploadRecordingFile: async (file, { suspension = null } = {}) => {
+    const fd = new FormData();
+    fd.append("file", file, file.name);
+    if (suspension) fd.append("suspension", suspension);
+    return decodeRecording(await request("POST", "/recordings", fd, { form: true }));
+  },
   startIdentification: (recordings, order, name) => request("POST", "/identifications", { recordings, order, name }),
   /** IdentificationStatus: {id, state, progress, model, error}. */
   getIdentification: (id) => request("GET", `/identifications/${enc(id)}`),

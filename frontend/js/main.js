@@ -10,7 +10,8 @@ import { $, toast } from "./ui.js";
 import { cue, refreshAlarms, renderAlarms, wireAlarms } from "./panels/alarms.js";
 import { renderBode, renderModal, wireBode } from "./panels/bode.js";
 import { renderTable } from "./panels/modes.js";
-import { loadModels, renderHsv, renderModels, startIdentification, uploadFiles } from "./panels/models.js";
+import { loadModels, renderHsv, renderModels, wireModels } from "./panels/models.js";
+import { wireRecordings } from "./panels/recordings.js";
 import { joinLive, loadRecordings, renderSession, wireSession } from "./panels/session.js";
 import { loadHistory, renderTrend, seedFromHistory } from "./panels/trend.js";
 
@@ -32,36 +33,12 @@ function apply(c) {
 
 const onFrame = (frame) => apply(reduce(state, frame));
 
-function wireModels() {
-  const dz = $("#dropzone");
-  dz.addEventListener("dragover", (ev) => {
-    ev.preventDefault();
-    dz.classList.add("over");
-  });
-  dz.addEventListener("dragleave", () => dz.classList.remove("over"));
-  dz.addEventListener("drop", (ev) => {
-    ev.preventDefault();
-    dz.classList.remove("over");
-    if (ev.dataTransfer && ev.dataTransfer.files.length) uploadFiles([...ev.dataTransfer.files]);
-  });
-  dz.addEventListener("keydown", (ev) => {
-    if (ev.key === "Enter") $("#model-file").click();
-  });
-  // A file dropped outside the zone must not navigate away from the dashboard.
-  window.addEventListener("dragover", (ev) => ev.preventDefault());
-  window.addEventListener("drop", (ev) => ev.preventDefault());
-  $("#model-file").addEventListener("change", (ev) => {
-    uploadFiles([...ev.target.files]);
-    ev.target.value = "";
-  });
-  $("#ident-btn").addEventListener("click", startIdentification);
-}
-
 function wire() {
   wireSession(onFrame);
   wireAlarms(apply);
   wireBode();
   wireModels();
+  wireRecordings();
   $("#trend-view").addEventListener("change", async (ev) => {
     if (ev.target.value.startsWith("history")) await loadHistory();
     mark("trendFull");

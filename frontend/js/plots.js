@@ -282,31 +282,44 @@ export function drawBode(el, inputs, outputs, cells, quantity) {
 
 // ------------------------------------------------------------------ Hankel singular values
 
-/** Log-scale singular values with the chosen order marked (paper Fig. 4). */
-export function drawHsv(el, values, order, label) {
-  if (!values || !values.length) {
+/**
+ * Log-scale singular values, one series per model, each in its own colour with its legend
+ * entry (paper Fig. 4). series: [{name, values, color}]; with `order` (one series: an
+ * identification's singular values) the values past it are drawn as discarded and the
+ * order is marked.
+ */
+export function drawHsv(el, series, { order = null, label = "index", ytitle = "singular value" } = {}) {
+  const drawn = (series || []).filter((s) => s.values && s.values.length);
+  if (!drawn.length) {
     drawMessage(el, "Select a model to see its singular values.");
     return;
   }
-  const x = values.map((_, i) => i + 1);
-  const kept = values.map((v, i) => (order == null || i < order ? v : null));
-  const dropped = values.map((v, i) => (order != null && i >= order ? v : null));
-  const traces = [
-    { type: "scatter", mode: "markers+lines", x, y: kept, marker: { size: 6, color: COLORS.accent }, line: { width: 1, color: COLORS.accent }, name: "kept", hovertemplate: "σ%{x} = %{y:.4g}<extra></extra>" },
-    { type: "scatter", mode: "markers", x, y: dropped, marker: { size: 6, color: COLORS.dim, symbol: "circle-open" }, name: "discarded", hovertemplate: "σ%{x} = %{y:.4g}<extra></extra>" },
-  ];
+  const traces = [];
+  for (const s of drawn) {
+    const x = s.values.map((_, i) => i + 1);
+    const kept = s.values.map((v, i) => (order == null || i < order ? v : null));
+    traces.push({ type: "scatter", mode: "markers+lines", x, y: kept, marker: { size: 6, color: s.color }, line: { width: 1.4, color: s.color }, name: s.name, legendgroup: s.name, hovertemplate: `σ%{x} = %{y:.4g}<extra>${s.name}</extra>` });
+    if (order != null) {
+      const dropped = s.values.map((v, i) => (i >= order ? v : null));
+      traces.push({ type: "scatter", mode: "markers", x, y: dropped, marker: { size: 6, color: COLORS.dim, symbol: "circle-open" }, name: `${s.name}: discarded`, legendgroup: s.name, hovertemplate: `σ%{x} = %{y:.4g}<extra>discarded</extra>` });
+    }
+  }
   const shapes = [];
   const annotations = [];
   if (order != null) {
     shapes.push({ type: "line", xref: "x", x0: order + 0.5, x1: order + 0.5, yref: "paper", y0: 0, y1: 1, line: { color: COLORS.minor, width: 1.5, dash: "dash" } });
     annotations.push({ xref: "x", x: order + 0.5, yref: "paper", y: 1, yanchor: "bottom", text: `order ${order}`, showarrow: false, font: { color: COLORS.minor, size: fontPx(0.8) } });
   }
+  const all = drawn.flatMap((s) => s.values);
   Plotly.react(
     el,
     traces,
     baseLayout({
-      xaxis: axis({ title: { text: label || "index" }, rangemode: "tozero" }),
-      yaxis: axis({ type: "log", ...logTicks(spanDecades(values) <= 2), range: decadeRange(values), title: { text: "singular value" } }),
+      showlegend: true,
+      legend: { orientation: "h", x: 0, y: 1.02, yanchor: "bottom", font: { size: fontPx() } },
+      margin: { l: 56, r: 12, t: Math.round(fontPx() * 2.6), b: 36 },
+      xaxis: axis({ title: { text: label }, rangemode: "tozero" }),
+      yaxis: axis({ type: "log", ...logTicks(spanDecades(all) <= 2), range: decadeRange(all), title: { text: ytitle } }),
       shapes,
       annotations,
     }),

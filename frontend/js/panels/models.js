@@ -2,10 +2,11 @@
 // which shows the model in focus.
 
 import { api, ApiError } from "../api.js";
-import { drawHsv } from "../plots.js";
+import { color, drawHsv } from "../plots.js";
 import { mark, urgent } from "../scheduler.js";
 import { modelName, state } from "../state.js";
 import { $, el, errorText, fmt, onEnter, reconcile, toast, unchanged } from "../ui.js";
+import { kindOf, sizeRefusal, uploadLimit } from "../uploads.js";
 
 /** The model the HSV and Fig. 6 panels (and the models list highlight) show. */
 export function focusOn(id) {
@@ -73,14 +74,23 @@ function makeRow(id) {
     },
     text: "×",
   });
+  // What downloads here uploads again as it is (a round trip: issue 15).
+  const save = el("a", {
+    href: api.modelUrl(id),
+    download: `model-${id}.json`,
+    class: "save",
+    "data-testid": "download-model",
+    onclick: (ev) => ev.stopPropagation(),
+    text: "⤓",
+  });
   const cells = {};
   const tr = el("tr", { "data-model": id, tabindex: "0", onclick: show, onkeydown: onEnter(show) }, el("td", {}, use));
   for (const [name, cls] of [["name", "l name"], ["suspension", "l"], ["order", ""], ["modes", ""], ["observable", ""], ["stable", ""]]) {
     cells[name] = el("td", { class: cls });
     tr.append(cells[name]);
   }
-  tr.append(el("td", {}, del));
-  return { tr, use, del, cells };
+  tr.append(el("td", { class: "acts" }, save, del));
+  return { tr, use, del, save, cells };
 }
 
 export function renderModels() {
@@ -98,6 +108,9 @@ export function renderModels() {
     row.use.title = "observe the next session with this model";
     row.use.setAttribute("aria-label", `observe the next session with ${m.name}`);
     row.del.setAttribute("aria-label", `delete ${m.name}`);
+    row.save.setAttribute("aria-label", `download ${m.name} (uploads again as it is)`);
+    row.save.title = `Download ${m.name}: the document and its summary, which upload again as they are`;
+    row.save.download = `${m.name.replace(/[^\w.-]+/g, "_") || m.id}.json`;
     c.name.textContent = m.name;
     c.name.title = `${m.name} (${m.id})`;
     c.suspension.textContent = m.suspension || "–";
@@ -120,9 +133,23 @@ async function deleteModel(id) {
   await loadModels();
 }
 
+/** Why the model zone refuses a file before sending it (a recording, too large), or null. */
+async function refusal(file) {
+  const kind = kindOf(file.name);
+  if (kind === "recording" || kind === "frame") return `${file.name} is a recording, not a model: drop it on the recordings zone below`;
+  return sizeRefusal(file, await uploadLimit());
+}
+
 export async function uploadFiles(files) {
   const msg = $("#upload-msg");
   for (const file of files) {
+    const no = await refusal(file);
+    if (no) {
+      msg.className = "msg error";
+      msg.dataset.status = "";
+      msg.textContent = no;
+      continue;
+    }
     msg.className = "msg";
     msg.textContent = `uploading ${file.name}…`;
     try {
@@ -180,7 +207,7 @@ export async function startIdentification() {
       await loadModels();
       focusOn(s.model);
       const m = state.models.get(s.model);
-      say("msg ok", m ? `done: ${m.name}, order ${m.order} (${m.order_reason || "chosen"})` : `done: model ${s.model}`);
+      say("msg ok", m ? `done: ${m.name}, order ${m.order} (${m.order_reason || "chosen"}); its singular values: the HSV panel's identification view` : `done: model ${s.model}`);
       return;
     }
     if (s.state === "failed" || s.state === "cancelled") {
@@ -194,26 +221,96 @@ export async function startIdentification() {
   poll();
 }
 
-/** Fig. 4: the identification's singular values (order chosen) or the Hankel singular values. */
+/** "hankel": the Hankel singular values of the compared models; "identification": the subspace ones. */
+let hsvView = "hankel";
+
+/** The models the HSV panel compares: the one in focus, then the session's others. */
+function comparedModels() {
+  const ids = state.focusModel ? [state.focusModel] : [];
+  for (const id of state.session?.models || []) if (!ids.includes(id)) ids.push(id);
+  return ids.filter((id) => state.models.has(id) || state.hsv.has(id));
+}
+
+/** A model's colour in the comparisons: its place in the models list, the same in every view. */
+export function modelColor(id) {
+  const i = [...state.models.keys()].indexOf(id);
+  return color(Math.max(0, i));
+}
+
+/** A model's Hankel singular values: the session's frame, or the stored summary's. */
+function hankelOf(id) {
+  const live = state.hsv.get(id);
+  return live?.values?.length ? live.values : state.models.get(id)?.hsv || [];
+}
+
+/**
+ * Fig. 4, in two labelled views: the Hankel singular values of the model in focus and of the
+ * session's other models, each in its colour (always these by default, whatever the model's
+ * origin), or the identification's singular values the focused model's order was chosen from.
+ */
 export function renderHsv() {
   const plot = $("#hsv-plot");
   const id = state.focusModel;
   const m = id ? state.models.get(id) : null;
-  const live = id ? state.hsv.get(id) : null;
-  if (unchanged(plot, `${id}|${Boolean(m)}|${live?.values?.length ?? 0}|${m?.order}`)) return;
-  if (!m && !live) {
-    drawHsv(plot, [], null);
+  const ident = Boolean(m?.singular_values?.length);
+  const view = hsvView === "identification" && ident ? "identification" : "hankel";
+  for (const b of document.querySelectorAll("#hsv-view button")) {
+    const on = b.dataset.view === view;
+    b.classList.toggle("on", on);
+    b.setAttribute("aria-pressed", String(on));
+    if (b.dataset.view === "identification") {
+      b.disabled = !ident;
+      b.title = ident ? "The subspace (N4SID) singular values the order was chosen from" : "Only for a model identified here: its subspace singular values";
+    }
+  }
+  const ids = comparedModels();
+  const key = `${view}|${ids.join(",")}|${ids.map((i) => hankelOf(i).length).join(",")}|${m?.order}|${state.models.size}`;
+  if (unchanged(plot, key)) return;
+  $("#hsv-name").textContent = view === "hankel" ? "Hankel singular values" : "Identification singular values";
+  if (!ids.length) {
+    drawHsv(plot, []);
     $("#hsv-title").textContent = "";
     return;
   }
-  if (m && m.singular_values && m.singular_values.length > m.order) {
-    drawHsv(plot, m.singular_values, m.order, "index (subspace singular values)");
-    $("#hsv-title").textContent = `${modelName(state, id)} · identification singular values, order ${m.order} chosen`;
+  if (view === "identification") {
+    drawHsv(plot, [{ name: modelName(state, id), values: m.singular_values, color: modelColor(id) }], { order: m.order, label: "index (subspace singular values)" });
+    $("#hsv-title").textContent = `${modelName(state, id)} · N4SID, order ${m.order} chosen${m.order_reason ? `: ${m.order_reason}` : ""}`;
     return;
   }
-  const values = live?.values?.length ? live.values : m?.hsv || [];
-  const order = m?.order ?? values.length;
-  // Hankel singular values of the model: all kept; the order line marks n.
-  drawHsv(plot, values, order < values.length ? order : null, "index");
-  $("#hsv-title").textContent = `${modelName(state, id)} · order ${order}`;
+  const series = ids.map((i) => ({ name: modelName(state, i), values: hankelOf(i), color: modelColor(i) }));
+  drawHsv(plot, series, { label: "index (Hankel singular values)", ytitle: "Hankel singular value" });
+  $("#hsv-title").textContent = ids.length === 1 ? `${modelName(state, id)} · order ${hankelOf(id).length}` : `${ids.length} models compared`;
+}
+
+/** Wire the model drop zone, its file input and the Identify button. */
+export function wireModels() {
+  const dz = $("#dropzone");
+  dz.addEventListener("dragover", (ev) => {
+    ev.preventDefault();
+    dz.classList.add("over");
+  });
+  dz.addEventListener("dragleave", () => dz.classList.remove("over"));
+  dz.addEventListener("drop", (ev) => {
+    ev.preventDefault();
+    dz.classList.remove("over");
+    if (ev.dataTransfer && ev.dataTransfer.files.length) uploadFiles([...ev.dataTransfer.files]);
+  });
+  dz.addEventListener("keydown", (ev) => {
+    if (ev.key === "Enter" && ev.target === dz) $("#model-file").click();
+  });
+  // A file dropped outside the zones must not navigate away from the dashboard.
+  window.addEventListener("dragover", (ev) => ev.preventDefault());
+  window.addEventListener("drop", (ev) => ev.preventDefault());
+  $("#model-file").addEventListener("change", (ev) => {
+    uploadFiles([...ev.target.files]);
+    ev.target.value = "";
+  });
+  $("#ident-btn").addEventListener("click", startIdentification);
+  for (const b of document.querySelectorAll("#hsv-view button")) {
+    b.addEventListener("click", () => {
+      hsvView = b.dataset.view;
+      mark("hsv");
+      urgent("hsv");
+    });
+  }
 }
