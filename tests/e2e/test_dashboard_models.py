@@ -140,13 +140,32 @@ def test_identification_from_a_recording_shows_progress_and_the_model(
     # The plant's two modes, found again (tolerance: a 600 s record, damping 2-3 %).
     found = sorted(m["frequency_hz"] for m in model["modes"])
     assert found == pytest.approx(list(freqs_hz), rel=0.02)
-    # Fig. 4: the subspace singular values with the chosen order marked between 4 and 5.
+    # The explanation sits under the recordings list: the list keeps its width (it was
+    # squeezed to ~20 px beside a long sentence).
+    width = page.locator("[data-testid=ident-recordings]").bounding_box()["width"]
+    assert width > 200, width
+    # The HSV panel shows the model's Hankel singular values, as for any model ...
+    page.wait_for_function(
+        """(hsv) => {
+            const g = document.querySelector("[data-testid=hsv-plot]");
+            return g && g.data && g.data.length === 1 && !(g.layout.shapes || []).length
+                && g.data[0].y.length === hsv.length
+                && g.data[0].y.every((v, i) => Math.abs(v / hsv[i] - 1) < 1e-6);
+        }""",
+        arg=model["hankel_singular_values"],
+    )
+    assert page.inner_text("[data-testid=hsv-name]") == "Hankel singular values"
+    # ... and, in their own labelled view, the subspace singular values with the chosen
+    # order marked between 4 and 5 (Fig. 4).
+    page.click("[data-testid=hsv-identification]")
     page.wait_for_function(
         """() => {
             const g = document.querySelector("[data-testid=hsv-plot]");
             return g && g.layout && (g.layout.shapes || []).some((s) => s.x0 === 4.5);
         }"""
     )
+    assert page.inner_text("[data-testid=hsv-name]") == "Identification singular values"
+    assert "order 4 chosen" in page.inner_text("[data-testid=hsv-title]")
     dashboard.screenshot("identified")
     assert [e for e in dashboard.errors if "Failed to load resource" not in e] == []
 

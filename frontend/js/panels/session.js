@@ -1,5 +1,8 @@
 // The session bar: the source list (recordings to replay, running sessions to join), start,
-// stop, play / pause, seek, speed, the clock and the connection; the keyboard shortcuts.
+// stop, restart, play / pause, seek, speed, the clock and the connection; the keyboard
+// shortcuts. It says whose session its controls act on: one's own replay, or a joined one
+// (the demo's, another tab's, a live suspension), which it changes only after asking, since
+// it changes for everyone watching it; and a session being started shows its progress.
 
 import { api, connectSession } from "../api.js";
 import { mergeSession } from "../frames.js";
@@ -9,6 +12,7 @@ import { $, el, errorText, fmtClock, fmtDuration, toast } from "../ui.js";
 import { refreshAlarms } from "./alarms.js";
 import { clearTable } from "./modes.js";
 import { focusOn, loadModelResponse } from "./models.js";
+import { confirmShared, endProgress, ownerText, progressShown, sessionName, showProgress } from "./shared.js";
 
 /** Receives the session's decoded frames (main.js), set by wireSession. */
 let onFrame = null;
@@ -72,7 +76,7 @@ function fillSources() {
     recGroup.append(el("option", { value: r.id, text, title: r.description ? `${text}: ${r.description}` : text }));
   }
   if (state.recordings.length) sel.append(recGroup);
-  if (prev && state.recordings.some((r) => r.id === prev)) sel.value = prev;
+  if (prev && [...sel.options].some((o) => o.value === prev)) sel.value = prev;
   else {
     // Prefer an ambient (monitoring) recording: that is what a replay is for.
     const ambient = state.recordings.find((r) => /ambient|drift|monitor/i.test(`${r.name} ${r.excitation} ${r.id}`));
@@ -104,6 +108,7 @@ export function resetSessionData() {
 
 /** Show a session (started or joined) and stream it. */
 function show(s) {
+  progressShown();
   state.session = s;
   for (const id of s.models) loadModelResponse(id);
   $("#models-in-session").textContent = s.models.map((id) => modelName(state, id)).join(", ");
@@ -117,9 +122,11 @@ function show(s) {
 export async function joinLive(id) {
   await stopSession();
   resetSessionData();
+  showProgress("joining the session");
   try {
     show({ ...(await api.getSession(id)), joined: true });
   } catch (err) {
+    endProgress();
     toast(`Could not join the session: ${errorText(err)}`);
   }
 }
@@ -141,12 +148,21 @@ async function startSession() {
   });
   await stopSession();
   resetSessionData();
+  const speed = Number($("#speed-select").value);
+  showProgress(`starting: opening ${rec ? rec.name : recording} and ${models.length} model${models.length === 1 ? "" : "s"}`);
+  $("#session-state").textContent = "starting";
+  $("#session-state").className = "pill state-starting";
+  $("#start-btn").disabled = true;
   let s;
   try {
-    s = await api.startSession({ recording, models, speed: Number($("#speed-select").value) });
+    s = await api.startSession({ recording, models, speed });
   } catch (err) {
+    endProgress();
+    renderSession();
     toast(`Could not start the session: ${errorText(err)}`);
     return;
+  } finally {
+    $("#start-btn").disabled = false;
   }
   show({ ...s, models: s.models.length ? s.models : models, joined: false });
 }
@@ -165,35 +181,78 @@ export async function stopSession() {
       /* already gone */
     }
   }
+  endProgress();
   setConn("idle");
   renderSession();
 }
 
-async function control(action, extra = {}) {
-  if (!state.session) return;
+/** Stop one's own session, or leave a joined one (it runs on for the others); then the lists. */
+async function stopOrLeave() {
+  await stopSession();
+  resetSessionData();
+  // the speed box goes back to the speed of one's next session, the source box reads fresh
+  $("#speed-select").value = ownSpeed;
+  await loadRecordings();
+}
+
+/** The speed one's own next session starts at (what the box said before a session showed its own). */
+let ownSpeed = "100";
+
+/** Apply an action to the session on show; `ask`: the words of the question for a joined one. */
+async function control(action, extra = {}, ask = null) {
+  if (!state.session) return false;
+  if (ask && !(await confirmShared(ask))) {
+    renderSession();
+    return false;
+  }
+  if (!state.session) return false;
   try {
     mergeSession(state, await api.control(state.session.id, action, extra));
     renderSession();
+    return true;
   } catch (err) {
     toast(`${action}: ${errorText(err)}`);
+    return false;
   }
 }
 
 function togglePlay() {
   if (!state.session || state.session.kind === "live") return;
-  if (state.session.state === "playing") control("pause");
-  else if (state.session.state === "finished") control("seek", { position_s: 0 }).then(() => control("play"));
-  else control("play");
+  if (state.session.state === "playing") control("pause", {}, "Pause it");
+  else if (state.session.state === "finished") control("restart", {}, "Play it again from zero");
+  else control("play", {}, "Play it");
 }
 
-function seekTo(pos) {
+function restart() {
+  if (!state.session || state.session.kind === "live") return;
+  control("restart", {}, "Restart it from zero");
+}
+
+async function seekTo(pos) {
   if (!state.session || state.session.kind === "live") return;
   const dur = state.session.duration_s ?? pos;
   const p = Math.max(0, Math.min(dur, pos));
+  if (!(await confirmShared(`Move it to ${fmtClock(p)}`))) {
+    renderSession(); // the slider goes back to where the session is
+    return;
+  }
+  if (!state.session) return;
   state.session.position_s = p;
   // The live window restarts by itself when time goes back (pushPoint); forward, it just jumps.
   renderSession();
   control("seek", { position_s: p });
+}
+
+async function changeSpeed(sp) {
+  const speed = Number(sp.value);
+  if (!state.session) {
+    ownSpeed = sp.value;
+    return;
+  }
+  if (!state.session.joined) ownSpeed = sp.value;
+  const label = speed === 0 ? "the maximum" : `${speed}×`;
+  const done = await control("speed", { speed }, `Change its speed to ${label}`);
+  if (!done && state.session && state.session.speed !== null) sp.value = String(state.session.speed);
 }
 
 /** The dropped-frames pill: a warning while frames are being lost (the last 10 s). */
@@ -217,7 +276,17 @@ export function renderSession() {
   const s = state.session;
   const active = Boolean(s);
   const live = active && (s.kind === "live" || s.state === "live");
-  $("#stop-btn").disabled = !active;
+  const stop = $("#stop-btn");
+  stop.disabled = !active;
+  stop.textContent = active && s.joined ? "Leave" : "Stop";
+  stop.title = active && s.joined ? `Stop watching ${sessionName(s)}: it runs on for the others` : "Stop your session (the server ends it)";
+  const owner = $("#session-owner");
+  owner.textContent = ownerText(s);
+  owner.className = `pill owner ${active ? (s.joined ? "shared" : "own") : ""}`;
+  owner.title = active ? `The controls act on ${s.joined ? `${sessionName(s)}, shared with everyone watching it: changing it asks first` : "your own replay"}` : "No session";
+  const restartBtn = $("#restart-btn");
+  restartBtn.disabled = !active || live || !["playing", "paused", "finished"].includes(s.state);
+  restartBtn.title = active && s.joined ? `Restart ${sessionName(s)} from zero (asks first: it is shared)` : "Restart the replay from zero";
   $("#play-btn").disabled = !active || live;
   const seek = $("#seek");
   seek.disabled = !active || !s.duration_s || live;
@@ -235,6 +304,12 @@ export function renderSession() {
     $("#clock").textContent = "--:--:-- / --:--:--";
     $("#play-btn").textContent = "▶";
     return;
+  }
+  // The source box names the joined session with its speed: keep it the session's own.
+  const listed = state.live.find((x) => x.id === s.id);
+  if (listed && s.speed !== null && listed.speed !== s.speed) {
+    listed.speed = s.speed;
+    fillSources();
   }
   st.textContent = `${s.state}${s.speed !== null ? ` · ${s.speed === 0 ? "max" : `${s.speed}×`}` : ""}`;
   st.className = `pill state-${s.state}`;
@@ -263,7 +338,7 @@ const CONTROLS = "button, input, select, textarea, a[href], summary, [tabindex],
  */
 function onKey(ev) {
   const t = ev.target;
-  if ((t instanceof Element && t !== document.body && t.closest(CONTROLS)) || $("#alarm-dialog").open) return;
+  if ((t instanceof Element && t !== document.body && t.closest(CONTROLS)) || $("#alarm-dialog").open || $("#shared-dialog").open) return;
   if (ev.key === " " || ev.code === "Space") {
     ev.preventDefault();
     togglePlay();
@@ -279,14 +354,11 @@ export function wireSession(frames) {
   onFrame = frames;
   setConn("idle");
   $("#start-btn").addEventListener("click", startSession);
-  $("#stop-btn").addEventListener("click", () => {
-    stopSession();
-    resetSessionData();
-  });
+  $("#stop-btn").addEventListener("click", stopOrLeave);
+  $("#restart-btn").addEventListener("click", restart);
   $("#play-btn").addEventListener("click", togglePlay);
-  $("#speed-select").addEventListener("change", (ev) => {
-    if (state.session) control("speed", { speed: Number(ev.target.value) });
-  });
+  ownSpeed = $("#speed-select").value;
+  $("#speed-select").addEventListener("change", (ev) => changeSpeed(ev.target));
   const seek = $("#seek");
   seek.addEventListener("input", () => {
     state.seeking = true;
