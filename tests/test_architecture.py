@@ -124,3 +124,22 @@ def test_rule_catches_a_violation(tmp_path: Path) -> None:
     mods = [(mod, level) for _, mod, level in _imports(f)]
     assert ("fastapi", 0) in mods
     assert ("", 1) in mods
+
+
+def test_every_package_on_disk_is_in_the_wheel() -> None:
+    """pyproject's explicit package list names every folder with an __init__.py.
+
+    A package missing there installs in editable mode (the tests) and vanishes from a
+    wheel (server.services.alarms once did).
+    """
+    import tomllib
+
+    listed = set(
+        tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"]
+    )
+    on_disk = {
+        ".".join(p.parent.relative_to(ROOT).parts)
+        for top in ("observer", "recordings", "server")
+        for p in (ROOT / top).rglob("__init__.py")
+    }
+    assert on_disk - listed == set(), f"packages missing from pyproject: {sorted(on_disk - listed)}"
