@@ -1,4 +1,4 @@
-"""Pole estimators of the mode tracker: output-only SSI-cov and input-output ARX.
+"""Pole estimators of the mode tracker with known drives: ARX, and the feedback test.
 
 Private to :mod:`observer.tracking`, which prepares each mode's filtered, decimated window
 and matches the poles found here to the reference modes.
@@ -13,28 +13,26 @@ import scipy.linalg
 
 from .types import ComplexArray, FloatArray
 
-__all__ = ["arx_poles", "pole_sigma", "ssi_poles"]
+__all__ = ["arx_poles", "feedback_share", "pole_sigma"]
 
 
-def ssi_poles(X: FloatArray, n: int, rows: int) -> ComplexArray:
-    """Poles of covariance-driven stochastic subspace identification (SSI-cov).
+def feedback_share(U: FloatArray, Y: FloatArray, lags: int = 6) -> float:
+    """Share of the inputs' variance that the outputs' present and past explain.
 
-    Output correlations ``R_k`` (k >= 1, so white measurement noise drops out) fill a
-    block Toeplitz matrix whose SVD gives the observability matrix; its shift invariance
-    gives ``A`` (Peeters & De Roeck 1999, "Reference-based stochastic subspace
-    identification for output-only modal analysis", MSSP 13, 855-878, eqs. 8-12, p. 859).
+    A least-squares FIR of each input on ``y_k .. y_(k-lags)`` of every output: the
+    corrections of closed damping loops are such a filter of the readouts (near 1), an
+    external drive is not (near 0; the outputs respond to the drive's past only, and a
+    broad-band drive's present is new). Returns the variance-weighted share in [0, 1].
     """
-    p, N = X.shape
-    lags = 2 * rows
-    R = [X[:, k:] @ X[:, : N - k].T / (N - k) for k in range(1, lags + 1)]
-    H = np.block([[R[r + c] for c in range(rows)] for r in range(rows)])
-    U, sv, _ = np.linalg.svd(H)
-    n = min(n, int(np.count_nonzero(sv > sv[0] * 1e-12)), (rows - 1) * p)
-    if n < 2:
-        return np.zeros(0, dtype=np.complex128)
-    Obs = U[:, :n] * np.sqrt(sv[:n])
-    A = np.linalg.lstsq(Obs[:-p], Obs[p:], rcond=None)[0]
-    return np.linalg.eigvals(A).astype(np.complex128)
+    p, N = Y.shape
+    if 4 * p * (lags + 1) >= N:
+        return 0.0
+    Phi = np.column_stack([Y[c, lags - j : N - j] for c in range(p) for j in range(lags + 1)])
+    T = U[:, lags:].T
+    theta, *_ = np.linalg.lstsq(Phi, T, rcond=None)
+    resid = float(np.sum((T - Phi @ theta) ** 2))
+    total = float(np.sum((T - T.mean(axis=0)) ** 2))
+    return 0.0 if total <= 0 else max(0.0, 1.0 - resid / total)
 
 
 def arx_poles(

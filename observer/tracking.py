@@ -1,27 +1,36 @@
 """Per-mode frequency and damping tracking over sliding windows, and drift statistics.
 
-Each mode of a reference model is tracked on its own narrow view of the data: the outputs
-are weighted by the mode's shape (a spatial matched filter), band-limited and decimated to
-about ``oversample`` samples per period, and, with outputs only, covariance-driven
-stochastic subspace identification gives the poles (Peeters & De Roeck 1999). The poles
-near the mode are matched one-to-one to the reference modes near it
-(``scipy.optimize.linear_sum_assignment``), so two nearby modes never claim the same pole.
+Each mode of a reference model is tracked on its own view of the data. With outputs only
+(ambient data, the normal case in operation), the outputs are combined by a modal filter
+(the mode's output shape, with the nearest neighbours' shapes nulled by a pseudo-inverse),
+and the periodogram of that modal coordinate is fitted by maximum likelihood (Whittle
+1953) over ``f0 / band^3 .. f0 band^3``: a damped resonance per model mode left in the
+coordinate, a coloured forcing and a power-law background (:mod:`._whittle`). The fit is
+asymptotically efficient: its scatter approaches the bound below.
 
-When the window's drives are known (``track_modes(..., u=...)``, the session's actuator
-signals), the output projected on the mode's shape is instead fitted by an ARX model
-driven by them (Ljung 1999, *System Identification*, 2nd ed., sec. 4.2 and 7.3): the
-motion the drive explains is then known rather than noise, so the estimate is limited by
-the ambient remainder only, and its sigma comes from the fit's covariance (first-order
-propagation to the pole). ``bench/detection.py`` with
-the simulator's 0.02 N calibration drive: 1-40 % of the output-only limit below.
+When the window's inputs are known (``track_modes(..., u=...)``, the session's actuator
+signals) and are an external drive, the output projected on the mode's shape is instead
+fitted by an ARX model driven by them (Ljung 1999, *System Identification*, 2nd ed.,
+sec. 4.2 and 7.3): the motion the drive explains is then known rather than noise, so the
+estimate is limited by the ambient remainder only, and its sigma comes from the fit's
+covariance. When the inputs are the corrections of closed loops (the present and past
+outputs explain them, :func:`._poles.feedback_share`), they carry no information the
+outputs lack and an ARX on them is biased (the noise goes round the loop; Ljung 1999, sec.
+13.4): the outputs alone are fitted, and the resonance tracked is the one *as operated*
+(the closed-loop pole). For the IP's velocity-damping loops its frequency is the open-loop
+one within 1 % (the loops add damping, not stiffness), so a drift of the mechanics is a
+drift of the tracked frequency one for one; its damping is the loops' (Q 7-9, not the
+model's 11-30).
 
 From ``T`` seconds of a mode of frequency ``f`` and damping ratio ``zeta`` driven by broad-band
 noise, the frequency is known to about ``sigma_f / f = sqrt(zeta / (2 pi f T))`` and the
 damping to about ``sigma_zeta / zeta = sqrt(1 / (2 pi f T zeta))`` (Gersch 1974, "On the
 achievable accuracy of structural system parameter estimates", J. Sound Vib. 34, 63-79,
-p. 70). These limits are what :func:`track_modes` reports as uncertainty; drift thresholds
-are calibrated from the estimates' observed spread over a reference period
-(:func:`calibrate`), which includes the estimator's own excess.
+p. 70; the Cramer-Rao bound of the Whittle likelihood for one mode). These limits are what
+:func:`track_modes` reports as uncertainty; drift thresholds are calibrated from the
+estimates' observed spread over a reference period (:func:`calibrate`), which includes the
+estimator's own excess. ``bench/tracking.py`` measures the scatter against the limit on
+hold-out plants of the simulator's family, loops open and closed.
 """
 
 from __future__ import annotations
@@ -37,7 +46,8 @@ import scipy.signal
 from numpy.typing import ArrayLike
 
 from . import _validation as check
-from ._poles import arx_poles, pole_sigma, ssi_poles
+from ._poles import arx_poles, feedback_share, pole_sigma
+from ._whittle import OVERDAMPED, track_whittle
 from .errors import DimensionError
 from .types import ComplexArray, FloatArray
 
@@ -68,12 +78,17 @@ class ModeEstimate:
     duration_s : float
         Window length the estimate comes from.
     method : str
-        ``"arx"`` (the known inputs were used) or ``"ssi"`` (outputs only).
+        ``"arx"`` (the known inputs were used) or ``"whittle"`` (outputs only).
     fit_frequency_sigma_hz, fit_damping_sigma : float
         One-sigma uncertainty from the fit's own parameter covariance (``"arx"``: least
-        squares, white equation errors; Ljung 1999, eq. 9.17, p. 284); NaN for ``"ssi"``.
-        With a known drive far above the ambient noise it is far below the output-only
-        limit, which does not apply to an input-output fit.
+        squares, white equation errors; Ljung 1999, eq. 9.17, p. 284; ``"whittle"``: the
+        inverse Whittle Fisher information, a little above the output-only limit since
+        the fit band holds part of the information). With a known drive far above the
+        ambient noise the ARX's is far below the output-only limit.
+    reason : str
+        Why there is no estimate (empty when there is one): the window is too short, the
+        model calls the pair overdamped, the fitted peak left the search band or does
+        not stand above the background, the fitted damping is no resonance's.
     """
 
     index: int
@@ -82,9 +97,10 @@ class ModeEstimate:
     frequency_sigma_hz: float
     damping_sigma: float
     duration_s: float
-    method: str = "ssi"
+    method: str = "whittle"
     fit_frequency_sigma_hz: float = math.nan
     fit_damping_sigma: float = math.nan
+    reason: str = ""
 
     @property
     def best_frequency_sigma_hz(self) -> float:
@@ -178,10 +194,11 @@ def track_modes(
 ) -> tuple[ModeEstimate, ...]:
     """Estimate each reference mode's frequency and damping from one window of outputs.
 
-    Without inputs (``u`` None or all zero) the outputs alone are used: covariance-driven
-    stochastic subspace identification of the filtered, decimated window (``"ssi"``).
-    With the window's known inputs (drives), the outputs projected on the mode's shape are
-    fitted by an ARX model driven by them (``"arx"``): the part of the motion the drive
+    Without inputs (``u`` None or all zero), or when the inputs are closed-loop
+    corrections (explained by the outputs), the outputs alone are used: a Whittle
+    maximum-likelihood fit of the mode's modal coordinate (``"whittle"``; the mode as
+    operated). With an external drive as inputs, the outputs projected on the mode's shape
+    are fitted by an ARX model driven by them (``"arx"``): the part of the motion the drive
     explains is then known, not noise, and only the ambient remainder limits the estimate.
 
     Parameters
@@ -196,12 +213,13 @@ def track_modes(
     shapes : (n_modes, p) complex array, optional
         Mode shapes at the outputs; the outputs are projected on each. Default: the sum.
     extra_order : int
-        States beyond two per reference mode in the pass band, for the filters and
-        unmodelled dynamics.
+        ARX only: orders beyond two per reference mode in the pass band, for the filters
+        and unmodelled dynamics.
     oversample : float
-        Decimate to about this many samples per period of the mode.
+        ARX only: decimate to about this many samples per period of the mode.
     band : float
-        Poles are searched in ``[f / band, f * band]``.
+        Each mode is searched in ``[f / band, f * band]``; the Whittle fit uses the
+        periodogram over ``[f / band^3, f * band^3]``.
     only : sequence of int, optional
         Estimate only these modes (the others still compete for poles in the matching).
     u : (m, N) array, optional
@@ -211,7 +229,7 @@ def track_modes(
     -------
     tuple of ModeEstimate
         One per reference mode (or per entry of ``only``), in that order; NaN where
-        nothing matched.
+        nothing matched, with the ``reason``.
 
     Raises
     ------
@@ -226,8 +244,8 @@ def track_modes(
         if not 0 <= i < f_ref.size:
             raise DimensionError(f"only names mode {i}, but there are {f_ref.size} modes")
         f0, z0 = float(f_ref[i]), float(z_ref[i])
-        f, z, sf, sz, method = _track_one(
-            Y, Uk, fs, i, f0, z0, f_ref, z_ref, S, extra_order, oversample, band
+        f, z, sf, sz, method, why = _track_one(
+            Y, Uk, fs, i, f_ref, z_ref, S, extra_order, oversample, band
         )
         fz = z if math.isfinite(z) else float(z0)
         ff = f if math.isfinite(f) else float(f0)
@@ -242,6 +260,7 @@ def track_modes(
                 method=method,
                 fit_frequency_sigma_hz=sf,
                 fit_damping_sigma=sz,
+                reason=why,
             )
         )
     return tuple(out)
@@ -279,51 +298,74 @@ def _track_one(
     U: FloatArray | None,
     fs: float,
     i: int,
-    f0: float,
-    z0: float,
     f_ref: FloatArray,
     z_ref: FloatArray,
     S: ComplexArray | None,
     extra_order: int,
     oversample: float,
     band: float,
-) -> tuple[float, float, float, float, str]:
-    method = "ssi" if U is None else "arx"
-    nan = (math.nan, math.nan, math.nan, math.nan, method)
+) -> tuple[float, float, float, float, str, str]:
+    """Return ``(f, zeta, fit sigma f, fit sigma zeta, method, reason)`` for mode ``i``."""
+    f0 = float(f_ref[i])
     if not (0 < f0 < 0.45 * fs):
-        return nan
+        why = f"its frequency {f0:.4g} Hz is outside the window's band (0, {0.45 * fs:.4g}) Hz"
+        return math.nan, math.nan, math.nan, math.nan, "whittle", why
+    if float(z_ref[i]) >= OVERDAMPED:
+        why = f"the model's damping ratio {float(z_ref[i]):.2g} is an overdamped pair"
+        return math.nan, math.nan, math.nan, math.nan, "whittle", why
+    if U is not None:
+        arx = _track_arx(Y, U, fs, i, f_ref, z_ref, S, extra_order, oversample, band)
+        if arx is not None:
+            return arx
+    return track_whittle(Y, fs, i, f_ref, z_ref, _real_shapes(S, f_ref.size, Y.shape[0]), band)
+
+
+def _real_shapes(S: ComplexArray | None, n: int, p: int) -> list[FloatArray]:
+    return [_projection(S, k, p) if S is not None else np.ones(p) / math.sqrt(p) for k in range(n)]
+
+
+def _track_arx(
+    Y: FloatArray,
+    U: FloatArray,
+    fs: float,
+    i: int,
+    f_ref: FloatArray,
+    z_ref: FloatArray,
+    S: ComplexArray | None,
+    extra_order: int,
+    oversample: float,
+    band: float,
+) -> tuple[float, float, float, float, str, str] | None:
+    """Known drives: ARX fit of the shape-projected output; None when ``U`` is feedback.
+
+    Corrections of a closed loop are a causal function of the outputs (their noise goes
+    round the loop): an ARX on them is biased (Ljung 1999, sec. 13.4), so when the
+    window's inputs are explained by the outputs (:func:`._poles.feedback_share` over 1/2)
+    the caller fits the outputs alone.
+    """
+    f0 = float(f_ref[i])
+    nan = (math.nan, math.nan, math.nan, math.nan, "arx")
     q = max(1, int(fs / (oversample * f0)))
     fs_d = fs / q
     lo, hi = f0 / band, min(f0 * band, 0.45 * fs_d)
-    if not lo < hi:
-        return nan
-    # A steep anti-alias low-pass far above the mode and a gentle high-pass far below it:
-    # a narrow band-pass would put its own poles next to the mode's and bias the fit.
     f_lp = 0.4 * fs_d
     sos = _filters(fs, f_lp, f0 / 4)
     n_in = int(np.count_nonzero((f_ref > f0 / 4) & (f_ref < f_lp)))
-    n_ssi = 2 * max(1, n_in) + extra_order
+    n_arx = 2 * max(1, n_in) + extra_order
     p = Y.shape[0]
-    rows = max(math.ceil(2 * fs_d / f0), math.ceil(n_ssi / p) + 1)
-    if Y.shape[1] <= 3 * (2 * sos.shape[0] + 1) or Y.shape[1] // q <= 10 * rows:
-        return nan  # too short a window for the filters and the fit
-    YU = Y if U is None else np.vstack([Y, U])
+    if not lo < hi or Y.shape[1] <= 3 * (2 * sos.shape[0] + 1) or Y.shape[1] // q <= 20 * n_arx:
+        return None  # too short a window for the filters and the fit: outputs only
+    YU = np.vstack([Y, U])
     # the same zero-phase filter on inputs and outputs leaves their relation unchanged
     XUf = _sosfiltfilt(sos, YU - YU.mean(axis=1, keepdims=True))[:, ::q]
-    Xf = XUf[:p]
-    cov_a = a = None
-    if U is not None:
-        Uf = XUf[p:]
-        x = _projection(S, i, p) @ Xf if S is not None else Xf.sum(axis=0)
-        poles, cov_a, a = arx_poles(x, Uf, n_ssi)
-    else:
-        if S is not None:
-            # weight the channels by how strongly this mode shows on them (a spatial filter)
-            Xf = Xf * (0.1 + np.abs(_projection(S, i, p)))[:, None]
-        poles = ssi_poles(Xf, n_ssi, rows)
+    Xf, Uf = XUf[:p], XUf[p:]
+    if feedback_share(Uf, Xf) > 0.5:
+        return None
+    x = _projection(S, i, p) @ Xf if S is not None else Xf.sum(axis=0)
+    poles, cov_a, a = arx_poles(x, Uf, n_arx)
     poles = poles[(poles.imag > 1e-9) & (np.abs(poles) < 1.0) & (np.abs(poles) > 0)]
     if poles.size == 0:
-        return nan
+        return (*nan, "the ARX fit has no stable resonant pole")
     s = np.log(poles) * fs_d
     fc = np.abs(s) / (2 * np.pi)
     zc = -s.real / np.abs(s)
@@ -333,8 +375,9 @@ def _track_one(
     lo_w, hi_w = f0 / band**2, min(f0 * band**2, 0.45 * fs_d)
     keep = (fc > lo_w) & (fc < hi_w) & (zc > 0) & (zc < 0.5)
     fc, zc, poles = fc[keep], zc[keep], poles[keep]
+    none = (*nan, "no pole of the ARX fit near the model's frequency")
     if fc.size == 0:
-        return nan
+        return none
     in_band = np.flatnonzero((f_ref > lo_w) & (f_ref < hi_w))
     if i not in in_band:
         in_band = np.append(in_band, i)
@@ -345,12 +388,10 @@ def _track_one(
     for r, c in zip(rows, cols, strict=True):
         if in_band[r] == i:
             if not lo < fc[c] < hi:
-                return nan
-            sf = sz = math.nan
-            if a is not None and cov_a is not None:
-                sf, sz = pole_sigma(complex(poles[c]), a, cov_a, fs_d)
-            return float(fc[c]), float(zc[c]), sf, sz, method
-    return nan
+                return none
+            sf, sz = pole_sigma(complex(poles[c]), a, cov_a, fs_d)
+            return float(fc[c]), float(zc[c]), sf, sz, "arx", ""
+    return none
 
 
 def calibrate(values: Sequence[float] | ArrayLike, *, floor: float = 0.0) -> Calibration:

@@ -99,6 +99,7 @@ def test_bad_input() -> None:
         track_modes(np.zeros((1, 100)), 10.0, [1.0, 2.0], [0.01])
     [e] = track_modes(np.zeros((1, 20)), 10.0, [1.0], [0.01])  # too short: no estimate
     assert not e.valid
+    assert "periods" in e.reason
 
 
 def test_calibration_and_drift_score() -> None:
@@ -158,10 +159,11 @@ def test_zero_or_absent_drive_falls_back_to_outputs_only() -> None:
     y, u = _driven_mode(0.6, 0.005, 300.0, 5.0, 0, noise=0.1)
     [a] = track_modes(y, 5.0, [0.6], [0.005])
     [b] = track_modes(y, 5.0, [0.6], [0.005], u=np.zeros_like(u))
-    assert a.method == b.method == "ssi"
+    assert a.method == b.method == "whittle"
     assert a.frequency_hz == pytest.approx(b.frequency_hz)
-    assert math.isnan(a.fit_frequency_sigma_hz)
-    assert a.best_frequency_sigma_hz == a.frequency_sigma_hz
+    # the Whittle fit's own sigma: the output-only limit, a little above it (finite band)
+    assert a.frequency_sigma_hz < a.fit_frequency_sigma_hz < 3 * a.frequency_sigma_hz
+    assert a.best_frequency_sigma_hz == a.fit_frequency_sigma_hz
     with pytest.raises(DimensionError, match=f"u has {u.shape[1] - 1} samples, expected"):
         track_modes(y, 5.0, [0.6], [0.005], u=u[:, :-1])
     with pytest.raises(DimensionError, match="u has a non-finite sample at channel 0, index 0"):
@@ -203,3 +205,101 @@ def test_cached_filters_are_read_only_and_still_used() -> None:
     again = track_modes(y, 10.0, [0.5], [0.01])  # the cached (read-only) filter
     assert first[0].valid
     assert again[0].frequency_hz == first[0].frequency_hz
+
+
+def _operated_mode(
+    f_hz: float, zeta: float, gain: float, duration_s: float, fs: float, seed: int
+) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """One mode, white forcing, LVDT-like noise; ``gain`` > 0 closes a velocity-damping loop.
+
+    The correction ``u_k = -gain (y_k - y_(k-1)) fs`` (a backward-difference velocity of the
+    noisy readout) is applied by a zero-order hold, as the simulator's loops are. Returns the
+    readout ``(1, N)``, the corrections ``(1, N)`` and the mode as operated: frequency and
+    damping of the closed-loop pole (eigenvalues of the loop over ``[q, dq/dt, y_(k-1)]``).
+    """
+    rng = np.random.default_rng(seed)
+    w = 2 * np.pi * f_hz
+    Ac = np.array([[0.0, 1.0], [-(w**2), -2 * zeta * w]])
+    M = scipy.linalg.expm(np.block([[Ac, np.array([[0.0], [1.0]])], [np.zeros((1, 3))]]) / fs)
+    Ad, Bd = M[:2, :2], M[:2, 2]
+    N = int(duration_s * fs)
+    forcing = rng.standard_normal(N)
+    x = np.zeros(2)
+    y = np.empty(N)
+    u = np.zeros(N)
+    prev = 0.0
+    noise = 1e-3 * rng.standard_normal(N) * math.sqrt(fs)
+    for k in range(N):
+        y[k] = x[0] * 1e3 + noise[k]  # readout in "mm": the noise is small beside the mode
+        u[k] = -gain * (y[k] - prev) * fs / 1e3
+        prev = y[k]
+        x = Ad @ x + Bd * u[k]
+        x[1] += forcing[k] / math.sqrt(fs)
+    # closed loop, noise-free: x+ = Ad x + Bd u, u = -g fs (q - q_prev)
+    g = gain * fs
+    A_cl = np.zeros((3, 3))
+    A_cl[:2, :2] = Ad - g * np.outer(Bd, [1.0, 0.0])
+    A_cl[:2, 2] = g * Bd
+    A_cl[2, 0] = 1.0
+    z = np.linalg.eigvals(A_cl)
+    s = np.log(z[np.argmax(z.imag)]) * fs
+    return y[None, :], u[None, :], float(abs(s) / (2 * np.pi)), float(-s.real / abs(s))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("gain", "label"), [(0.0, "open"), (0.25, "closed")])
+def test_ambient_scatter_within_the_bound(gain: float, label: str) -> None:
+    """A physics known answer: over many windows the outputs-only tracker is unbiased and
+    scatters within 1.5 times sqrt(zeta / (2 pi f T)), zeta the damping as operated.
+
+    Closed, the corrections are handed over as ``u`` (as the server does); they are the
+    loop's, a function of the readout, so the tracker fits the outputs and reports the
+    operated resonance (the loop moves its damping from 0.02 to about 0.07).
+    """
+    fs, T, n_win, f0, zeta = 4.0, 250.0, 40, 0.4, 0.02
+    y, u, f_op, z_op = _operated_mode(f0, zeta, gain, T * n_win, fs, seed=11)
+    if gain > 0:
+        assert 0.05 < z_op < 0.1  # the loop is closed: Q about 7, as the IP's loops do
+    n = int(T * fs)
+    est = [
+        track_modes(
+            y[:, k * n : (k + 1) * n], fs, [f0 * 1.01], [zeta], u=u[:, k * n : (k + 1) * n]
+        )[0]
+        for k in range(n_win)
+    ]
+    assert all(e.valid and e.method == "whittle" for e in est), label
+    f = np.array([e.frequency_hz for e in est])
+    bound = frequency_uncertainty(f_op, z_op, T)
+    assert f.std(ddof=1) < 1.5 * bound, (label, f.std(ddof=1) / bound)
+    assert abs(f.mean() - f_op) < 3 * bound / math.sqrt(n_win), (label, f.mean() / f_op - 1)
+    # each estimate's own sigma (the Whittle Fisher information) describes the scatter
+    fit = np.median([e.fit_frequency_sigma_hz for e in est])
+    assert fit / 1.5 < f.std(ddof=1) < 1.5 * fit
+    assert np.median([e.damping_ratio for e in est]) == pytest.approx(z_op, rel=0.15)
+
+
+def test_untracked_modes_say_why() -> None:
+    """A pole pair the model calls overdamped, and a mode the data do not hold."""
+    y = _modes([(0.5, 0.01)], np.array([[1.0]]), 400.0, 10.0, seed=5)
+    damped, absent, present = track_modes(y, 10.0, [0.2, 1.6, 0.5], [0.5, 0.01, 0.01])
+    assert not damped.valid
+    assert "overdamped" in damped.reason
+    assert not absent.valid
+    assert absent.reason  # no peak at 1.6 Hz: it says so instead of fitting the noise
+    assert present.valid
+    assert present.reason == ""
+
+
+def test_corrections_of_a_closed_loop_are_not_fitted_as_drives() -> None:
+    """Closed-loop corrections are a function of the readout: an ARX on them is biased.
+
+    The tracker sees that the outputs explain the inputs and fits the outputs alone; an
+    external drive of the same size keeps the input-output fit.
+    """
+    y, u, f_op, _ = _operated_mode(0.4, 0.02, 0.25, 1000.0, 4.0, seed=3)
+    [e] = track_modes(y, 4.0, [0.4], [0.02], u=u)
+    assert e.method == "whittle"
+    assert abs(e.frequency_hz - f_op) < 4 * e.frequency_sigma_hz
+    y2, u2 = _driven_mode(0.6, 0.005, 300.0, 5.0, 0, noise=0.1)
+    [d] = track_modes(y2, 5.0, [0.6], [0.005], u=u2)
+    assert d.method == "arx"
