@@ -250,6 +250,12 @@ def track_whittle(
     if not (f0 / band * 1.001 < fi < f0 * band / 1.001):
         why = "the fitted resonance ran to the edge of the search band (no peak near the model's)"
         return nan, nan, nan, nan, "whittle", why
+    if zi < float(z_ref[i]) / 5:
+        why = (
+            f"the fitted damping ratio {zi:.2g} is a fifth of the model's or less: a narrow "
+            "spike of the periodogram, not this mode (too weakly excited in this window)"
+        )
+        return nan, nan, nan, nan, "whittle", why
     if zi >= DAMPED:
         why = (
             f"the fitted damping ratio {zi:.2g} (Q {1 / (2 * zi):.2g}): too damped (by its "
