@@ -17,22 +17,32 @@ __all__ = ["arx_poles", "feedback_share", "pole_sigma"]
 
 
 def feedback_share(U: FloatArray, Y: FloatArray, lags: int = 6) -> float:
-    """Share of the inputs' variance that the outputs' present and past explain.
+    """Share of the inputs' variance that the outputs' present and past explain, as feedback.
 
-    A least-squares FIR of each input on ``y_k .. y_(k-lags)`` of every output: the
-    corrections of closed damping loops are such a filter of the readouts (near 1), an
-    external drive is not (near 0; the outputs respond to the drive's past only, and a
-    broad-band drive's present is new). Returns the variance-weighted share in [0, 1].
+    A least-squares FIR of each input on ``y_k .. y_(k-lags)`` of every output, and one on
+    ``y_(k+1) .. y_(k+lags)``: the corrections of closed damping loops are a filter of the
+    readouts' present and past (share near 1), while the outputs follow an external drive
+    (its future responses explain it better than its past, even for a band-limited drive
+    whose past the outputs show). Returns the past share (variance-weighted, in [0, 1])
+    when it beats the future one, else 0.
     """
     p, N = Y.shape
-    if 4 * p * (lags + 1) >= N:
+    if 4 * p * (2 * lags + 1) >= N:
         return 0.0
-    Phi = np.column_stack([Y[c, lags - j : N - j] for c in range(p) for j in range(lags + 1)])
-    T = U[:, lags:].T
-    theta, *_ = np.linalg.lstsq(Phi, T, rcond=None)
-    resid = float(np.sum((T - Phi @ theta) ** 2))
-    total = float(np.sum((T - T.mean(axis=0)) ** 2))
-    return 0.0 if total <= 0 else max(0.0, 1.0 - resid / total)
+
+    def share(shift: int) -> float:
+        n = N - 2 * lags
+        Phi = np.column_stack(
+            [Y[c, lags + shift - j : lags + shift - j + n] for c in range(p) for j in range(lags)]
+        )
+        T = U[:, lags : lags + n].T
+        theta, *_ = np.linalg.lstsq(Phi, T, rcond=None)
+        resid = float(np.sum((T - Phi @ theta) ** 2))
+        total = float(np.sum((T - T.mean(axis=0)) ** 2))
+        return 0.0 if total <= 0 else max(0.0, 1.0 - resid / total)
+
+    past, future = share(0), share(lags)  # y_k .. y_(k-lags+1) against y_(k+lags) .. y_(k+1)
+    return past if past > future else 0.0
 
 
 def arx_poles(
