@@ -64,9 +64,14 @@ def load_old(tree: Path) -> Callable[..., Any]:
 
 
 def run(
-    seed: int, loops: str, hours: float, modes: list[int], old: Callable[..., Any] | None
+    seed: int,
+    loops: str,
+    hours: float,
+    modes: list[int],
+    old: Callable[..., Any] | None,
+    variation: float = 1.0,
 ) -> list[str]:
-    plant = superattenuator_plant(seed, variation=1.0)
+    plant = superattenuator_plant(seed, variation=variation)
     mm = modal_form(plant.state_space())
     f_ref = np.array([m.frequency_hz for m in mm.modes])
     z_ref = np.array([m.damping_ratio for m in mm.modes])
@@ -113,6 +118,7 @@ def run(
         )
         if why and "untracked" in cells[0]:
             line += f"\n      new tracker's reason: {why}"
+        print(line, flush=True)
         lines.append(line)
     return lines
 
@@ -123,15 +129,16 @@ def main() -> int:
     ap.add_argument("--hours", type=float, default=4.0)
     ap.add_argument("--modes", default="0,1,2,3,4", help="plant mode indices to track")
     ap.add_argument("--seeds", default=",".join(map(str, HOLD_OUT)), help="default: the hold-out")
+    ap.add_argument("--variation", type=float, default=1.0, help="0: the seeds' nominal plants")
+    ap.add_argument("--loops", default="open,closed")
     args = ap.parse_args()
     old = load_old(args.old_tree) if args.old_tree is not None else None
     modes = [int(v) for v in args.modes.split(",")]
     t0 = time.perf_counter()
     for seed in [int(v) for v in args.seeds.split(",")]:
-        for loops in ("open", "closed"):
+        for loops in args.loops.split(","):
             print(f"seed {seed}, loops {loops}, {args.hours:g} h ambient", flush=True)
-            for line in run(seed, loops, args.hours, modes, old):
-                print(line, flush=True)
+            run(seed, loops, args.hours, modes, old, args.variation)
     print(f"{time.perf_counter() - t0:.0f} s")
     return 0
 

@@ -35,18 +35,15 @@ hold-out plants of the simulator's family, loops open and closed.
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.optimize
-import scipy.signal
 from numpy.typing import ArrayLike
 
 from . import _validation as check
-from ._poles import arx_poles, feedback_share, pole_sigma
+from ._track_arx import real_shapes, track_arx
 from ._whittle import OVERDAMPED, track_whittle
 from .errors import DimensionError
 from .types import ComplexArray, FloatArray
@@ -101,6 +98,7 @@ class ModeEstimate:
     fit_frequency_sigma_hz: float = math.nan
     fit_damping_sigma: float = math.nan
     reason: str = ""
+    path: str = ""
 
     @property
     def best_frequency_sigma_hz(self) -> float:
@@ -143,40 +141,6 @@ def damping_uncertainty(frequency_hz: float, damping_ratio: float, duration_s: f
     if not (f > 0 and duration_s > 0):
         return math.nan
     return z * math.sqrt(1.0 / (2 * math.pi * f * duration_s * z))
-
-
-def _projection(shapes: ComplexArray | None, i: int, p: int) -> FloatArray:
-    if shapes is None:
-        w = np.ones(p)
-    else:
-        s = np.asarray(shapes[i], dtype=np.complex128)
-        k = int(np.argmax(np.abs(s)))
-        w = (s * np.exp(-1j * np.angle(s[k]))).real if np.abs(s[k]) > 0 else np.ones(p)
-    nrm = float(np.linalg.norm(w))
-    return w / nrm if nrm > 0 else np.ones(p) / math.sqrt(p)
-
-
-@functools.lru_cache(maxsize=256)
-def _filters(fs: float, f_lp: float, f_hp: float) -> FloatArray:
-    """Low-pass (order 8) and high-pass (order 2) Butterworth sections, designed once.
-
-    The cached array is shared by every later call, so it is read-only; scipy's
-    ``sosfilt`` (a Cython memoryview) refuses read-only sections with "buffer source array
-    is read-only", so callers hand it a copy (:func:`_sosfiltfilt`).
-    """
-    sos = np.vstack(
-        [
-            scipy.signal.butter(8, f_lp, btype="lowpass", fs=fs, output="sos"),
-            scipy.signal.butter(2, f_hp, btype="highpass", fs=fs, output="sos"),
-        ]
-    )
-    sos.setflags(write=False)
-    return sos
-
-
-def _sosfiltfilt(sos: FloatArray, x: FloatArray) -> FloatArray:
-    """Zero-phase filtering along axis 1 that accepts read-only sections and samples."""
-    return np.asarray(scipy.signal.sosfiltfilt(np.array(sos), x, axis=1), dtype=np.float64)
 
 
 def track_modes(
@@ -236,7 +200,9 @@ def track_modes(
     DimensionError
         On a wrong shape or non-finite samples.
     """
-    Y, fs, f_ref, z_ref, S, Uk = _checked(y, fs_hz, reference_hz, reference_damping, shapes, u)
+    Y, fs, f_ref, z_ref, S, Uk, note = _checked(
+        y, fs_hz, reference_hz, reference_damping, shapes, u
+    )
     T = Y.shape[1] / fs
     out = []
     wanted = range(f_ref.size) if only is None else [int(k) for k in only]
@@ -244,7 +210,7 @@ def track_modes(
         if not 0 <= i < f_ref.size:
             raise DimensionError(f"only names mode {i}, but there are {f_ref.size} modes")
         f0, z0 = float(f_ref[i]), float(z_ref[i])
-        f, z, sf, sz, method, why = _track_one(
+        f, z, sf, sz, method, why, path = _track_one(
             Y, Uk, fs, i, f_ref, z_ref, S, extra_order, oversample, band
         )
         fz = z if math.isfinite(z) else float(z0)
@@ -261,6 +227,7 @@ def track_modes(
                 fit_frequency_sigma_hz=sf,
                 fit_damping_sigma=sz,
                 reason=why,
+                path=path or (note if method == "whittle" else ""),
             )
         )
     return tuple(out)
@@ -273,8 +240,11 @@ def _checked(
     reference_damping: ArrayLike,
     shapes: ArrayLike | None,
     u: ArrayLike | None,
-) -> tuple[FloatArray, float, FloatArray, FloatArray, ComplexArray | None, FloatArray | None]:
-    """Check the inputs of :func:`track_modes`; return them with ``u`` without silent channels."""
+) -> tuple[FloatArray, float, FloatArray, FloatArray, ComplexArray | None, FloatArray | None, str]:
+    """Check the inputs of :func:`track_modes`; return them with ``u`` without silent channels.
+
+    The last item says why the outputs alone will serve when ``u`` gives no drive.
+    """
     Y = check.signals("y", y, flat_ok=False)
     f_ref = np.atleast_1d(np.asarray(reference_hz, dtype=np.float64))
     z_ref = np.atleast_1d(np.asarray(reference_damping, dtype=np.float64))
@@ -284,13 +254,14 @@ def _checked(
     if S is not None and S.shape != (f_ref.size, Y.shape[0]):
         raise DimensionError(f"shapes has shape {S.shape}, expected {(f_ref.size, Y.shape[0])}")
     Uk: FloatArray | None = None
+    note = "no coil signals: the outputs alone"
     if u is not None:
         Uk = check.signals("u", u, n_samples=Y.shape[1], flat_ok=False)
         Uk = Uk[np.std(Uk, axis=1) > 0]
         if Uk.shape[0] == 0:
-            Uk = None
+            Uk, note = None, "the coil signals are constant over the window: the outputs alone"
     fs = check.positive_number("fs_hz", fs_hz, "a positive sample rate")
-    return Y, fs, f_ref, z_ref, S, Uk
+    return Y, fs, f_ref, z_ref, S, Uk, note
 
 
 def _track_one(
@@ -304,94 +275,28 @@ def _track_one(
     extra_order: int,
     oversample: float,
     band: float,
-) -> tuple[float, float, float, float, str, str]:
-    """Return ``(f, zeta, fit sigma f, fit sigma zeta, method, reason)`` for mode ``i``."""
-    f0 = float(f_ref[i])
-    if not (0 < f0 < 0.45 * fs):
-        why = f"its frequency {f0:.4g} Hz is outside the window's band (0, {0.45 * fs:.4g}) Hz"
-        return math.nan, math.nan, math.nan, math.nan, "whittle", why
-    if float(z_ref[i]) >= OVERDAMPED:
-        why = f"the model's damping ratio {float(z_ref[i]):.2g} is an overdamped pair"
-        return math.nan, math.nan, math.nan, math.nan, "whittle", why
-    if U is not None:
-        arx = _track_arx(Y, U, fs, i, f_ref, z_ref, S, extra_order, oversample, band)
-        if arx is not None:
-            return arx
-    return track_whittle(Y, fs, i, f_ref, z_ref, _real_shapes(S, f_ref.size, Y.shape[0]), band)
+) -> tuple[float, float, float, float, str, str, str]:
+    """Return ``(f, zeta, fit sigma f, fit sigma zeta, method, reason, path)`` for mode ``i``.
 
-
-def _real_shapes(S: ComplexArray | None, n: int, p: int) -> list[FloatArray]:
-    return [_projection(S, k, p) if S is not None else np.ones(p) / math.sqrt(p) for k in range(n)]
-
-
-def _track_arx(
-    Y: FloatArray,
-    U: FloatArray,
-    fs: float,
-    i: int,
-    f_ref: FloatArray,
-    z_ref: FloatArray,
-    S: ComplexArray | None,
-    extra_order: int,
-    oversample: float,
-    band: float,
-) -> tuple[float, float, float, float, str, str] | None:
-    """Known drives: ARX fit of the shape-projected output; None when ``U`` is feedback.
-
-    Corrections of a closed loop are a causal function of the outputs (their noise goes
-    round the loop): an ARX on them is biased (Ljung 1999, sec. 13.4), so when the
-    window's inputs are explained by the outputs (:func:`._poles.feedback_share` over 1/2)
-    the caller fits the outputs alone.
+    ``path`` says why the outputs alone were fitted although drives were given (empty
+    otherwise, and when none were given: the caller says so).
     """
     f0 = float(f_ref[i])
-    nan = (math.nan, math.nan, math.nan, math.nan, "arx")
-    q = max(1, int(fs / (oversample * f0)))
-    fs_d = fs / q
-    lo, hi = f0 / band, min(f0 * band, 0.45 * fs_d)
-    f_lp = 0.4 * fs_d
-    sos = _filters(fs, f_lp, f0 / 4)
-    n_in = int(np.count_nonzero((f_ref > f0 / 4) & (f_ref < f_lp)))
-    n_arx = 2 * max(1, n_in) + extra_order
-    p = Y.shape[0]
-    if not lo < hi or Y.shape[1] <= 3 * (2 * sos.shape[0] + 1) or Y.shape[1] // q <= 20 * n_arx:
-        return None  # too short a window for the filters and the fit: outputs only
-    YU = np.vstack([Y, U])
-    # the same zero-phase filter on inputs and outputs leaves their relation unchanged
-    XUf = _sosfiltfilt(sos, YU - YU.mean(axis=1, keepdims=True))[:, ::q]
-    Xf, Uf = XUf[:p], XUf[p:]
-    if feedback_share(Uf, Xf) > 0.5:
-        return None
-    x = _projection(S, i, p) @ Xf if S is not None else Xf.sum(axis=0)
-    poles, cov_a, a = arx_poles(x, Uf, n_arx)
-    poles = poles[(poles.imag > 1e-9) & (np.abs(poles) < 1.0) & (np.abs(poles) > 0)]
-    if poles.size == 0:
-        return (*nan, "the ARX fit has no stable resonant pole")
-    s = np.log(poles) * fs_d
-    fc = np.abs(s) / (2 * np.pi)
-    zc = -s.real / np.abs(s)
-    # poles and reference modes compete over a band twice as wide as the search band: a
-    # neighbour drifting just out of the search band (the IP-z pole below IP-x's band
-    # after a temperature rise) must still claim its own pole, not leave it to this mode
-    lo_w, hi_w = f0 / band**2, min(f0 * band**2, 0.45 * fs_d)
-    keep = (fc > lo_w) & (fc < hi_w) & (zc > 0) & (zc < 0.5)
-    fc, zc, poles = fc[keep], zc[keep], poles[keep]
-    none = (*nan, "no pole of the ARX fit near the model's frequency")
-    if fc.size == 0:
-        return none
-    in_band = np.flatnonzero((f_ref > lo_w) & (f_ref < hi_w))
-    if i not in in_band:
-        in_band = np.append(in_band, i)
-    # cost: log-frequency distance in units of the band's width, plus a damping term
-    cost = np.abs(np.log(fc[None, :] / f_ref[in_band, None])) / math.log(band)
-    cost = cost + 0.1 * np.abs(np.log(zc[None, :] / np.maximum(z_ref[in_band, None], 1e-4)))
-    rows, cols = scipy.optimize.linear_sum_assignment(cost)
-    for r, c in zip(rows, cols, strict=True):
-        if in_band[r] == i:
-            if not lo < fc[c] < hi:
-                return none
-            sf, sz = pole_sigma(complex(poles[c]), a, cov_a, fs_d)
-            return float(fc[c]), float(zc[c]), sf, sz, "arx", ""
-    return none
+    nan = math.nan
+    if not (0 < f0 < 0.45 * fs):
+        why = f"its frequency {f0:.4g} Hz is outside the window's band (0, {0.45 * fs:.4g}) Hz"
+        return nan, nan, nan, nan, "whittle", why, ""
+    if float(z_ref[i]) >= OVERDAMPED:
+        why = f"the model's damping ratio {float(z_ref[i]):.2g} is an overdamped pair"
+        return nan, nan, nan, nan, "whittle", why, ""
+    path = ""
+    if U is not None:
+        arx = track_arx(Y, U, fs, i, f_ref, z_ref, S, extra_order, oversample, band)
+        if not isinstance(arx, str):
+            return (*arx, "")
+        path = arx
+    shapes = real_shapes(S, f_ref.size, Y.shape[0])
+    return (*track_whittle(Y, fs, i, f_ref, z_ref, shapes, band), path)
 
 
 def calibrate(values: Sequence[float] | ArrayLike, *, floor: float = 0.0) -> Calibration:

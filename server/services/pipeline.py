@@ -310,6 +310,10 @@ class Pipeline:
             out = rt.stream.update(u, y)
             rt.innovations.push(out.innovations)
             Z = rt.Tinv @ out.states
+            # the block's estimates before its block event: the modes frame built on it
+            # shows them (the other way round, the row stayed one estimate behind the
+            # trends, for good at the end of a replay)
+            events.extend(self._track(rt, t_end))
             events.append(
                 BlockEvent(
                     t=t_end,
@@ -323,7 +327,6 @@ class Pipeline:
                     whiteness_n=rt.innovations.count,
                 )
             )
-            events.extend(self._track(rt, t_end))
         if t_end - self._last_bode_s >= self.cfg.bode_every_s:
             self._last_bode_s = t_end
             events.extend(self._measured_bode(t_end))

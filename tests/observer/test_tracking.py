@@ -160,6 +160,9 @@ def test_zero_or_absent_drive_falls_back_to_outputs_only() -> None:
     [a] = track_modes(y, 5.0, [0.6], [0.005])
     [b] = track_modes(y, 5.0, [0.6], [0.005], u=np.zeros_like(u))
     assert a.method == b.method == "whittle"
+    # the outputs-only path says why it was taken (the modes frame shows it)
+    assert a.path == "no coil signals: the outputs alone"
+    assert "coil signals are constant" in b.path
     assert a.frequency_hz == pytest.approx(b.frequency_hz)
     # the Whittle fit's own sigma: the output-only limit, a little above it (finite band)
     assert a.frequency_sigma_hz < a.fit_frequency_sigma_hz < 3 * a.frequency_sigma_hz
@@ -193,17 +196,18 @@ def test_cached_filters_are_read_only_and_still_used() -> None:
     """
     import scipy.signal
 
-    from observer import tracking
+    from observer import _track_arx
 
-    sos = tracking._filters(10.0, 2.0, 0.1)
+    sos = _track_arx._filters(10.0, 2.0, 0.1)
     assert not sos.flags.writeable
     with pytest.raises(ValueError, match="read-only"):
         scipy.signal.sosfilt(sos, np.ones((1, 100)), axis=1)  # the error, reproduced
-    y = _modes([(0.5, 0.01)], np.array([[1.0]]), 300.0, 10.0, seed=4)
+    y, u = _driven_mode(0.6, 0.005, 300.0, 5.0, 4, noise=0.1)
     y.setflags(write=False)
-    first = track_modes(y, 10.0, [0.5], [0.01])
-    again = track_modes(y, 10.0, [0.5], [0.01])  # the cached (read-only) filter
+    first = track_modes(y, 5.0, [0.6], [0.005], u=u)
+    again = track_modes(y, 5.0, [0.6], [0.005], u=u)  # the cached (read-only) filter
     assert first[0].valid
+    assert first[0].method == "arx"  # the input-output path is the one that filters
     assert again[0].frequency_hz == first[0].frequency_hz
 
 
@@ -299,7 +303,9 @@ def test_corrections_of_a_closed_loop_are_not_fitted_as_drives() -> None:
     y, u, f_op, _ = _operated_mode(0.4, 0.02, 0.25, 1000.0, 4.0, seed=3)
     [e] = track_modes(y, 4.0, [0.4], [0.02], u=u)
     assert e.method == "whittle"
+    assert "loops' corrections" in e.path
     assert abs(e.frequency_hz - f_op) < 4 * e.frequency_sigma_hz
     y2, u2 = _driven_mode(0.6, 0.005, 300.0, 5.0, 0, noise=0.1)
     [d] = track_modes(y2, 5.0, [0.6], [0.005], u=u2)
     assert d.method == "arx"
+    assert d.path == ""
