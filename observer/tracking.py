@@ -257,7 +257,9 @@ def _checked(
     note = "no coil signals: the outputs alone"
     if u is not None:
         Uk = check.signals("u", u, n_samples=Y.shape[1], flat_ok=False)
-        Uk = Uk[np.std(Uk, axis=1) > 0]
+        # constant to rounding (a stuck driver read through the session's decimating
+        # filters wobbles by 1e-16 of its offset): no drive
+        Uk = Uk[np.std(Uk, axis=1) > 1e-9 * np.max(np.abs(Uk), axis=1)]
         if Uk.shape[0] == 0:
             Uk, note = None, "the coil signals are constant over the window: the outputs alone"
     fs = check.positive_number("fs_hz", fs_hz, "a positive sample rate")

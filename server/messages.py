@@ -108,6 +108,21 @@ class ModeSample(BaseModel):
         description="While warming_up: session seconds until the first tracked estimate "
         "(about); null otherwise or when unknown.",
     )
+    method: Literal["whittle", "arx"] | None = Field(
+        None,
+        description="How the latest estimate was made: whittle = outputs only (a maximum-"
+        "likelihood fit of the modal coordinate's spectrum, the mode as operated); arx = "
+        "the coil signals fitted as known drives. Null before the first estimate.",
+    )
+    outputs_only_reason: str | None = Field(
+        None,
+        description="Why the latest estimate used the outputs alone (no coil signals, "
+        "constant ones, or the closed loops' corrections), a sentence; null for arx.",
+    )
+    estimate_reason: str | None = Field(
+        None,
+        description="Why the latest window gave no estimate, a sentence; null when it did.",
+    )
 
 
 class ModesMessage(_Frame):

@@ -49,6 +49,10 @@ class TrackEvent:
     damping_sigma: float
     window_s: float
     method: str
+    #: why the window gave no estimate (``observer.ModeEstimate.reason``), else empty
+    reason: str = ""
+    #: why the outputs alone were fitted (``observer.ModeEstimate.path``), else empty
+    path: str = ""
 
 
 @dataclass(frozen=True)

@@ -382,6 +382,8 @@ class Pipeline:
                     damping_sigma=float(est.damping_sigma),
                     window_s=float(est.duration_s),
                     method=str(est.method),
+                    reason=est.reason,
+                    path=est.path,
                 )
             )
         return out

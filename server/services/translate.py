@@ -66,6 +66,9 @@ class Estimate:
     damping_ratio: float
     damping_sigma: float
     drift_sigma: float | None
+    method: str = ""
+    reason: str = ""
+    path: str = ""
 
 
 @dataclass(frozen=True)
@@ -80,7 +83,9 @@ def estimate(ev: TrackEvent, reference_hz: float) -> Estimate:
     """Return the row values of a tracked estimate (its drift in its own sigmas)."""
     f, sig = ev.frequency_hz, ev.frequency_sigma_hz
     drift = (f - reference_hz) / sig if sig > 0 and math.isfinite(f) else None
-    return Estimate(f, sig, ev.damping_ratio, ev.damping_sigma, drift)
+    return Estimate(
+        f, sig, ev.damping_ratio, ev.damping_sigma, drift, ev.method, ev.reason, ev.path
+    )
 
 
 def static_frames(info: dict[str, Any], t: float) -> list[BaseModel]:
@@ -139,6 +144,9 @@ def _sample(
         untracked_reason=why,
         tracking_state="warming_up" if warming else "tracked" if tracked else "untracked",
         warmup_left_s=left,
+        method=e.method if e and e.method else None,
+        outputs_only_reason=e.path if e and e.path else None,
+        estimate_reason=e.reason if e and e.reason else None,
     )
 
 
