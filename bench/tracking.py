@@ -2,8 +2,11 @@
 
 Run by hand (not a test)::
 
+    OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/tracking.py --hours 2 --modes 0,1,2
+    .venv/bin/python bench/tracking.py --seeds 0 --variation 0 --hours 4   # a tuning plant
+    .venv/bin/python bench/tracking.py --seeds 201,202 --hours 4            # tuning members
     git archive c80930f | tar -x -C /tmp/old-track      # the tracker before issue 11
-    OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/tracking.py --old-tree /tmp/old-track
+    .venv/bin/python bench/tracking.py --old-tree /tmp/old-track             # side by side
 
 For each hold-out plant seed (:data:`HOLD_OUT`, ``variation=1``: never looked at while the
 tracker was tuned; the tuning used the nominal plant, seed 0 with ``variation=0``, the
