@@ -1,4 +1,4 @@
-"""Pole estimators of the mode tracker: output-only SSI-cov and input-output ARX.
+"""Pole estimators of the mode tracker with known drives: ARX, and the feedback test.
 
 Private to :mod:`observer.tracking`, which prepares each mode's filtered, decimated window
 and matches the poles found here to the reference modes.
@@ -13,28 +13,36 @@ import scipy.linalg
 
 from .types import ComplexArray, FloatArray
 
-__all__ = ["arx_poles", "pole_sigma", "ssi_poles"]
+__all__ = ["arx_poles", "feedback_share", "pole_sigma"]
 
 
-def ssi_poles(X: FloatArray, n: int, rows: int) -> ComplexArray:
-    """Poles of covariance-driven stochastic subspace identification (SSI-cov).
+def feedback_share(U: FloatArray, Y: FloatArray, lags: int = 6) -> float:
+    """Share of the inputs' variance that the outputs' present and past explain, as feedback.
 
-    Output correlations ``R_k`` (k >= 1, so white measurement noise drops out) fill a
-    block Toeplitz matrix whose SVD gives the observability matrix; its shift invariance
-    gives ``A`` (Peeters & De Roeck 1999, "Reference-based stochastic subspace
-    identification for output-only modal analysis", MSSP 13, 855-878, eqs. 8-12, p. 859).
+    A least-squares FIR of each input on ``y_k .. y_(k-lags)`` of every output, and one on
+    ``y_(k+1) .. y_(k+lags)``: the corrections of closed damping loops are a filter of the
+    readouts' present and past (share near 1), while the outputs follow an external drive
+    (its future responses explain it better than its past, even for a band-limited drive
+    whose past the outputs show). Returns the past share (variance-weighted, in [0, 1])
+    when it beats the future one, else 0.
     """
-    p, N = X.shape
-    lags = 2 * rows
-    R = [X[:, k:] @ X[:, : N - k].T / (N - k) for k in range(1, lags + 1)]
-    H = np.block([[R[r + c] for c in range(rows)] for r in range(rows)])
-    U, sv, _ = np.linalg.svd(H)
-    n = min(n, int(np.count_nonzero(sv > sv[0] * 1e-12)), (rows - 1) * p)
-    if n < 2:
-        return np.zeros(0, dtype=np.complex128)
-    Obs = U[:, :n] * np.sqrt(sv[:n])
-    A = np.linalg.lstsq(Obs[:-p], Obs[p:], rcond=None)[0]
-    return np.linalg.eigvals(A).astype(np.complex128)
+    p, N = Y.shape
+    if 4 * p * (2 * lags + 1) >= N:
+        return 0.0
+
+    def share(shift: int) -> float:
+        n = N - 2 * lags
+        Phi = np.column_stack(
+            [Y[c, lags + shift - j : lags + shift - j + n] for c in range(p) for j in range(lags)]
+        )
+        T = U[:, lags : lags + n].T
+        theta, *_ = np.linalg.lstsq(Phi, T, rcond=None)
+        resid = float(np.sum((T - Phi @ theta) ** 2))
+        total = float(np.sum((T - T.mean(axis=0)) ** 2))
+        return 0.0 if total <= 0 else max(0.0, 1.0 - resid / total)
+
+    past, future = share(0), share(lags)  # y_k .. y_(k-lags+1) against y_(k+lags) .. y_(k+1)
+    return past if past > future else 0.0
 
 
 def arx_poles(

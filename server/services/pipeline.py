@@ -317,6 +317,10 @@ class Pipeline:
             out = rt.stream.update(u, y)
             rt.innovations.push(out.innovations)
             Z = rt.Tinv @ out.states
+            # the block's estimates before its block event: the modes frame built on it
+            # shows them (the other way round, the row stayed one estimate behind the
+            # trends, for good at the end of a replay)
+            events.extend(self._track(rt, t_end))
             events.append(
                 BlockEvent(
                     t=t_end,
@@ -331,7 +335,6 @@ class Pipeline:
                     sensor_faults=faults,
                 )
             )
-            events.extend(self._track(rt, t_end))
         if t_end - self._last_bode_s >= self.cfg.bode_every_s:
             self._last_bode_s = t_end
             events.extend(self._measured_bode(t_end))
@@ -387,6 +390,8 @@ class Pipeline:
                     damping_sigma=float(est.damping_sigma),
                     window_s=float(est.duration_s),
                     method=str(est.method),
+                    reason=est.reason,
+                    path=est.path,
                 )
             )
         return out
