@@ -417,6 +417,23 @@ def test_mode_matched_in_few_windows_is_not_tracked(db: AlarmDB) -> None:
     assert out == []
 
 
+def test_before_the_reference_period_a_mode_matched_now_and_then_is_not_tracked(
+    db: AlarmDB,
+) -> None:
+    """A pole matched in 1 window of 5 while the reference period fills is a spike, not a mode."""
+    eng = AlarmEngine(db, "s", CU)
+    rng = np.random.default_rng(27)
+    for i, t in enumerate(np.arange(0, 600, 30.0)):  # 20 windows, well inside the period
+        f = F0 * (1 + 1e-3 * rng.standard_normal()) if i % 5 == 0 else math.nan
+        eng.observe_mode(float(t), "m", 0, "frequency", f, F0, 1e-3 * F0, 300.0)
+        eng.observe_mode(float(t), "m", 1, "frequency", F0 * 1.01, F0 * 1.01, 1e-3, 300.0)
+    tracked, why = eng.tracking_status("m", 0)
+    assert not tracked
+    assert why is not None
+    assert "in only 4 of 20 windows so far" in why
+    assert eng.tracking_status("m", 1) == (True, None)
+
+
 def test_an_overdamped_pole_pair_is_never_tracked_nor_alarmed(db: AlarmDB) -> None:
     """A model pair at zeta 1 (noise dynamics) raises no alarm, however its pole moves."""
     eng = AlarmEngine(db, "s", CU)

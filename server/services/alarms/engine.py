@@ -259,6 +259,13 @@ class AlarmEngine:
                 f"the model's damping ratio is {zeta:.2g}: an overdamped pole pair, "
                 "not a resonance, so it has no frequency to drift"
             )
+        if f.calibration is None and 2 * f.n_valid < f.n_seen:
+            # before the reference period ends: a mode the data do not hold still gives a
+            # periodogram spike now and then (1 window in 10 or so), a real one nearly always
+            return False, (
+                f"the tracker matched a pole to this mode in only {f.n_valid} of "
+                f"{f.n_seen} windows so far (weakly excited or not in the data)"
+            )
         if f.calibration is None or self.trackable(model, mode):
             return True, None
         if len(f.raw) < self.th.min_gate_points:
