@@ -444,12 +444,15 @@ def test_modes_the_server_does_not_track_are_greyed_with_its_reason(
             if frame["type"] == "modes" and frame["model"] == mid:
                 break
     want = {m["index"]: m for m in frame["modes"]}
+    # the reason's words change from window to window ("in only 1 of 37 windows"): wait for
+    # the row to show the last frame's, not only its tracked flag
     p.wait_for_function(
-        """(want) => want.every(([k, tracked]) => {
+        """(want) => want.every(([k, tracked, why]) => {
             const tr = document.querySelector(`[data-testid=mode-table] tr[data-mode='${k}']`);
-            return tr && tr.dataset.tracked === String(tracked);
+            return tr && tr.dataset.tracked === String(tracked)
+                && (tracked || tr.title === `not tracked: ${why}`);
         })""",
-        arg=[[k, m["tracked"]] for k, m in want.items()],
+        arg=[[k, m["tracked"], m.get("untracked_reason")] for k, m in want.items()],
     )
     seen = p.evaluate(
         """() => [...document.querySelectorAll("[data-testid=mode-table] tbody tr")].map((tr) => ({
