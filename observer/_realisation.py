@@ -34,13 +34,16 @@ def _realise(
     poles: _Poles,
     shapes: ComplexArray,
     dt: float,
+    *,
+    rank_one: bool = False,
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, str]:
     """Build A, B, C, D at rate dt in real block form, and say which residue ranks were kept.
 
     Residues, feed-through and initial states by linear least squares in the time
     domain; each mode's residue matrix is reduced to the rank of :func:`_residue_rank`
     (one block per rank), modes the inputs do not excite keep the subspace step's
-    output shape.
+    output shape. With ``rank_one`` (the caller gave the order: the model has that many
+    states, as asked) every residue is truncated to rank one.
     """
     m = us[0].shape[0]
     lay = _layout(poles, m, len(us))
@@ -70,7 +73,7 @@ def _realise(
         if weak:
             comps = [(_unit(shapes[:, k]), np.zeros(m, dtype=np.complex128))]
         else:
-            r, why = _residue_rank(R, Mk, sigma2, price, bool(rk))
+            r, why = (1, "") if rank_one else _residue_rank(R, Mk, sigma2, price, bool(rk))
             Ur, sv, Vh = np.linalg.svd(R, full_matrices=False)
             comps = [(Ur[:, j], sv[j] * Vh[j]) for j in range(r)]
             if r > 1:
@@ -95,6 +98,11 @@ def _realise(
             f"residues of rank one for {n_modes - len(kept)} of {n_modes} modes; "
             f"{len(kept)} keep more, the data supporting it (close or repeated modes, "
             f"{C.shape[1]} states): " + "; ".join(kept)
+        )
+    elif rank_one:
+        step = (
+            f"residues of rank one for all {n_modes} modes (one state pair per mode): "
+            "the order was given, so the model keeps that many states"
         )
     else:
         step = (

@@ -270,7 +270,11 @@ def _unscale(
 
 
 def _best_realisation(
-    data: _Data, variants: list[tuple[str, _Poles, ComplexArray]], dt: float
+    data: _Data,
+    variants: list[tuple[str, _Poles, ComplexArray]],
+    dt: float,
+    *,
+    rank_one: bool,
 ) -> tuple[
     tuple[FloatArray, FloatArray, FloatArray, FloatArray],
     list[FloatArray],
@@ -288,7 +292,7 @@ def _best_realisation(
     best: tuple[float, int] | None = None
     out = []
     for k, (_, poles, shapes) in enumerate(variants):
-        A, B, C, D, ranks = _realise(data.us, data.ys, poles, shapes, dt)
+        A, B, C, D, ranks = _realise(data.us, data.ys, poles, shapes, dt, rank_one=rank_one)
         res = simulation_residuals(A, B, C, D, data.us, data.ys)
         fit = fit_percent(res, data.ys)
         out.append(((A, B, C, D), res, fit, ranks))
@@ -346,6 +350,7 @@ def n4sid(
     refine: bool = True,
     max_iterations: int = 8,
     max_inserted_modes: int = 2,
+    residue_ranks: Literal["one", "data"] | None = None,
 ) -> IdentificationResult:
     """Identify an innovation-form state-space model from input-output data.
 
@@ -363,6 +368,12 @@ def n4sid(
         Model order ``n``. When omitted it is chosen from the data by Bauer's singular
         value criterion on the CVA canonical correlations (consistent, BIC-like
         penalty; ``order_reason`` gives the numbers), at most 60.
+    residue_ranks : {"one", "data"}, optional
+        ``"one"``: every mode's residue is truncated to rank one, so the model has the
+        order's number of states. ``"data"``: each residue keeps the rank the data
+        support (close or repeated modes become repeated blocks, more states than the
+        order; ``steps`` says which). Default: ``"one"`` when ``order`` is given (a number
+        of states the caller relies on, the paper's N = 30), ``"data"`` when it is chosen.
     horizon : int, optional
         Block rows ``i`` of the subspace step at the internal rate; by default
         ``max(ceil(4 n / p), 15)`` capped by the data.
@@ -445,7 +456,10 @@ def n4sid(
             variants.insert(0, ("refined poles with damping floors", floored, shapes_r))
     timer.tick("refine", 0.75)
 
-    (A, B, C, D), res_segs, fit, steps = _best_realisation(data, variants, dt)
+    ranks = residue_ranks or ("one" if order is not None else "data")
+    (A, B, C, D), res_segs, fit, steps = _best_realisation(
+        data, variants, dt, rank_one=ranks == "one"
+    )
     timer.tick("native", 0.85)
     K, Re, noise_reason, pred_fit = _stochastic(
         (A, B, C, D), data.us, data.ys, res_segs, _modal_blocks(A)

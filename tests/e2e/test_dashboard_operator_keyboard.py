@@ -50,7 +50,9 @@ def setup(server: Server, tmp_path_factory: pytest.TempPathFactory) -> Setup:
         d / "kb-drift.mcap",
         freqs_hz=FREQS_HZ,
         damping=DAMPING,
-        duration_s=600.0,
+        # 900 s as the session tests': the CUSUM calibrated to 1 false alarm per mode per
+        # 30 days needs more of the drifted data than 450 s to fire
+        duration_s=900.0,
         drift_from_s=150.0,
         drift_rel=0.08,
         seed=2,

@@ -183,7 +183,7 @@ def test_a_repeated_mode_keeps_a_full_rank_residue_and_says_why() -> None:
     )
     u = rng.standard_normal((2, 8000))
     y = simulate(plant, u, rng, noise_rel=0.01)
-    res = n4sid(u, y, dt_s=0.05, order=4)
+    res = n4sid(u, y, dt_s=0.05, order=4, residue_ranks="data")
     assert res.model.n_states == 6  # the 1 Hz pair twice, the 2.3 Hz pair once
     ranks = next(s for s in res.steps if s.startswith("residues"))
     assert "1 keep more" in ranks
