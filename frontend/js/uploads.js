@@ -52,3 +52,27 @@ export function sizeRefusal(file, max) {
   if (max === null || file.size <= max) return null;
   return `${file.name} has ${fmtBytes(file.size)}, above this server's upload limit of ${fmtBytes(max)} (MODESCOPE_MAX_UPLOAD_BYTES): it was not sent`;
 }
+
+/**
+ * Wire a drop zone and its file input: drag-over styling, a drop, Enter on the zone (which
+ * opens the file picker) and a picked file all hand the files to `onFiles`.
+ */
+export function wireDropZone(zone, input, onFiles) {
+  zone.addEventListener("dragover", (ev) => {
+    ev.preventDefault();
+    zone.classList.add("over");
+  });
+  zone.addEventListener("dragleave", () => zone.classList.remove("over"));
+  zone.addEventListener("drop", (ev) => {
+    ev.preventDefault();
+    zone.classList.remove("over");
+    if (ev.dataTransfer && ev.dataTransfer.files.length) onFiles([...ev.dataTransfer.files]);
+  });
+  zone.addEventListener("keydown", (ev) => {
+    if (ev.key === "Enter" && ev.target === zone) input.click();
+  });
+  input.addEventListener("change", (ev) => {
+    onFiles([...ev.target.files]);
+    ev.target.value = "";
+  });
+}

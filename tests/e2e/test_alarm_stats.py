@@ -61,3 +61,6 @@ def test_alarm_stats_panel_shows_the_sessions_rates_and_bad_actors(
     assert top["kind"] == "frequency"
     dashboard.screenshot("alarm-stats")
     assert dashboard.errors == []
+    # the e2e server is shared by every module: leave it as found (no model, no session)
+    assert server.http.delete(f"/api/sessions/{sid}").status_code == 204
+    assert server.http.delete(f"/api/models/{model}").status_code == 204

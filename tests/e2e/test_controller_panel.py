@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from collections.abc import Iterator
 
 import pytest
 from e2e_support import Page, Server
@@ -17,12 +18,15 @@ PLANT = superattenuator_plant(0)
 
 
 @pytest.fixture(scope="module")
-def plant_id(server: Server) -> str:
+def plant_id(server: Server) -> Iterator[str]:
     doc = model_to_document(plant_model(PLANT), suspension="WE")
     doc["name"] = "e2e LQG plant"
     r = server.http.post("/api/models", json=doc)
     assert r.status_code == 201, r.text
-    return str(r.json()["id"])
+    mid = str(r.json()["id"])
+    yield mid
+    # the e2e server is shared by every module: leave it without this model
+    assert server.http.delete(f"/api/models/{mid}").status_code == 204
 
 
 def _choose(page, model_id: str) -> None:

@@ -6,7 +6,7 @@ import { color, drawHsv } from "../plots.js";
 import { mark, urgent } from "../scheduler.js";
 import { modelName, state } from "../state.js";
 import { $, el, errorText, fmt, onEnter, reconcile, toast, unchanged } from "../ui.js";
-import { kindOf, sizeRefusal, uploadLimit } from "../uploads.js";
+import { kindOf, sizeRefusal, uploadLimit, wireDropZone } from "../uploads.js";
 
 /** The model the HSV and Fig. 6 panels (and the models list highlight) show. */
 export function focusOn(id) {
@@ -284,27 +284,10 @@ export function renderHsv() {
 
 /** Wire the model drop zone, its file input and the Identify button. */
 export function wireModels() {
-  const dz = $("#dropzone");
-  dz.addEventListener("dragover", (ev) => {
-    ev.preventDefault();
-    dz.classList.add("over");
-  });
-  dz.addEventListener("dragleave", () => dz.classList.remove("over"));
-  dz.addEventListener("drop", (ev) => {
-    ev.preventDefault();
-    dz.classList.remove("over");
-    if (ev.dataTransfer && ev.dataTransfer.files.length) uploadFiles([...ev.dataTransfer.files]);
-  });
-  dz.addEventListener("keydown", (ev) => {
-    if (ev.key === "Enter" && ev.target === dz) $("#model-file").click();
-  });
+  wireDropZone($("#dropzone"), $("#model-file"), uploadFiles);
   // A file dropped outside the zones must not navigate away from the dashboard.
   window.addEventListener("dragover", (ev) => ev.preventDefault());
   window.addEventListener("drop", (ev) => ev.preventDefault());
-  $("#model-file").addEventListener("change", (ev) => {
-    uploadFiles([...ev.target.files]);
-    ev.target.value = "";
-  });
   $("#ident-btn").addEventListener("click", startIdentification);
   for (const b of document.querySelectorAll("#hsv-view button")) {
     b.addEventListener("click", () => {

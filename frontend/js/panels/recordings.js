@@ -4,7 +4,7 @@
 
 import { api, ApiError } from "../api.js";
 import { $, errorText } from "../ui.js";
-import { kindOf, sizeRefusal, uploadLimit } from "../uploads.js";
+import { kindOf, sizeRefusal, uploadLimit, wireDropZone } from "../uploads.js";
 import { loadRecordings } from "./session.js";
 
 function say(cls, text, status = "") {
@@ -56,22 +56,5 @@ export async function uploadRecordings(files) {
 }
 
 export function wireRecordings() {
-  const dz = $("#rec-dropzone");
-  dz.addEventListener("dragover", (ev) => {
-    ev.preventDefault();
-    dz.classList.add("over");
-  });
-  dz.addEventListener("dragleave", () => dz.classList.remove("over"));
-  dz.addEventListener("drop", (ev) => {
-    ev.preventDefault();
-    dz.classList.remove("over");
-    if (ev.dataTransfer && ev.dataTransfer.files.length) uploadRecordings([...ev.dataTransfer.files]);
-  });
-  dz.addEventListener("keydown", (ev) => {
-    if (ev.key === "Enter" && ev.target === dz) $("#rec-file").click();
-  });
-  $("#rec-file").addEventListener("change", (ev) => {
-    uploadRecordings([...ev.target.files]);
-    ev.target.value = "";
-  });
+  wireDropZone($("#rec-dropzone"), $("#rec-file"), uploadRecordings);
 }
