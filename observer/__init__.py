@@ -6,6 +6,13 @@ aliases (``FloatArray`` ...) are exported for recordings and server, which must 
 define their own.
 """
 
+from .compare import (
+    DEFAULT_MAX_MATCH_COST,
+    ModeMatching,
+    ModePair,
+    match_modes,
+    modal_assurance,
+)
 from .document import load_model_file, model_from_document, model_to_document, summarize_model
 from .drift import (
     cusum_arl,
@@ -77,6 +84,7 @@ from .tracking import (
 from .types import BoolArray, ComplexArray, FloatArray, IntArray, ModalModel, Mode, StateSpaceModel
 
 __all__ = [
+    "DEFAULT_MAX_MATCH_COST",
     "MAX_RESONANCE_DAMPING",
     "BoolArray",
     "Calibration",
@@ -97,6 +105,8 @@ __all__ = [
     "ModeComparison",
     "ModeDamping",
     "ModeEstimate",
+    "ModeMatching",
+    "ModePair",
     "ModelDocumentError",
     "NonRobustLoopError",
     "NotObservableError",
@@ -124,6 +134,8 @@ __all__ = [
     "hankel_singular_values",
     "load_model_file",
     "lqg_regulator",
+    "match_modes",
+    "modal_assurance",
     "modal_form",
     "modal_h2_norms",
     "mode_table",
