@@ -219,8 +219,8 @@ def match_modes(
             b=int(j),
             frequency_a_hz=float(fa[i]),
             frequency_b_hz=float(fb[j]),
-            damping_a=float(modes_a[i].damping_ratio),
-            damping_b=float(modes_b[j].damping_ratio),
+            damping_a=float(modes_a[int(i)].damping_ratio),
+            damping_b=float(modes_b[int(j)].damping_ratio),
             mac=float(mac[i, j]),
             cost=float(cost[i, j]),
         )
