@@ -4,6 +4,7 @@
 // frame of another type or version is refused (counted in `stats.refused`), not guessed at.
 
 import { alarmQuery, decodeAlarm } from "./api_alarms.js";
+import { decodeComparison } from "./api_compare.js";
 import { QUANTITIES } from "./state.js";
 
 export { decodeAlarm };
@@ -322,6 +323,8 @@ export const api = {
   },
   /** ControllerDesign (POST /api/models/{id}/controller): used as the server answers it. */
   designController: (id, body) => request("POST", `/models/${enc(id)}/controller`, body),
+  /** CompareResult (GET /api/compare?a=&b=): two models matched mode by mode, with their figures. */
+  compareModels: async (a, b) => decodeComparison(await request("GET", `/compare?${new URLSearchParams({ a, b })}`)),
   /** The names of one mode's trend series, as the server's trend store calls them. */
   modeSeries: (model, index) => QUANTITIES.map((q) => `${model}/${index}/${q}`),
 };

@@ -9,6 +9,7 @@ import { state } from "./state.js";
 import { $, toast } from "./ui.js";
 import { wireAlarmStats } from "./panels/alarm_stats.js";
 import { cue, refreshAlarms, renderAlarms, wireAlarms } from "./panels/alarms.js";
+import { wireCompare } from "./panels/compare.js";
 import { wireController } from "./panels/controller.js";
 import { renderBode, renderModal, wireBode } from "./panels/bode.js";
 import { renderTable } from "./panels/modes.js";
@@ -42,6 +43,7 @@ function wire() {
   wireBode();
   wireModels();
   wireController();
+  wireCompare();
   wireRecordings();
   $("#trend-view").addEventListener("change", async (ev) => {
     if (ev.target.value.startsWith("history")) await loadHistory();
