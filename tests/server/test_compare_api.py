@@ -105,6 +105,9 @@ def test_refusals_name_the_culprit(client: TestClient) -> None:
     r = client.get("/api/compare", params={"a": a, "b": "nosuchmodel"})
     assert r.status_code == 404
     assert "nosuchmodel" in r.json()["detail"]
+    r = client.get("/api/compare", params={"a": "../models/x", "b": a})
+    assert r.status_code == 404
+    assert "../models/x" in r.json()["detail"]
     c = _upload(client, model_document(inputs=["zCorr"]))
     r = client.get("/api/compare", params={"a": a, "b": c})
     assert r.status_code == 422
