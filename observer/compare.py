@@ -24,8 +24,16 @@ from .types import ComplexArray, FloatArray, Mode
 __all__ = ["DEFAULT_MAX_MATCH_COST", "ModeMatching", "ModePair", "match_modes", "modal_assurance"]
 
 #: A pair whose cost (relative frequency difference + 1 - MAC) is above this is no pair:
-#: e.g. 10 % apart in frequency with MAC 0.6, or MAC 0.5 at the same frequency.
-DEFAULT_MAX_MATCH_COST = 0.5
+#: e.g. 20 % apart in frequency with MAC 0.9, or MAC 0.7 at the same frequency. Measured on
+#: the simulator's family (exact models, ``superattenuator_plant(0)`` against 1, 2 and 3):
+#: the dearest true pair costs 0.26 (IP-x of plants 0 and 3, 15 % apart, MAC 0.89), which
+#: must match, as the paper sets WE beside WI. With three LVDTs the modes of one degree of
+#: freedom have nearly one shape, so the frequency decides against a spurious mode: the
+#: n4sid models of plants 2 and 3 miss the 0.596 Hz chain-ty4 mode and hold one near
+#: 0.46 Hz instead, at cost 0.30 and 0.44 from it (the first is paired, and shows -22 %).
+#: Plants 2 and 3 mix their IP x and z modes differently (MAC 0.62-0.64): at 0.3 those two
+#: pairs (cost 0.45, 0.49) stay unmatched, as their shapes say; a caller raises the gate.
+DEFAULT_MAX_MATCH_COST = 0.3
 # The price of an assignment the gate forbids (a real pole against a pair): never chosen,
 # since leaving both modes unmatched costs at most ``max_cost``.
 _FORBIDDEN = 1e6

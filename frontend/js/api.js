@@ -324,7 +324,11 @@ export const api = {
   /** ControllerDesign (POST /api/models/{id}/controller): used as the server answers it. */
   designController: (id, body) => request("POST", `/models/${enc(id)}/controller`, body),
   /** CompareResult (GET /api/compare?a=&b=): two models matched mode by mode, with their figures. */
-  compareModels: async (a, b) => decodeComparison(await request("GET", `/compare?${new URLSearchParams({ a, b })}`)),
+  compareModels: async (a, b, { max_cost = null } = {}) => {
+    const q = new URLSearchParams({ a, b });
+    if (max_cost !== null) q.set("max_cost", String(max_cost));
+    return decodeComparison(await request("GET", `/compare?${q}`));
+  },
   /** The names of one mode's trend series, as the server's trend store calls them. */
   modeSeries: (model, index) => QUANTITIES.map((q) => `${model}/${index}/${q}`),
 };

@@ -137,6 +137,20 @@ def test_models_of_other_sensors_show_the_servers_sentence(
         page.locator("[data-testid=cmp-pair]").nth(14).wait_for(timeout=30_000)
         assert page.locator("[data-testid=cmp-pair]").count() == 15
         assert page.locator("[data-testid=cmp-msg].error").count() == 0
+        # WE against WI under a tight gate (typed, then Tab): the IP pairs (10 % apart) part
+        page.select_option("[data-testid=cmp-b]", we_wi[1])
+        page.locator("[data-testid=cmp-pair]").nth(14).wait_for(timeout=30_000)
+        page.fill("[data-testid=cmp-gate]", "0.05")
+        page.keyboard.press("Tab")
+        page.locator("[data-testid=cmp-unmatched-a]").first.wait_for(timeout=30_000)
+        n_pairs = page.locator("[data-testid=cmp-pair]").count()
+        n_only_a = page.locator("[data-testid=cmp-unmatched-a]").count()
+        assert n_pairs + n_only_a == 15
+        assert n_only_a >= 2
+        assert page.locator("[data-testid=cmp-unmatched-b]").count() == n_only_a
+        assert f"{n_pairs} matched, {n_only_a} only in A" in page.inner_text(
+            "[data-testid=cmp-table-title]"
+        )
     finally:
         assert server.http.delete(f"/api/models/{other}").status_code == 204
     assert all("422" in e for e in dashboard.errors), dashboard.errors

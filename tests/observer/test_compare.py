@@ -133,7 +133,7 @@ def _mode(index: int, f: float, shape: list[complex], *, real: bool = False) -> 
 
 def test_gate_leaves_modes_without_a_partner() -> None:
     a = [_mode(0, 1.0, [1, 0, 0]), _mode(1, 2.0, [0, 1, 0]), _mode(2, 3.0, [1, 1, 1], real=True)]
-    # b: mode 0 like a's 0; an orthogonal shape at a's 2 Hz (MAC 0: cost 1 > 0.5); a pair
+    # b: mode 0 like a's 0; an orthogonal shape at a's 2 Hz (MAC 0: cost 1 > 0.3); a pair
     # where a has a real pole (never paired); a mode at 9 Hz nobody has
     b = [
         _mode(0, 1.01, [2, 0, 0]),
@@ -152,6 +152,24 @@ def test_gate_leaves_modes_without_a_partner() -> None:
     assert [(p.a, p.b) for p in wide.pairs] == [(0, 0), (1, 3)]
     assert wide.pairs[1].cost == pytest.approx(7 / 9)
     assert 2 in wide.unmatched_a
+
+
+def test_a_spurious_mode_far_away_is_no_pair_by_default() -> None:
+    # the n4sid model of the simulator's plant 3: chain-ty4 (0.5956 Hz) missed, a spurious
+    # 0.4589 Hz mode of a similar yaw shape (MAC 0.8) instead; 23 % apart, they are two
+    # modes, not one that moved
+    a = [_mode(0, 0.4821, [0.0, 0.1, 1]), _mode(1, 0.5956, [0.0, 0.0, 1])]
+    b = [_mode(0, 0.4818, [0.0, 0.1, 1]), _mode(1, 0.4589, [0.0, 0.5, 1])]
+    res = match_modes(a, b)
+    assert [(p.a, p.b) for p in res.pairs] == [(0, 0)]
+    assert res.unmatched_a == (1,)
+    assert res.unmatched_b == (1,)
+    assert res.mac[1, 1] == pytest.approx(0.8, rel=1e-12)
+    assert res.cost[1, 1] == pytest.approx((0.5956 - 0.4589) / 0.5956 + 0.2, rel=1e-12)
+    # a loose gate finds partners for all, crossing them (0.175 + 0.200 < 0.0006 + 0.430):
+    # why the gate is tied to what a true pair costs
+    loose = match_modes(a, b, max_cost=0.5)
+    assert [(p.a, p.b) for p in loose.pairs] == [(0, 1), (1, 0)]
 
 
 def test_common_outputs_select_the_compared_entries() -> None:

@@ -54,7 +54,8 @@ async function compare() {
   say("comparing…");
   $("#cmp-btn").disabled = true;
   try {
-    const cmp = await api.compareModels(a, b);
+    const gate = $("#cmp-gate").value.trim();
+    const cmp = await api.compareModels(a, b, { max_cost: gate === "" ? null : Number(gate) });
     if (mine !== ticket) return;
     shown = cmp;
     say("");
@@ -135,7 +136,7 @@ function open() {
 
 export function wireCompare() {
   $("#cmp-btn").addEventListener("click", compare);
-  for (const id of ["#cmp-a", "#cmp-b"]) $(id).addEventListener("change", compare);
+  for (const id of ["#cmp-a", "#cmp-b", "#cmp-gate"]) $(id).addEventListener("change", compare);
   $("#compare-open").addEventListener("click", open);
   for (const b of document.querySelectorAll("#cmp-quantity button")) {
     b.addEventListener("click", () => {
