@@ -197,11 +197,13 @@ def match_modes(
 
     Notes
     -----
-    The gate is the augmented assignment of "assignment with non-assignment costs"
-    (Burkard, Dell'Amico & Martello 2012, *Assignment Problems*, SIAM, sec. 4.1, p. 74): a
-    square matrix of size ``n_a + n_b`` with ``cost`` in its top-left block, ``max_cost / 2``
-    on the diagonals of the two "unmatched" blocks and zero in the dummy-dummy block,
-    solved by ``scipy.optimize.linear_sum_assignment`` (Crouse 2016, IEEE TAES 52(4)).
+    The gate is an assignment with a price for leaving a mode alone, written as the usual
+    square augmentation with dummy rows and columns: a matrix of size ``n_a + n_b`` with
+    ``cost`` in its top-left block, ``max_cost / 2`` on the diagonals of the two
+    "unmatched" blocks (forbidden elsewhere) and zero in the dummy-dummy block, solved by
+    ``scipy.optimize.linear_sum_assignment`` (Crouse 2016, "On implementing 2D rectangular
+    assignment algorithms", IEEE Trans. Aerosp. Electron. Syst. 52(4), pp. 1679-1696). The
+    brute-force test in ``tests/observer/test_compare.py`` checks the optimum.
     """
     max_cost = check.positive_number("max_cost", max_cost)
     sa = _shapes(modes_a, outputs_a, "a")
