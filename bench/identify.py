@@ -152,6 +152,8 @@ def worker(args: argparse.Namespace) -> None:
         "noise_model": m.metadata.get("noise_model"),
         "order": res.order,
         "order_reason": res.order_reason,
+        "n_states": m.n_states,
+        "steps": list(res.steps),
     }
     print(json.dumps(out))
 
@@ -276,14 +278,17 @@ def main() -> int:
             rows.append((label, r))
             results.append({"label": label, **r})
             print(row(r, label), flush=True)
-            if anchor == "auto" and "order" in r:
-                print(f"|  -> order {r['order']}: {r['order_reason']} | | | | | | |", flush=True)
+            if anchor in (None, "auto") and "order" in r:
+                why = f"order {r['order']}, {r.get('n_states')} states: {r['order_reason']}"
+                print(f"|  -> {why} | | | | | | |", flush=True)
         summary[exp] = dict(rows)
         print_ratios(rows)
     merged = run_ours("merged", args.reps, data, shared, env)
     results.append({"label": "modescope merged", **merged})
     print(f"\n### merged 3-input model (all 15 modes)\n\n{HEADER}")
     print(row(merged, "modescope n4sid, 3 segments (50 Hz)"))
+    for step in merged.get("steps", []):
+        print(f"|  -> {step} | | | | | | |")
     if args.baseline:
         base = run_ours("merged", args.reps, data, shared, env, code=args.baseline)
         print(row(base, "baseline n4sid, 3 segments (50 Hz)"))

@@ -1,13 +1,29 @@
-"""Order choice of :func:`observer.n4sid` when the caller gives none."""
+"""Order choice of :func:`observer.n4sid` when the caller gives none.
+
+Bauer's singular value criterion on the canonical correlations (above the saturated ones,
+when there are any); when it is lowest at no state with none saturated (the correlations
+fall slowly from just below 1, as on the CD player arm), the order is chosen by simulation
+fit on held-out data instead (:func:`_order_by_validation`).
+"""
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
-from ._subspace_step import _subspace
+from ._model_fit import fit_percent, simulate
+from ._realisation import _realise
+from ._subspace_data import _Data, _horizon
+from ._subspace_step import _poles_from_gamma, _select_poles, _subspace
+from .errors import IdentificationError
 from .types import FloatArray
+
+# highest order the held-out validation tries (each candidate is one least-squares fit)
+_VALIDATION_CAP = 40
+# points of mean validation fit an order may lose to the best and still be preferred
+_TOLERANCE = 3.0
 
 
 def _choose_order(
@@ -78,3 +94,56 @@ def _pick_order(
         f"{price:.2g}"
     )
     return n, reason, crit.astype(np.float64), doubtful
+
+
+def _order_by_validation(
+    data: _Data, dt: float, weighting: str, enforce_stability: bool, n_cap: int
+) -> tuple[int, str] | None:
+    """Order by simulation fit on held-out data, when the canonical correlations do not tell.
+
+    Each segment's first 2/3 estimate a model at every candidate order (the subspace
+    poles, residues by least squares at the data's rate: no refinement) that is
+    simulated from rest over the whole segment and scored on the last 1/3; the order
+    is the lowest whose mean validation fit is within ``_TOLERANCE`` points of the best
+    (the fits scatter by 2-5 points from one order to the next on the CD player arm's
+    341 validation samples, so the best alone is chance). ``None``
+    when the estimation part is too short for a subspace step of useful horizon.
+    """
+    split = [int(a.shape[1] * 2 // 3) for a in data.us]
+    est = replace(
+        data,
+        us=[a[:, :k] for a, k in zip(data.us, split, strict=True)],
+        ys=[b[:, :k] for b, k in zip(data.ys, split, strict=True)],
+        ud=[a[:, : k // data.q] for a, k in zip(data.ud, split, strict=True)],
+        yd=[b[:, : k // data.q] for b, k in zip(data.yd, split, strict=True)],
+    )
+    try:
+        i = _horizon(est, None, min(n_cap, _VALIDATION_CAP), None)
+    except IdentificationError:
+        return None
+    n_top = min(n_cap, _VALIDATION_CAP, i * data.p - 1)
+    if n_top < 2:
+        return None
+    U, s = _subspace(est.ud, est.yd, i, weighting)
+    cands = list(range(1, n_top + 1))
+    fits = []
+    for n in cands:
+        lam, shapes = _poles_from_gamma(U, s, n, data.p)
+        poles, shapes = _select_poles(lam, shapes, dt * data.q, enforce_stability)
+        A, B, C, D, _, _ = _realise(est.us, est.ys, poles, shapes, dt)
+        res, ref = [], []
+        for u, y, k in zip(data.us, data.ys, split, strict=True):
+            e = (y - simulate(A, B, C, D, u))[:, k:]
+            res.append(e - e.mean(axis=1, keepdims=True))
+            ref.append(y[:, k:])
+        fit = float(np.mean(fit_percent(res, ref)))
+        fits.append(fit if math.isfinite(fit) else -math.inf)
+    best = max(fits)
+    n = next(c for c, f in zip(cands, fits, strict=True) if f >= best - _TOLERANCE)
+    table = ", ".join(f"{c}: {f:.1f}" for c, f in zip(cands, fits, strict=True))
+    why = (
+        f"simulation fit on held-out data (each segment's last third, models of the "
+        f"first two thirds from the subspace poles): order {n}, the lowest within {_TOLERANCE:g} "
+        f"points of the best {best:.1f} % (order: mean fit % {table})"
+    )
+    return n, why

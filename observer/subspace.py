@@ -4,34 +4,30 @@
 lightly damped structures sampled far above their modes (the Virgo inverted pendulum:
 0.035-2.4 Hz at 50 Hz):
 
-1. **Band and rate** (:mod:`observer._subspace_step`). Each channel is scaled to unit
+1. **Band and rate** (:mod:`observer._subspace_data`). Each channel is scaled to unit
    variance; the subspace step runs on centred data low-passed and decimated by ``q``
    so that the block horizon covers the slow modes (at 50 Hz a 40-sample horizon is
    0.8 s, a tenth of the IP period, and the poles crowd at z = 1).
-2. **Subspace step** (:mod:`observer._subspace_step`, the order in
-   :mod:`observer._order`): N4SID, MOESP or CVA weighting of the LQ factor of the block
-   Hankel matrix (Van Overschee & De Moor 1996, ch. 4, pp. 95-130; Verhaegen & Verdult
-   2007, ch. 9, pp. 292-337); only the poles and output shapes are kept.
+2. **Subspace step** (:mod:`observer._subspace_step`; the order in
+   :mod:`observer._order`: Bauer's criterion, or validation on held-out data): N4SID,
+   MOESP or CVA weighting of the LQ factor of the block Hankel matrix (Van Overschee
+   & De Moor 1996, ch. 4, pp. 95-130; Verhaegen & Verdult 2007, ch. 9, pp. 292-337);
+   only the poles and output shapes are kept.
 3. **Refinement** (:mod:`observer._refinement`, :mod:`observer._insertion`):
    output-error refinement of the continuous poles in the frequency domain by variable
    projection, and insertion of the modes the subspace step missed.
 4. **Native rate** (:mod:`observer._realisation`): ``z = exp(s dt)`` at the data's own
    rate, residues, ``D``, offsets and initial states by linear least squares in the time
-   domain; each mode's residue matrix is reduced to rank one.
+   domain; each mode's residue matrix keeps the rank the data support (rank one for
+   a classically damped mode with a well separated pole).
 5. **Stochastic part** (:mod:`observer._noise`): process and output noise fitted to the
    output-error residual's spectrum, then the Kalman DARE gives ``K`` and the innovation
    covariance.
-
-Why this module is over 400 lines: most of it is :func:`n4sid`'s numpydoc (every
-parameter, result field and refusal) and the result type; the steps themselves live in
-the private modules named above.
 """
 
 from __future__ import annotations
 
 import functools
-import math
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -39,22 +35,20 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._modal_regression import _Poles
-from ._model_fit import _modal_blocks, fit_percent, simulation_residuals
+from ._model_fit import _modal_blocks
 from ._noise import _stochastic
-from ._order import _choose_order
-from ._realisation import _realise
+from ._order import _choose_order, _order_by_validation
+from ._realisation import _best_realisation
 from ._refinement import _refine_poles
 from ._segments import _check_content, _validate
-from ._subspace_step import _band_hz, _decimate, _poles_from_gamma, _select_poles, _subspace
+from ._subspace_data import _check_arguments, _horizon, _prepare, _Timer, _unscale
+from ._subspace_step import _poles_from_gamma, _select_poles, _subspace
 from ._threads import one_blas_thread
-from .errors import DimensionError, IdentificationError
-from .types import ComplexArray, FloatArray, StateSpaceModel
+from .types import FloatArray, StateSpaceModel
 
 __all__ = ["IdentificationResult", "n4sid"]
 
 Weighting = Literal["N4SID", "MOESP", "CVA"]
-_WEIGHTINGS = ("N4SID", "MOESP", "CVA")
 
 
 @dataclass(frozen=True)
@@ -103,7 +97,8 @@ class IdentificationResult:
         future outputs (future inputs projected out) and the past that it was chosen
         from, largest first.
     order_criterion : (k,) array or None
-        Bauer's criterion ``SVC(n)`` for ``n = 0, 1, ...``; the order is its minimiser.
+        Bauer's criterion ``SVC(n)`` for ``n = 0, 1, ...``; the order is its minimiser
+        unless ``order_reason`` says held-out validation chose it.
     """
 
     model: StateSpaceModel
@@ -125,190 +120,6 @@ class IdentificationResult:
 
 
 # --------------------------------------------------------------------------- steps
-
-
-class _Timer:
-    """Wall-clock seconds per stage, and the caller's progress callback."""
-
-    def __init__(self, progress: Callable[[float], None] | None) -> None:
-        self.start = time.perf_counter()
-        self.timings: dict[str, float] = {}
-        self.progress = progress
-
-    def tick(self, name: str, frac: float) -> None:
-        self.timings[name] = time.perf_counter() - self.start - sum(self.timings.values())
-        if self.progress is not None:
-            self.progress(frac)
-
-
-def _check_arguments(
-    dt_s: float, weighting: str, order: int | None, decimation: int | None
-) -> float:
-    dt = float(dt_s)
-    if not math.isfinite(dt) or dt <= 0:
-        raise DimensionError(f"dt_s must be a positive number of seconds, got {dt_s}")
-    if weighting not in _WEIGHTINGS:
-        raise IdentificationError(
-            f"weighting is {weighting!r}, expected one of {', '.join(_WEIGHTINGS)}"
-        )
-    if order is not None and (int(order) != order or order < 1):
-        raise IdentificationError(f"order must be a positive integer, got {order}")
-    if decimation is not None and (int(decimation) != decimation or decimation < 1):
-        raise IdentificationError(f"decimation must be a positive integer, got {decimation}")
-    return dt
-
-
-@dataclass(frozen=True)
-class _Data:
-    """Unit-variance segments and how they were made.
-
-    ``us``/``ys`` as measured (offsets kept), ``ud``/``yd`` centred and decimated by
-    ``q`` for the subspace step; ``su``/``sy`` the scales, ``band`` the coherent band.
-    """
-
-    us: list[FloatArray]
-    ys: list[FloatArray]
-    ud: list[FloatArray]
-    yd: list[FloatArray]
-    su: FloatArray
-    sy: FloatArray
-    band: float
-    q: int
-
-    @property
-    def m(self) -> int:
-        return int(self.us[0].shape[0])
-
-    @property
-    def p(self) -> int:
-        return int(self.ys[0].shape[0])
-
-
-def _prepare(
-    us: list[FloatArray], ys: list[FloatArray], dt: float, decimation: int | None
-) -> _Data:
-    """Step 1 of the module notes: scale, find the band, decimate."""
-    # scale: identification is done in unit-variance channels; the subspace step sees
-    # centred data, the later steps fit each segment's offset (exact for data at rest)
-    fs = 1.0 / dt
-    uc = [a - a.mean(axis=1, keepdims=True) for a in us]
-    yc = [b - b.mean(axis=1, keepdims=True) for b in ys]
-    su = np.sqrt(np.mean(np.hstack(uc) ** 2, axis=1))
-    sy = np.sqrt(np.mean(np.hstack(yc) ** 2, axis=1))
-    su[su == 0] = 1.0
-    sy[sy == 0] = 1.0
-    uc = [a / su[:, None] for a in uc]
-    yc = [b / sy[:, None] for b in yc]
-    band, band_dec = _band_hz(uc, yc, fs)
-    q = int(decimation) if decimation is not None else max(1, int(fs / (4.0 * band_dec)))
-    return _Data(
-        us=[a / su[:, None] for a in us],
-        ys=[b / sy[:, None] for b in ys],
-        ud=[_decimate(a, q) for a in uc],
-        yd=[_decimate(b, q) for b in yc],
-        su=su,
-        sy=sy,
-        band=band,
-        q=q,
-    )
-
-
-def _horizon(data: _Data, horizon: int | None, n_req: int, order: int | None) -> int:
-    """Block rows of the subspace step, checked against the data and the order."""
-    m, p = data.m, data.p
-    n_dec = [a.shape[1] for a in data.ud]
-    if horizon is None:
-        # four times the order's block rows: the slow modes need the span, and the
-        # Gram matrix costs only (2 i (m + p))^2 N
-        i = max(math.ceil(4 * n_req / p), 15)
-        i = int(min(i, max(2, (max(n_dec) + 1) // (4 * (m + p) + 2))))
-    else:
-        i = int(horizon)
-        if i != horizon or i < 1:
-            raise IdentificationError(f"horizon must be a positive integer, got {horizon}")
-    cols = sum(max(0, nd - 2 * i + 1) for nd in n_dec)
-    need = 2 * i * (m + p)
-    if cols < need:
-        raise IdentificationError(
-            f"too few samples for horizon {i}: the block Hankel matrix has {cols} columns "
-            f"but needs at least {need} (2 i (m + p)); segments have "
-            f"{[a.shape[1] for a in data.us]} samples ({n_dec} after decimation by {data.q})"
-        )
-    n_max = i * p
-    if order is not None and order > n_max - 1:
-        raise IdentificationError(
-            f"order {order} is above what the data support with horizon {i}: "
-            f"at most {n_max - 1} (i p - 1); give a longer horizon or a lower order"
-        )
-    return i
-
-
-def _unscale(
-    data: _Data,
-    mats: tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray],
-    dt: float,
-    names: tuple[tuple[str, ...], tuple[str, ...]],
-    metadata: dict[str, Any],
-) -> StateSpaceModel:
-    """Return the model ``(A, B, C, D, K, Re)`` in data units (``y = Sy y'``, ``u = Su u'``)."""
-    A, B, C, D, K, Re = mats
-    su, sy = data.su, data.sy
-    Rs = Re * sy[:, None] * sy[None, :]
-    return StateSpaceModel(
-        A=A,
-        B=B / su[None, :],
-        C=C * sy[:, None],
-        D=D * sy[:, None] / su[None, :],
-        dt_s=dt,
-        K=K / sy[None, :],
-        noise_covariance=0.5 * (Rs + Rs.T),
-        input_names=names[0],
-        output_names=names[1],
-        name="n4sid",
-        metadata=metadata,
-    )
-
-
-def _best_realisation(
-    data: _Data,
-    variants: list[tuple[str, _Poles, ComplexArray]],
-    dt: float,
-    *,
-    rank_one: bool,
-) -> tuple[
-    tuple[FloatArray, FloatArray, FloatArray, FloatArray],
-    list[FloatArray],
-    FloatArray,
-    list[str],
-]:
-    """Realise each pole set, keep the one whose returned model fits best.
-
-    ``variants`` runs from the most processed (refined, damping floors) to the least
-    (the subspace step's poles); a step is kept only when its model's mean simulation
-    fit on the estimation data is not lower (ties keep it). Returns the matrices, the
-    residual per segment, the fit per output and the steps' account (the kept variant,
-    the residue ranks).
-    """
-    best: tuple[float, int] | None = None
-    out = []
-    for k, (_, poles, shapes) in enumerate(variants):
-        A, B, C, D, ranks = _realise(data.us, data.ys, poles, shapes, dt, rank_one=rank_one)
-        res = simulation_residuals(A, B, C, D, data.us, data.ys)
-        fit = fit_percent(res, data.ys)
-        out.append(((A, B, C, D), res, fit, ranks))
-        score = float(np.mean(fit))
-        if best is None or score > best[0] + 1e-9:
-            best = (score, k)
-    assert best is not None
-    k = best[1]
-    scores = ", ".join(
-        f"{label} {float(np.mean(o[2])):.2f} %"
-        for (label, _, _), o in zip(variants, out, strict=True)
-    )
-    steps = [f"{variants[k][0]} kept (mean simulation fit on the estimation data: {scores})"]
-    mats, res, fit, ranks = out[k]
-    steps.append(ranks)
-    return mats, res, fit, steps
 
 
 # --------------------------------------------------------------------------- public
@@ -350,7 +161,7 @@ def n4sid(
     refine: bool = True,
     max_iterations: int = 8,
     max_inserted_modes: int = 2,
-    residue_ranks: Literal["one", "data"] | None = None,
+    residue_ranks: Literal["one", "data"] = "data",
 ) -> IdentificationResult:
     """Identify an innovation-form state-space model from input-output data.
 
@@ -365,15 +176,23 @@ def n4sid(
     dt_s : float
         Sample period of the data in seconds.
     order : int, optional
-        Model order ``n``. When omitted it is chosen from the data by Bauer's singular
-        value criterion on the CVA canonical correlations (consistent, BIC-like
-        penalty; ``order_reason`` gives the numbers), at most 60.
-    residue_ranks : {"one", "data"}, optional
-        ``"one"``: every mode's residue is truncated to rank one, so the model has the
-        order's number of states. ``"data"``: each residue keeps the rank the data
-        support (close or repeated modes become repeated blocks, more states than the
-        order; ``steps`` says which). Default: ``"one"`` when ``order`` is given (a number
-        of states the caller relies on, the paper's N = 30), ``"data"`` when it is chosen.
+        Model order ``n`` (the number of poles' states; residues above rank one add
+        states, see ``residue_ranks``). When omitted it is chosen from the data by
+        Bauer's singular value criterion on the CVA canonical correlations (consistent,
+        BIC-like penalty), at most 60; when that criterion is lowest at no state with
+        no saturated correlation to explain it, by simulation fit on held-out data
+        (each segment's last third). ``order_reason`` names the criterion and gives
+        its numbers.
+    residue_ranks : {"data", "one"}
+        ``"data"``: each mode's residue keeps the rank the data support, so close or
+        repeated modes that one pole stands for become repeated blocks (more states than
+        the order; ``steps`` says which and gives the numbers). A rank above one is kept
+        when truncating it raises the least-squares residual by more than Schwarz's price
+        in the residual's effective samples (coloured residuals count for fewer), and
+        the ranks above one together must also raise the returned model's simulation
+        fit by more than their parameters' price; else every residue is rank one.
+        ``"one"``: every residue is truncated to rank one, so the model has exactly the
+        order's number of states.
     horizon : int, optional
         Block rows ``i`` of the subspace step at the internal rate; by default
         ``max(ceil(4 n / p), 15)`` capped by the data.
@@ -422,22 +241,29 @@ def n4sid(
     Identification*, Cambridge, 2007, ch. 9, pp. 292-337.
     """
     timer = _Timer(progress)
-    dt = _check_arguments(dt_s, weighting, order, decimation)
+    dt = _check_arguments(dt_s, weighting, order, decimation, residue_ranks)
     us, ys = _validate(u, y)
     data_warnings = _check_content(us, ys)
     data = _prepare(us, ys, dt, decimation)
     timer.tick("prepare", 0.1)
 
     n_choice = _choose_order(data.ud, data.yd, 60) if order is None else None
-    n_req = n_choice[0] if n_choice is not None else int(order or 10)
-    i = _horizon(data, horizon, n_req, order)
-    U, s = _subspace(data.ud, data.yd, i, weighting)
+    n, reason = int(order or 10), "given by the caller"
     if n_choice is not None:
-        n, reason = min(n_choice[0], i * data.p - 1), n_choice[1]
-        if n_choice[5]:
+        n, reason = n_choice[0], n_choice[1]
+        # Bauer's criterion lowest at no state, none saturated: held-out validation
+        val = (
+            _order_by_validation(data, dt, weighting, enforce_stability, 60)
+            if n_choice[5]
+            else None
+        )
+        if val is not None:
+            n, reason = val[0], f"{val[1]}; {reason}"
+        elif n_choice[5]:
             data_warnings.append(f"order=None is doubtful here: {reason}")
-    else:
-        n, reason = int(order or 0), "given by the caller"
+    i = _horizon(data, horizon, n, order)
+    U, s = _subspace(data.ud, data.yd, i, weighting)
+    n = min(n, i * data.p - 1)
     timer.tick("subspace", 0.35)
 
     lam, shapes = _poles_from_gamma(U, s, n, data.p)
@@ -456,9 +282,8 @@ def n4sid(
             variants.insert(0, ("refined poles with damping floors", floored, shapes_r))
     timer.tick("refine", 0.75)
 
-    ranks = residue_ranks or ("one" if order is not None else "data")
     (A, B, C, D), res_segs, fit, steps = _best_realisation(
-        data, variants, dt, rank_one=ranks == "one"
+        data, variants, dt, rank_one=residue_ranks == "one"
     )
     timer.tick("native", 0.85)
     K, Re, noise_reason, pred_fit = _stochastic(
