@@ -53,7 +53,8 @@ RECORDS: dict[str, tuple[str, int, float, float, int, int]] = {
     "CD player arm (hold-out)": ("CD_player_arm_dat", 2, 0.5, 1.0, 8, 15),
 }
 HOLDOUT = {"CD player arm (hold-out)"}
-METHODS = ["ours", "ours order=None", "sippy-N4SID", "sippy-MOESP", "sippy-CVA"]
+METHODS = ["ours", "ours rank one", "ours order=None", "sippy-N4SID", "sippy-MOESP"]
+METHODS += ["sippy-CVA"]
 METHODS += ["sippy-PARSIM-K", "nfoursid"]
 
 
@@ -86,9 +87,10 @@ def worker(args: argparse.Namespace) -> None:
         sys.path.insert(0, str(Path(args.code).resolve()))
         from observer import n4sid
 
-        if "=" in method and "None" not in method:
-            order = int(method.split("=")[1])
-        res = n4sid(ue, ye, dt_s=dt, order=None if "None" in method else order)
+        if "order=" in method and "None" not in method:
+            order = int(method.split("order=")[1].split()[0])
+        ranks = "one" if method.endswith("rank one") else "data"
+        res = n4sid(ue, ye, dt_s=dt, order=None if "None" in method else order, residue_ranks=ranks)
         mod = res.model
         A, B, C, D, K = mod.A, mod.B, mod.C, mod.D, mod.K
         extra = {

@@ -123,13 +123,14 @@ def _realise(
     elif rank_one:
         step = (
             f"residues of rank one for all {n_modes} modes (one state pair per mode): "
-            "the order was given, so the model keeps that many states"
+            "truncated as asked (residue_ranks='one'), the model keeps the order's states"
         )
     else:
-        step = (
-            f"residues of rank one for all {n_modes} modes (one state pair per mode): "
+        step = f"residues of rank one for all {n_modes} modes (one state pair per mode): " + (
             f"no truncation raised the residual above its price ({counted}; closest: "
-            f"{closest[1] or 'none'} at {closest[0]:.2g} of its price)"
+            f"{closest[1]} at {closest[0]:.2g} of its price)"
+            if closest[1]
+            else "one input or one output, every residue is of rank one"
         )
     return A, B, C, D, step, extra
 

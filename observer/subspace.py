@@ -258,7 +258,7 @@ def n4sid(
             else None
         )
         if val is not None:
-            n, reason = val[0], f"{val[1]}; {reason}"
+            n, reason = val[0], f"{val[1]}; in place of {reason}"
         elif n_choice[5]:
             data_warnings.append(f"order=None is doubtful here: {reason}")
     i = _horizon(data, horizon, n, order)
