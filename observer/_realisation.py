@@ -109,16 +109,28 @@ def _realise(
     B = np.vstack(rows_B)
     C = np.hstack(cols_C)
     D = beta[lay.d_slice].T
-    n_modes = len(poles.s)
     counted = (
         f"chi2 against log(N_eff) = {price:.3g} per degree of freedom, the residual's "
         f"{float(np.mean(n_eff)):.4g} effective samples of {rows}"
     )
+    step = _ranks_step(len(poles.s), kept, rank_one, counted, closest, C.shape[1])
+    return A, B, C, D, step, extra
+
+
+def _ranks_step(
+    n_modes: int,
+    kept: list[str],
+    rank_one: bool,
+    counted: str,
+    closest: tuple[float, str],
+    n_states: int,
+) -> str:
+    """Say which residue ranks were kept, for the result's ``steps``."""
     if kept:
         step = (
             f"residues of rank one for {n_modes - len(kept)} of {n_modes} modes; "
             f"{len(kept)} keep more, the data supporting it (close or repeated modes, "
-            f"{C.shape[1]} states; {counted}): " + "; ".join(kept)
+            f"{n_states} states; {counted}): " + "; ".join(kept)
         )
     elif rank_one:
         step = (
@@ -132,7 +144,7 @@ def _realise(
             if closest[1]
             else "one input or one output, every residue is of rank one"
         )
-    return A, B, C, D, step, extra
+    return step
 
 
 def _mode_gram(blocks: list[_Block], sl: slice) -> FloatArray:
