@@ -1,12 +1,15 @@
-// The one module that knows the server's URLs and message shapes: the REST bodies of the
-// OpenAPI document and the websocket frames of server/messages.py (pinned by
-// tests/contract/messages.schema.json). It reads exactly those shapes, and nothing else: a
-// frame of another type or version is refused (counted in `stats.refused`), not guessed at.
+// The one module (with its parts api_alarms.js and api_ws.js) that knows the server's URLs and
+// message shapes: the REST bodies of the OpenAPI document and the websocket frames of
+// server/messages.py (pinned by tests/contract/messages.schema.json). It reads exactly those
+// shapes, and nothing else: a frame of another type or version is refused (counted in
+// `stats.refused`), not guessed at.
 
 import { alarmQuery, decodeAlarm } from "./api_alarms.js";
 import { QUANTITIES } from "./state.js";
 
 export { decodeAlarm };
+// The session's websocket lives in api_ws.js; its importers keep reading it from here.
+export { connectSession, stats } from "./api_ws.js";
 
 const API = "/api";
 /** The message-format version this dashboard reads (messages.VERSION). */
@@ -36,6 +39,9 @@ try {
 } catch {
   token = null; // no storage (private mode, or no window at all)
 }
+
+/** The bearer token this browser keeps (localStorage "modescope.token"), or null. */
+export const authToken = () => token;
 
 async function request(method, path, body, { form = false, total = false } = {}) {
   const headers = {};
@@ -151,7 +157,6 @@ export function decodeModelResponse(body) {
     source: "model",
   };
 }
-
 
 /**
  * Trend series {name: [TrendPoint]}, a name `{model}/{index}/{quantity}` (server/services/
@@ -325,78 +330,3 @@ export const api = {
   /** The names of one mode's trend series, as the server's trend store calls them. */
   modeSeries: (model, index) => QUANTITIES.map((q) => `${model}/${index}/${q}`),
 };
-
-// ------------------------------------------------------------------ websocket
-
-const REFUSED = new Set([4401, 4404]);
-
-/** Websocket frames received, bytes, frames refused (not of the schema), ms spent on them. */
-export const stats = { frames: 0, bytes: 0, refused: 0, ms: 0 };
-
-/**
- * Open the session's websocket; reconnects with back-off until `close()`.
- * onFrame receives decoded frames with `gaps` (sequence numbers missed on this connection);
- * onState receives "connecting" | "open" | "closed".
- */
-export function connectSession(id, { onFrame, onState }) {
-  let ws = null;
-  let closed = false;
-  let delay = 500;
-  let timer = null;
-  let lastSeq = null;
-  let gaps = 0;
-  const receive = (ev) => {
-    if (closed) return; // a frame of the previous session, still in flight
-    const t0 = performance.now();
-    let frame;
-    try {
-      frame = decodeFrame(JSON.parse(ev.data));
-    } catch (err) {
-      stats.refused += 1;
-      console.warn("refused a websocket frame:", err.message);
-      return;
-    }
-    stats.frames += 1;
-    stats.bytes += ev.data.length;
-    if (lastSeq !== null && frame.seq > lastSeq + 1) gaps += frame.seq - lastSeq - 1;
-    // after a `dropped` frame the newest rows come again at its seq: never go back
-    lastSeq = lastSeq === null ? frame.seq : Math.max(lastSeq, frame.seq);
-    frame.gaps = gaps;
-    onFrame(frame);
-    stats.ms += performance.now() - t0;
-  };
-  const open = () => {
-    if (closed) return;
-    onState("connecting");
-    const proto = window.location.protocol === "https:" ? "wss:" : "ws:";
-    const q = token ? `?token=${enc(token)}` : "";
-    ws = new WebSocket(`${proto}//${window.location.host}/ws/sessions/${enc(id)}${q}`);
-    ws.onopen = () => {
-      delay = 500;
-      onState("open");
-    };
-    ws.onmessage = receive;
-    ws.onclose = (ev) => {
-      ws = null;
-      if (closed) return;
-      // The server's final refusals (server/routes/ws.py): no such session (4404), a token
-      // refused (4401). Retrying would not change the answer; anything else is retried.
-      if (REFUSED.has(ev.code)) {
-        onState("closed");
-        return;
-      }
-      onState("connecting");
-      timer = window.setTimeout(open, delay);
-      delay = Math.min(delay * 2, 8000);
-    };
-  };
-  open();
-  return {
-    close() {
-      closed = true;
-      if (timer) window.clearTimeout(timer);
-      if (ws) ws.close();
-      onState("closed");
-    },
-  };
-}

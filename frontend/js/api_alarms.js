@@ -36,6 +36,11 @@ export function decodeAlarm(a) {
     shelve_reason: a.shelve_reason || "",
     suppressed_by: a.suppressed_by || "",
     message: a.message,
+    // How many times it went pending (blips that resolved without firing are counted here, not
+    // given rows), and whether it chatters (fired and cleared 3 times in 10 min: latched firing
+    // until acknowledged).
+    episodes: Number.isInteger(a.episodes) && a.episodes > 0 ? a.episodes : 1,
+    chattering: a.chattering === true,
     // Which pass over the data raised it (a looping replay starts session time again each pass).
     pass_number: a.pass_number,
     since_utc: a.since_utc,

@@ -1,7 +1,11 @@
-"""Helpers of the end-to-end tests: a small valid model document and recordings of its plant."""
+"""Helpers of the end-to-end tests: a small valid model document, recordings of its plant, the
+setup most dashboard modules share (that model with a steady and a drifting recording) and the
+session bar's start."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -9,7 +13,24 @@ import httpx
 import numpy as np
 from scipy.linalg import expm, solve_discrete_are
 
-__all__ = ["Page", "Server", "model_document", "upload_recording", "write_ambient_recording"]
+__all__ = [
+    "DAMPING",
+    "FREQS_HZ",
+    "Page",
+    "PlantSetup",
+    "Server",
+    "close_tab",
+    "model_document",
+    "plant_setup",
+    "remove_model",
+    "start_session",
+    "upload_recording",
+    "write_ambient_recording",
+]
+
+#: the two modes of the shared e2e plant, Hz, and their damping ratios
+FREQS_HZ = (0.5, 1.3)
+DAMPING = (0.02, 0.03)
 
 
 class Server:
@@ -102,14 +123,16 @@ def write_ambient_recording(
     duration_s: float,
     drift_from_s: float | None = None,
     drift_rel: float = 0.0,
+    drift_modes: tuple[int, ...] = (0,),
     excitation_rms: float = 0.0,
     seed: int = 1,
 ) -> Path:
     """Write an ambient (no excitation) MCAP recording of the e2e plant.
 
     The plant is :func:`model_document`'s, driven by its innovation noise; from
-    ``drift_from_s`` on, the first mode's frequency is ``(1 + drift_rel)`` times the
-    reference (a step drift, as a warming inverted pendulum shifts its resonance). With
+    ``drift_from_s`` on, the frequency of each mode of ``drift_modes`` (the first by default)
+    is ``(1 + drift_rel)`` times the reference (a step drift, as a warming inverted pendulum
+    shifts its resonance). With
     ``excitation_rms`` > 0, white noise drives ``xCorr`` (an open-loop experiment).
     """
     from recordings import RecordingWriter
@@ -117,7 +140,8 @@ def write_ambient_recording(
     fs = 50.0
     n = round(duration_s * fs)
     ref = model_document(freqs_hz, damping)
-    drifted = model_document((freqs_hz[0] * (1 + drift_rel), *freqs_hz[1:]), damping)
+    moved = tuple(f * (1 + drift_rel) if i in drift_modes else f for i, f in enumerate(freqs_hz))
+    drifted = model_document(moved, damping)
     k_drift = n if drift_from_s is None else round(drift_from_s * fs)
     rng = np.random.default_rng(seed)
     S = np.array(ref["noise_covariance"])
@@ -134,7 +158,8 @@ def write_ambient_recording(
     zeros = np.zeros(n)
     meta = {
         "excitation": "xCorr" if excitation_rms > 0 else "none",
-        "description": "e2e plant" + (", step drift of mode 0" if drift_from_s else ""),
+        "description": "e2e plant"
+        + (f", step drift of modes {list(drift_modes)}" if drift_from_s else ""),
     }
     with RecordingWriter(path, suspension="WE", sample_rate_hz=fs, metadata=meta) as w:
         w.write_block(
@@ -153,3 +178,84 @@ def upload_recording(server: Server, path: Path) -> str:
         )
     assert r.status_code == 201, r.text
     return str(r.json()["id"])
+
+
+@dataclass(frozen=True)
+class PlantSetup:
+    """The shared e2e plant on the server: its model and two 900 s recordings of it."""
+
+    model: str
+    steady: str  # at the reference
+    drift: str  # mode 0 steps up by 8 % at 150 s
+
+
+def _stem(name: str) -> str:
+    return "-".join(name.split())
+
+
+def plant_setup(
+    server: Server, directory: Path, name: str, *, steady_s: float = 900.0
+) -> Iterator[PlantSetup]:
+    """Upload the model of :data:`FREQS_HZ` and its steady and drifting recordings; yield them.
+
+    The body of a module-scoped fixture (``yield from plant_setup(...)``). Every e2e module
+    shares one server, so afterwards the sessions that ran the model and the model itself are
+    deleted (recordings have no DELETE; their names carry ``name``). The steady recording
+    lasts ``steady_s``.
+    """
+    r = server.http.post("/api/models", json=model_document(FREQS_HZ, DAMPING, name=name))
+    assert r.status_code == 201, r.text
+    model = str(r.json()["id"])
+    steady = write_ambient_recording(
+        directory / f"{_stem(name)}-steady.mcap",
+        freqs_hz=FREQS_HZ,
+        damping=DAMPING,
+        duration_s=steady_s,
+    )
+    drift = write_ambient_recording(
+        directory / f"{_stem(name)}-drift.mcap",
+        freqs_hz=FREQS_HZ,
+        damping=DAMPING,
+        # 900 s: the CUSUM calibrated to 1 false alarm per mode per 30 days needs more of the
+        # drifted data than 450 s to fire
+        duration_s=900.0,
+        drift_from_s=150.0,
+        drift_rel=0.08,
+        seed=2,
+    )
+    yield PlantSetup(model, upload_recording(server, steady), upload_recording(server, drift))
+    remove_model(server, model)
+
+
+def remove_model(server: Server, model: str) -> None:
+    """Delete every session that runs ``model``, then the model (the e2e server is shared)."""
+    for s in server.http.get("/api/sessions").json():
+        if model in s["models"]:
+            assert server.http.delete(f"/api/sessions/{s['id']}").status_code in (204, 404)
+    assert server.http.delete(f"/api/models/{model}").status_code == 204
+
+
+def start_session(page: Any, models: list[str] | str, recording: str, speed: str) -> str:
+    """Start a session from the session bar with only ``models`` ticked; return its id."""
+    chosen = {models} if isinstance(models, str) else set(models)
+    page.wait_for_selector(
+        f"[data-testid=source-select] option[value='{recording}']", state="attached"
+    )
+    page.select_option("[data-testid=source-select]", recording)
+    page.select_option("[data-testid=speed-select]", speed)
+    for m in chosen:
+        page.locator(f"[data-testid=model-list] tr[data-model='{m}']").wait_for()
+    for box in page.locator("[data-testid=model-list] tr[data-model] input[type=checkbox]").all():
+        model = box.locator("xpath=ancestor::tr").get_attribute("data-model")
+        box.set_checked(model in chosen)
+    page.click("[data-testid=start]")
+    page.wait_for_selector("[data-testid=connection]:text('connected')")
+    return str(page.evaluate("() => window.modescope.sessionId()"))
+
+
+def close_tab(tab: Page) -> None:
+    """Leave a dashboard tab as a test found it: its alarm dialog closed, its session stopped."""
+    if tab.page.locator("#alarm-dialog[open]").count():
+        tab.page.keyboard.press("Escape")
+    if tab.page.is_enabled("[data-testid=stop]"):
+        tab.page.click("[data-testid=stop]")

@@ -12,12 +12,11 @@ from __future__ import annotations
 
 import re
 from collections.abc import Iterator
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import pytest
-from e2e_support import Page, Server, model_document, upload_recording, write_ambient_recording
+from e2e_support import Page, PlantSetup, Server, close_tab, plant_setup, start_session
 
 from server import messages as m
 
@@ -25,64 +24,19 @@ pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 
 ROOT = Path(__file__).resolve().parents[2]
 AXE = ROOT / "tests" / "node" / "node_modules" / "axe-core" / "axe.min.js"
-FREQS_HZ = (0.5, 1.3)
-DAMPING = (0.02, 0.03)
 # WCAG 2.1 AA for this dashboard (issue 15): no text below 13 px at 1440 px wide.
 MIN_TEXT_PX = 13.0
 
 
-@dataclass(frozen=True)
-class Setup:
-    model: str
-    steady: str
-    drift: str
-
-
 @pytest.fixture(scope="module")
-def setup(server: Server, tmp_path_factory: pytest.TempPathFactory) -> Setup:
-    r = server.http.post("/api/models", json=model_document(FREQS_HZ, DAMPING, name="e2e kb"))
-    assert r.status_code == 201, r.text
-    d = tmp_path_factory.mktemp("kb-recordings")
-    steady = write_ambient_recording(
-        d / "kb-steady.mcap", freqs_hz=FREQS_HZ, damping=DAMPING, duration_s=900.0
-    )
-    drift = write_ambient_recording(
-        d / "kb-drift.mcap",
-        freqs_hz=FREQS_HZ,
-        damping=DAMPING,
-        # 900 s as the session tests': the CUSUM calibrated to 1 false alarm per mode per
-        # 30 days needs more of the drifted data than 450 s to fire
-        duration_s=900.0,
-        drift_from_s=150.0,
-        drift_rel=0.08,
-        seed=2,
-    )
-    return Setup(
-        str(r.json()["id"]), upload_recording(server, steady), upload_recording(server, drift)
-    )
+def setup(server: Server, tmp_path_factory: pytest.TempPathFactory) -> Iterator[PlantSetup]:
+    yield from plant_setup(server, tmp_path_factory.mktemp("kb-recordings"), "e2e kb")
 
 
 @pytest.fixture
 def tab(dashboard: Page) -> Iterator[Page]:
     yield dashboard
-    if dashboard.page.locator("#alarm-dialog[open]").count():
-        dashboard.page.keyboard.press("Escape")
-    if dashboard.page.is_enabled("[data-testid=stop]"):
-        dashboard.page.click("[data-testid=stop]")
-
-
-def _start(page: Any, setup: Setup, recording: str, speed: str) -> str:
-    page.wait_for_selector(
-        f"[data-testid=source-select] option[value='{recording}']", state="attached"
-    )
-    page.select_option("[data-testid=source-select]", recording)
-    page.select_option("[data-testid=speed-select]", speed)
-    for box in page.locator("[data-testid=model-list] tr[data-model] input[type=checkbox]").all():
-        model = box.locator("xpath=ancestor::tr").get_attribute("data-model")
-        box.set_checked(model == setup.model)
-    page.click("[data-testid=start]")
-    page.wait_for_selector("[data-testid=connection]:text('connected')")
-    return str(page.evaluate("() => window.modescope.sessionId()"))
+    close_tab(dashboard)
 
 
 def _alarm_frame(sid: str, model: str, k: int, n: int) -> str:
@@ -106,7 +60,7 @@ def _renders(page: Any, panel: str) -> int:
     return int(page.evaluate("(p) => (window.modescope.stats()[p] || { n: 0 }).n", panel))
 
 
-def test_focus_survives_100_updates_of_the_alarm_list(tab: Page, setup: Setup) -> None:
+def test_focus_survives_100_updates_of_the_alarm_list(tab: Page, setup: PlantSetup) -> None:
     p = tab.page
     sockets: list[Any] = []
 
@@ -115,7 +69,7 @@ def test_focus_survives_100_updates_of_the_alarm_list(tab: Page, setup: Setup) -
         sockets.append(ws)
 
     p.route_web_socket(re.compile(r"/ws/sessions/"), relay)
-    sid = _start(p, setup, setup.steady, "1")
+    sid = start_session(p, setup.model, setup.steady, "1")
     assert sockets
     for k in range(5):
         sockets[-1].send(_alarm_frame(sid, setup.model, k, 0))
@@ -143,9 +97,9 @@ def test_focus_survives_100_updates_of_the_alarm_list(tab: Page, setup: Setup) -
     p.keyboard.press("Escape")
 
 
-def test_rows_take_focus_and_act_on_enter(tab: Page, setup: Setup) -> None:
+def test_rows_take_focus_and_act_on_enter(tab: Page, setup: PlantSetup) -> None:
     p = tab.page
-    _start(p, setup, setup.steady, "10")
+    start_session(p, setup.model, setup.steady, "10")
     rows = p.locator(f"[data-testid=mode-table] tr[data-model='{setup.model}']")
     rows.nth(1).wait_for()
     # A mode row: Tab reaches it, Enter selects it (its trend).
@@ -173,10 +127,10 @@ def test_rows_take_focus_and_act_on_enter(tab: Page, setup: Setup) -> None:
 
 
 def test_space_on_a_focused_button_presses_it_and_does_not_pause(
-    tab: Page, setup: Setup, server: Server
+    tab: Page, setup: PlantSetup, server: Server
 ) -> None:
     p = tab.page
-    sid = _start(p, setup, setup.steady, "10")
+    sid = start_session(p, setup.model, setup.steady, "10")
     p.wait_for_selector("[data-testid=session-state]:text('playing')")
     p.focus(".seg button[data-q=phase_deg]")
     p.keyboard.press("Space")
@@ -217,10 +171,12 @@ _SMALL_TEXT = """(min) => {
 }"""
 
 
-def test_the_dashboard_reads_at_1440_and_axe_finds_nothing_serious(tab: Page, setup: Setup) -> None:
+def test_the_dashboard_reads_at_1440_and_axe_finds_nothing_serious(
+    tab: Page, setup: PlantSetup
+) -> None:
     p = tab.page
     p.set_viewport_size({"width": 1440, "height": 900})
-    _start(p, setup, setup.drift, "0")
+    start_session(p, setup.model, setup.drift, "0")
     # A firing alarm, mode rows, the Bode grid and Fig. 6: every kind of text on the page.
     p.locator("[data-testid=alarm-active] li[data-state=firing]").first.wait_for(timeout=90_000)
     p.wait_for_selector("[data-testid=session-state]:text('finished')", timeout=90_000)

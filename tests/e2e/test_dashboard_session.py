@@ -7,87 +7,49 @@ import re
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
-from e2e_support import Page, Server, model_document, write_ambient_recording
+from e2e_support import (
+    DAMPING,
+    FREQS_HZ,
+    Page,
+    PlantSetup,
+    Server,
+    close_tab,
+    model_document,
+    plant_setup,
+    remove_model,
+    start_session,
+    upload_recording,
+    write_ambient_recording,
+)
 from websockets.sync.client import connect
 
 # A replay takes a few seconds of wall time per test.
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 
-FREQS_HZ = (0.5, 1.3)
-DAMPING = (0.02, 0.03)
-
 
 @dataclass(frozen=True)
-class Setup:
-    model: str
-    steady: str  # recording at the reference
-    drift: str  # recording whose first mode steps up in frequency
+class Setup(PlantSetup):
     excited: str  # an open-loop experiment: white noise on xCorr
 
 
-def _upload_recording(server: Server, path: Path) -> str:
-    with path.open("rb") as f:
-        r = server.http.post(
-            "/api/recordings", files={"file": (path.name, f, "application/octet-stream")}
-        )
-    assert r.status_code == 201, r.text
-    return str(r.json()["id"])
-
-
 @pytest.fixture(scope="module")
-def setup(server: Server, tmp_path_factory: pytest.TempPathFactory) -> Setup:
-    doc = model_document(FREQS_HZ, DAMPING, name="e2e session model")
-    r = server.http.post("/api/models", json=doc)
-    assert r.status_code == 201, r.text
-    model = str(r.json()["id"])
+def setup(server: Server, tmp_path_factory: pytest.TempPathFactory) -> Iterator[Setup]:
     d = tmp_path_factory.mktemp("recordings")
-    steady = write_ambient_recording(
-        d / "steady.mcap", freqs_hz=FREQS_HZ, damping=DAMPING, duration_s=1200.0
-    )
-    drift = write_ambient_recording(
-        d / "drift.mcap",
-        freqs_hz=FREQS_HZ,
-        damping=DAMPING,
-        duration_s=900.0,
-        drift_from_s=150.0,
-        drift_rel=0.08,
-        seed=2,
-    )
-    excited = write_ambient_recording(
-        d / "excited.mcap",
-        freqs_hz=FREQS_HZ,
-        damping=DAMPING,
-        duration_s=400.0,
-        excitation_rms=1.0,
-        seed=3,
-    )
-    return Setup(
-        model,
-        _upload_recording(server, steady),
-        _upload_recording(server, drift),
-        _upload_recording(server, excited),
-    )
-
-
-def _start(page: Page, setup: Setup, recording: str, speed: str) -> str:
-    """Start a session from the session bar with only the e2e model ticked."""
-    p = page.page
-    p.wait_for_selector(
-        f"[data-testid=source-select] option[value='{recording}']", state="attached"
-    )
-    p.select_option("[data-testid=source-select]", recording)
-    p.select_option("[data-testid=speed-select]", speed)
-    for box in p.locator("[data-testid=model-list] tr[data-model] input[type=checkbox]").all():
-        model = box.locator("xpath=ancestor::tr").get_attribute("data-model")
-        box.set_checked(model == setup.model)
-    p.click("[data-testid=start]")
-    p.wait_for_selector("[data-testid=connection]:text('connected')")
-    return str(p.evaluate("() => window.modescope.sessionId()"))
+    # steady for 1200 s: at 100x a joining tab still finds it running
+    for plant in plant_setup(server, d, "e2e session model", steady_s=1200.0):
+        excited = write_ambient_recording(
+            d / "excited.mcap",
+            freqs_hz=FREQS_HZ,
+            damping=DAMPING,
+            duration_s=400.0,
+            excitation_rms=1.0,
+            seed=3,
+        )
+        yield Setup(plant.model, plant.steady, plant.drift, upload_recording(server, excited))
 
 
 def _points(page: Page) -> int:
@@ -144,18 +106,14 @@ def _selected_mode_view(page: Page) -> dict[str, Any]:
 @pytest.fixture
 def tab(dashboard: Page) -> Iterator[Page]:
     yield dashboard
-    # Free the two cores: stop whatever session the test started.
-    if dashboard.page.locator("#alarm-dialog[open]").count():
-        dashboard.page.keyboard.press("Escape")
-    if dashboard.page.is_enabled("[data-testid=stop]"):
-        dashboard.page.click("[data-testid=stop]")
+    close_tab(dashboard)  # free the two cores: stop whatever session the test started
 
 
 def test_trends_grow_pause_holds_and_seek_moves_the_clock(
     tab: Page, setup: Setup, server: Server
 ) -> None:
     p = tab.page
-    sid = _start(tab, setup, setup.steady, "10")
+    sid = start_session(tab.page, setup.model, setup.steady, "10")
     # One row per mode of the model, with the model's reference frequency.
     rows = p.locator(f"[data-testid=mode-table] tr[data-model='{setup.model}']")
     rows.nth(len(FREQS_HZ) - 1).wait_for()
@@ -244,7 +202,7 @@ def test_drift_fires_an_alarm_that_can_be_acknowledged(
     p = tab.page
     assert not p.is_checked("#cue-toggle")  # the cue is off by default
     p.check("#cue-toggle")
-    sid = _start(tab, setup, setup.drift, "0")  # as fast as possible
+    sid = start_session(tab.page, setup.model, setup.drift, "0")  # as fast as possible
     firing = p.locator(
         f"[data-testid=alarm-active] li[data-state=firing][data-model='{setup.model}']"
     )
@@ -347,7 +305,7 @@ def test_bode_matrix_draws_the_measured_dots_beside_the_model_lines(
         )
         == 0
     )
-    _start(tab, setup, setup.excited, "0")
+    start_session(tab.page, setup.model, setup.excited, "0")
     # The session's Welch H1 estimate arrives after a minute of data: dots beside the lines.
     p.wait_for_function(
         "() => Number(document.querySelector('[data-testid=bode-plot]').dataset.measured) > 0",
@@ -386,7 +344,8 @@ def test_a_tab_joining_a_running_replay_starts_its_trend_from_the_server_history
     tab: Page, setup: Setup, server: Server
 ) -> None:
     p = tab.page
-    sid = _start(tab, setup, setup.steady, "100")  # 1200 s in 12 s: still running at the join
+    # 1200 s in 12 s: still running at the join
+    sid = start_session(tab.page, setup.model, setup.steady, "100")
     p.wait_for_function(
         "() => Number(document.querySelector('[data-testid=clock]').dataset.position) > 120"
     )
@@ -434,7 +393,7 @@ def test_modes_the_server_does_not_track_are_greyed_with_its_reason(
     p = tab.page
     p.reload()
     p.wait_for_selector("body[data-ready='1']")
-    sid = _start(tab, Setup(mid, setup.steady, setup.drift, setup.excited), setup.steady, "0")
+    sid = start_session(p, mid, setup.steady, "0")
     p.wait_for_selector("[data-testid=session-state]:text('finished')", timeout=60_000)
     # What the server says (the latest modes frame, sent first to a new client) is what the
     # rows show, once the table has drawn its last frame.
@@ -473,3 +432,4 @@ def test_modes_the_server_does_not_track_are_greyed_with_its_reason(
     # The trend shows a tracked mode, not the greyed one.
     assert p.locator("[data-testid=mode-table] tr.selected").get_attribute("data-tracked") == "true"
     tab.screenshot("untracked")
+    remove_model(server, mid)  # the e2e server is shared: leave it without this model

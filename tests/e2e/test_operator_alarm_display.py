@@ -17,20 +17,17 @@ import json
 import re
 import tempfile
 from collections.abc import Iterator
-from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import Any
 
 import pytest
-from e2e_support import Page, Server, model_document, upload_recording, write_ambient_recording
+from e2e_support import Page, PlantSetup, Server, close_tab, plant_setup, start_session
 
 from server import messages as m
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 
-FREQS_HZ = (0.5, 1.3)
-DAMPING = (0.02, 0.03)
 # Screenshots of the three sizes go outside the repository (the closing note describes them).
 SHOTS = Path(tempfile.gettempdir()) / "modescope-alarm-shots"
 
@@ -40,58 +37,15 @@ def _shots() -> None:
     SHOTS.mkdir(exist_ok=True)
 
 
-@dataclass(frozen=True)
-class Setup:
-    model: str
-    steady: str
-    drift: str
-
-
 @pytest.fixture(scope="module")
-def setup(server: Server, tmp_path_factory: pytest.TempPathFactory) -> Setup:
-    r = server.http.post("/api/models", json=model_document(FREQS_HZ, DAMPING, name="e2e ops"))
-    assert r.status_code == 201, r.text
-    d = tmp_path_factory.mktemp("ops-recordings")
-    steady = write_ambient_recording(
-        d / "ops-steady.mcap", freqs_hz=FREQS_HZ, damping=DAMPING, duration_s=900.0
-    )
-    drift = write_ambient_recording(
-        d / "ops-drift.mcap",
-        freqs_hz=FREQS_HZ,
-        damping=DAMPING,
-        # 900 s as the session tests': the CUSUM calibrated to 1 false alarm per mode per
-        # 30 days needs more of the drifted data than 450 s to fire
-        duration_s=900.0,
-        drift_from_s=150.0,
-        drift_rel=0.08,
-        seed=2,
-    )
-    return Setup(
-        str(r.json()["id"]), upload_recording(server, steady), upload_recording(server, drift)
-    )
+def setup(server: Server, tmp_path_factory: pytest.TempPathFactory) -> Iterator[PlantSetup]:
+    yield from plant_setup(server, tmp_path_factory.mktemp("ops-recordings"), "e2e ops")
 
 
 @pytest.fixture
 def tab(dashboard: Page) -> Iterator[Page]:
     yield dashboard
-    if dashboard.page.locator("#alarm-dialog[open]").count():
-        dashboard.page.keyboard.press("Escape")
-    if dashboard.page.is_enabled("[data-testid=stop]"):
-        dashboard.page.click("[data-testid=stop]")
-
-
-def _start(page: Any, setup: Setup, recording: str, speed: str) -> str:
-    page.wait_for_selector(
-        f"[data-testid=source-select] option[value='{recording}']", state="attached"
-    )
-    page.select_option("[data-testid=source-select]", recording)
-    page.select_option("[data-testid=speed-select]", speed)
-    for box in page.locator("[data-testid=model-list] tr[data-model] input[type=checkbox]").all():
-        model = box.locator("xpath=ancestor::tr").get_attribute("data-model")
-        box.set_checked(model == setup.model)
-    page.click("[data-testid=start]")
-    page.wait_for_selector("[data-testid=connection]:text('connected')")
-    return str(page.evaluate("() => window.modescope.sessionId()"))
+    close_tab(dashboard)
 
 
 def _relay(page: Any) -> list[Any]:
@@ -155,11 +109,11 @@ def _active_order(page: Any) -> list[str]:
 
 
 def test_isa_states_each_a_shape_and_word_firing_first_and_a_click_opens_the_trend(
-    tab: Page, setup: Setup
+    tab: Page, setup: PlantSetup
 ) -> None:
     p = tab.page
     sockets = _relay(p)
-    sid = _start(p, setup, setup.steady, "1")
+    sid = start_session(p, setup.model, setup.steady, "1")
     p.locator(f"[data-testid=mode-table] tr[data-model='{setup.model}']").nth(1).wait_for()
     for a in _states(setup.model):
         sockets[-1].send(_frame(sid, a))
@@ -228,11 +182,11 @@ def test_isa_states_each_a_shape_and_word_firing_first_and_a_click_opens_the_tre
 
 
 def test_a_model_wide_alarm_shows_once_at_the_model_not_on_every_mode_row(
-    tab: Page, setup: Setup
+    tab: Page, setup: PlantSetup
 ) -> None:
     p = tab.page
     sockets = _relay(p)
-    sid = _start(p, setup, setup.steady, "1")
+    sid = start_session(p, setup.model, setup.steady, "1")
     rows = p.locator(f"[data-testid=mode-table] tr[data-model='{setup.model}']")
     rows.nth(1).wait_for()
     health = _info(
@@ -266,7 +220,7 @@ def _page_body(url: str, total: int) -> list[dict[str, Any]]:
     return out
 
 
-def test_history_filters_and_pages_ask_the_server(tab: Page, setup: Setup) -> None:
+def test_history_filters_and_pages_ask_the_server(tab: Page, setup: PlantSetup) -> None:
     p = tab.page
     asked: list[str] = []
 
@@ -280,7 +234,7 @@ def test_history_filters_and_pages_ask_the_server(tab: Page, setup: Setup) -> No
         )
 
     p.route(re.compile(r"/api/sessions/[^/]+/alarms\?.*order=newest"), history)
-    _start(p, setup, setup.steady, "1")
+    start_session(p, setup.model, setup.steady, "1")
     p.wait_for_selector("[data-testid=history-count]:text('1–50 of 120')")
     assert p.locator("[data-testid=alarm-history] tbody tr").count() == 50
     assert "offset=0" in asked[-1]
@@ -309,7 +263,7 @@ def test_history_filters_and_pages_ask_the_server(tab: Page, setup: Setup) -> No
 
 
 def test_wall_layout_shows_12_active_rows_and_every_column_without_scrolling(
-    tab: Page, setup: Setup
+    tab: Page, setup: PlantSetup
 ) -> None:
     p = tab.page
     p.set_viewport_size({"width": 2560, "height": 1440})
@@ -322,7 +276,7 @@ def test_wall_layout_shows_12_active_rows_and_every_column_without_scrolling(
         ),
     )
     sockets = _relay(p)
-    sid = _start(p, setup, setup.steady, "1")
+    sid = start_session(p, setup.model, setup.steady, "1")
     p.locator(f"[data-testid=mode-table] tr[data-model='{setup.model}']").nth(1).wait_for()
     for k in range(14):
         a = _info(setup.model, f"w{k}", mode=k % 2, since_s=100.0 + k, acknowledged=k % 3 == 0)
@@ -377,10 +331,12 @@ def _tab_to(page: Any, selector: str, limit: int = 80) -> int:
     raise AssertionError(f"Tab never reached {selector}")
 
 
-def test_operator_task_with_the_keyboard_alone(tab: Page, setup: Setup, server: Server) -> None:
+def test_operator_task_with_the_keyboard_alone(
+    tab: Page, setup: PlantSetup, server: Server
+) -> None:
     """Find the worst alarm, acknowledge it with a reason, open its trend: keys only."""
     p = tab.page
-    sid = _start(p, setup, setup.drift, "0")
+    sid = start_session(p, setup.model, setup.drift, "0")
     p.locator("[data-testid=alarm-active] li[data-isa=firing_unacknowledged]").first.wait_for(
         timeout=90_000
     )

@@ -4,8 +4,8 @@
 
 import { api } from "../api.js";
 import { state } from "../state.js";
-import { $, errorText, fmtClock, fmtDuration } from "../ui.js";
-import { alarmText, utcText } from "./alarm_view.js";
+import { $, el, errorText, fmtClock, fmtDuration } from "../ui.js";
+import { TAGS, alarmTags, alarmText, utcText } from "./alarm_view.js";
 
 /** The longest shelve the server takes (schemas.ShelveRequest): 7 days. */
 const MAX_SHELVE_S = 7 * 86400;
@@ -55,7 +55,9 @@ function updateUntil() {
 export function openAlarmDialog(a, action, done) {
   Object.assign(dialog, { alarm: a, action, done });
   $("#alarm-dialog-title").textContent = action === "ack" ? "Acknowledge alarm" : "Shelve alarm";
-  $("#alarm-dialog-what").textContent = alarmText(a, { model: true, message: true });
+  // what it is, then its chattering latch and episodes, each with what it means
+  const tags = alarmTags(a).map((t) => el("span", { class: "tag-line" }, t, ` ${TAGS[t.dataset.tag].help.replace(/^\w+: /, "— ")}`));
+  $("#alarm-dialog-what").replaceChildren(alarmText(a, { model: true, message: true }), ...tags);
   $("#shelve-fields").hidden = action !== "shelve";
   $("#alarm-reason").placeholder = action === "shelve" ? "required: why is it shelved?" : "why (stored with the alarm)";
   $("#alarm-reason").value = "";

@@ -4,7 +4,7 @@
 import { api, ApiError } from "../api.js";
 import { modelName, state } from "../state.js";
 import { $, el, errorText, fmt, reconcile, sevBadge, toast } from "../ui.js";
-import { ALARM_UNIT, KIND_TEXT, ackText, alarmModels, isaChip, raisedText } from "./alarm_view.js";
+import { ALARM_UNIT, KIND_TEXT, ackText, alarmModels, alarmTags, isaChip, raisedText } from "./alarm_view.js";
 
 /** Rows per page of the history. */
 export const PAGE = 50;
@@ -39,7 +39,9 @@ function historyRow(a) {
     el("td", { class: "l name col-model", title: name, text: name }),
     el("td", { text: a.mode ?? "–" }),
     el("td", { class: "l", title: KIND_TEXT[a.kind], text: a.kind === "observer_health" ? "health" : a.kind === "no_data" ? "no data" : a.kind }),
-    el("td", { class: "l" }, isaChip(a)),
+    // the state, then its chattering latch and pending episodes (not a column of their own:
+    // the wall shows every column)
+    el("td", { class: "l state" }, isaChip(a), ...alarmTags(a)),
     el("td", {}, sevBadge(a.severity, { pending: a.state === "pending" })),
     el("td", { title: `${fmt(a.value, 6)}${unit}`, text: fmt(a.value) }),
     el("td", { title: `${fmt(a.reference, 6)}${unit}`, text: fmt(a.reference) }),

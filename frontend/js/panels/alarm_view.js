@@ -35,8 +35,35 @@ export function isaChip(a) {
 // Newest first: a later pass, then a later session time (the first time it was raised).
 export const byRecency = (a, b) => b.pass_number - a.pass_number || (b.raised_s ?? 0) - (a.raised_s ?? 0);
 
-/** The active list's order: ISA state, then severity, then newest first. */
-export const byPriority = (a, b) => ISA_RANK[a.isa_state] - ISA_RANK[b.isa_state] || SEV_RANK[b.severity] - SEV_RANK[a.severity] || byRecency(a, b);
+/**
+ * The active list's order: ISA state, then severity, then a chattering alarm after the others,
+ * then newest first. A chattering alarm keeps its state and severity (a chattering MAJOR is
+ * still above a MINOR), but within them it goes below the alarms that fired once: it is latched
+ * firing by the chattering rule, a known nuisance (EEMUA 191) that must not sit above the
+ * alarm that needs the operator now, and its word and glyph say why it is still there.
+ */
+export const byPriority = (a, b) =>
+  ISA_RANK[a.isa_state] - ISA_RANK[b.isa_state] || SEV_RANK[b.severity] - SEV_RANK[a.severity] || Number(a.chattering) - Number(b.chattering) || byRecency(a, b);
+
+/** The chattering latch and the pending episodes, each a glyph and a word (not colour alone). */
+export const TAGS = {
+  chattering: { glyph: "≋", help: "chattering: it fired and cleared 3 times within 10 min of session time, so it stays firing (latched) until acknowledged and clear" },
+  episodes: { glyph: "↻", help: "episodes: how many times it went pending; blips that cleared before the hold time are counted here, not given rows of their own" },
+};
+
+/** "3 episodes" when it went pending more than once ("" when once). */
+export const episodesText = (a) => (a.episodes > 1 ? `${a.episodes} episodes` : "");
+
+/** The alarm's tags: the chattering latch and its episodes, as the list, history and dialog show them. */
+export function alarmTags(a) {
+  const out = [];
+  if (a.chattering) out.push(el("span", { class: "tag chatter", "data-tag": "chattering", title: TAGS.chattering.help }, el("span", { class: "glyph", "aria-hidden": "true", text: TAGS.chattering.glyph }), " chattering"));
+  if (a.episodes > 1) out.push(el("span", { class: "tag episodes", "data-tag": "episodes", title: TAGS.episodes.help }, el("span", { class: "glyph", "aria-hidden": "true", text: TAGS.episodes.glyph }), ` ${episodesText(a)}`));
+  return out;
+}
+
+/** The tags as words, for an aria-label or a tooltip ("" when none). */
+export const tagsText = (a) => [a.chattering ? "chattering" : "", episodesText(a)].filter(Boolean).join(", ");
 
 // What an alarm's value is, and its unit: the tracked frequency in Hz, the damping ratio (no
 // unit), the observer's mean NIS over its expected value.

@@ -9,7 +9,7 @@ import { SEV_RANK, keyOf, state } from "../state.js";
 import { $, el, errorText, onEnter, reconcile, sevBadge, toast } from "../ui.js";
 import { openAlarmDialog, wireAlarmDialog } from "./alarm_dialog.js";
 import { historyStale, loadAlarmHistory, updateModeFilter, wireAlarmHistory } from "./alarm_history.js";
-import { ISA, ackText, alarmText, byPriority, isActive, isaChip, raisedText, shelfText } from "./alarm_view.js";
+import { ISA, ackText, alarmTags, alarmText, byPriority, isActive, isaChip, raisedText, shelfText, tagsText } from "./alarm_view.js";
 import { selectMode } from "./modes.js";
 import { focusOn } from "./models.js";
 
@@ -104,13 +104,15 @@ function makeItem(id) {
     isaKey: "",
     badge: el("span"),
     badgeKey: "",
+    tags: el("span", { class: "tags", hidden: true }),
+    tagsKey: "",
     what: el("span", { class: "what" }),
     when: el("span", { class: "when clock" }),
     note: el("span", { class: "note" }),
     ack: el("button", { "data-testid": "ack", title: "Acknowledge, with a reason", onclick: dialog("ack") }),
     shelve: el("button", { "data-testid": "shelve", title: "Shelve for a time, with a reason", onclick: dialog("shelve"), text: "Shelve" }),
   };
-  it.li.append(it.isa, it.badge, it.what, it.when, it.note, it.ack, it.shelve);
+  it.li.append(it.isa, it.badge, it.tags, it.what, it.when, it.note, it.ack, it.shelve);
   return it;
 }
 
@@ -136,6 +138,12 @@ function activeItem(a) {
     it.badge = fresh;
     it.badgeKey = badgeKey;
   }
+  const tagsKey = tagsText(a);
+  if (tagsKey !== it.tagsKey) {
+    it.tags.replaceChildren(...alarmTags(a));
+    it.tags.hidden = !tagsKey;
+    it.tagsKey = tagsKey;
+  }
   it.what.textContent = alarmText(a);
   it.what.title = alarmText(a, { model: true, message: true });
   it.when.textContent = raisedText(a);
@@ -148,7 +156,7 @@ function activeItem(a) {
   it.note.title = shelved ? `shelved by ${a.shelved_by}: ${a.shelve_reason}` : note;
   it.ack.disabled = a.acknowledged;
   it.ack.textContent = a.acknowledged ? "acked" : "Ack";
-  it.li.setAttribute("aria-label", `${ISA[a.isa_state].word}, ${a.severity}: ${alarmText(a, { model: true })}, raised ${raisedText(a)}`);
+  it.li.setAttribute("aria-label", `${ISA[a.isa_state].word}, ${a.severity}${tagsKey ? `, ${tagsKey}` : ""}: ${alarmText(a, { model: true })}, raised ${raisedText(a)}`);
   return it.li;
 }
 
