@@ -301,7 +301,8 @@ export const api = {
     if (suspension) fd.append("suspension", suspension);
     return decodeRecording(await request("POST", "/recordings", fd, { form: true }));
   },
-  startIdentification: (recordings, order, name) => request("POST", "/identifications", { recordings, order, name }),
+  /** `inputs`: the coils in the model's input order, or null for the recording's (all of them). */
+  startIdentification: (recordings, order, name, inputs = null) => request("POST", "/identifications", { recordings, inputs, order, name }),
   /** IdentificationStatus: {id, state, progress, model, error}. */
   getIdentification: (id) => request("GET", `/identifications/${enc(id)}`),
   listSessions: async () => (await request("GET", "/sessions")).map((s) => decodeSession(s)),

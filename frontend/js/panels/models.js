@@ -180,11 +180,13 @@ export async function startIdentification() {
   }
   const orderText = $("#ident-order").value.trim();
   const order = orderText ? Number(orderText) : null;
+  // the inputs in the order given (the model's, and Fig. 6's columns); none: the recording's
+  const inputs = $("#ident-inputs").value.split(/[\s,]+/).filter(Boolean);
   const names = recs.map((id) => state.recordings.find((r) => r.id === id)?.name || id);
-  const name = `N4SID ${order ? `order ${order}` : "auto order"} · ${names.join(" + ")}`;
+  const name = `N4SID ${order ? `order ${order}` : "auto order"} · ${names.join(" + ")}${inputs.length ? ` · ${inputs.join(", ")}` : ""}`;
   let job;
   try {
-    job = await api.startIdentification(recs, order, name);
+    job = await api.startIdentification(recs, order, name, inputs.length ? inputs : null);
   } catch (err) {
     say("msg error", errorText(err));
     return;
