@@ -11,6 +11,7 @@ from typing import Any
 
 import httpx
 import numpy as np
+import pytest
 from scipy.linalg import expm, solve_discrete_are
 
 __all__ = [
@@ -19,6 +20,7 @@ __all__ = [
     "Page",
     "PlantSetup",
     "Server",
+    "axe_violations",
     "close_tab",
     "model_document",
     "plant_setup",
@@ -27,6 +29,9 @@ __all__ = [
     "upload_recording",
     "write_ambient_recording",
 ]
+
+#: axe-core, the npm package of tests/node (``make node-deps``)
+AXE = Path(__file__).resolve().parents[1] / "node" / "node_modules" / "axe-core" / "axe.min.js"
 
 #: the two modes of the shared e2e plant, Hz, and their damping ratios
 FREQS_HZ = (0.5, 1.3)
@@ -259,3 +264,21 @@ def close_tab(tab: Page) -> None:
         tab.page.keyboard.press("Escape")
     if tab.page.is_enabled("[data-testid=stop]"):
         tab.page.click("[data-testid=stop]")
+
+
+def axe_violations(page: Any) -> list[dict[str, Any]]:
+    """axe-core's serious and critical violations on the page as it is now (injected with
+    Playwright's ``add_script_tag``): their rule, impact and first five elements with why."""
+    if not AXE.is_file():
+        pytest.fail("tests/node/node_modules/axe-core is missing: run `make node-deps`")
+    page.add_script_tag(path=str(AXE))
+    result = page.evaluate("async () => await axe.run(document, { resultTypes: ['violations'] })")
+    return [
+        {
+            "id": v["id"],
+            "impact": v["impact"],
+            "nodes": [(n["target"], n.get("failureSummary", "")) for n in v["nodes"]][:5],
+        }
+        for v in result["violations"]
+        if v["impact"] in ("serious", "critical")
+    ]

@@ -2,28 +2,33 @@
 alone, text is large enough at 1440 px and axe-core finds no serious or critical violation.
 
 axe-core is the npm package of tests/node (``make node-deps``), injected into the page with
-Playwright's ``add_script_tag``. Updates are injected into the session's real websocket with
-Playwright's ``route_web_socket``: frames built with the server's pydantic models, sent to the
-page beside the server's own. (This module uploads a model: it runs after
-test_dashboard_models.py, whose first test reads the page with no model yet.)
+Playwright's ``add_script_tag`` (e2e_support.axe_violations). Updates are injected into the
+session's real websocket with Playwright's ``route_web_socket``: frames built with the server's
+pydantic models, sent to the page beside the server's own. The module's model and its sessions
+are deleted after it (e2e_support.plant_setup): every e2e module shares the server.
 """
 
 from __future__ import annotations
 
 import re
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import pytest
-from e2e_support import Page, PlantSetup, Server, close_tab, plant_setup, start_session
+from e2e_support import (
+    Page,
+    PlantSetup,
+    Server,
+    axe_violations,
+    close_tab,
+    plant_setup,
+    start_session,
+)
 
 from server import messages as m
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
 
-ROOT = Path(__file__).resolve().parents[2]
-AXE = ROOT / "tests" / "node" / "node_modules" / "axe-core" / "axe.min.js"
 # WCAG 2.1 AA for this dashboard (issue 15): no text below 13 px at 1440 px wide.
 MIN_TEXT_PX = 13.0
 
@@ -144,18 +149,6 @@ def test_space_on_a_focused_button_presses_it_and_does_not_pause(
     p.wait_for_selector("[data-testid=session-state]:text('paused')")
 
 
-def _axe(page: Any) -> list[dict[str, Any]]:
-    if not AXE.is_file():
-        pytest.fail("tests/node/node_modules/axe-core is missing: run `make node-deps`")
-    page.add_script_tag(path=str(AXE))
-    result = page.evaluate("async () => await axe.run(document, { resultTypes: ['violations'] })")
-    return [
-        {"id": v["id"], "impact": v["impact"], "nodes": [n["target"] for n in v["nodes"]][:5]}
-        for v in result["violations"]
-        if v["impact"] in ("serious", "critical")
-    ]
-
-
 _SMALL_TEXT = """(min) => {
     const out = [];
     for (const e of document.querySelectorAll("body *")) {
@@ -186,9 +179,9 @@ def test_the_dashboard_reads_at_1440_and_axe_finds_nothing_serious(
     tab.screenshot("reading-1440")
     small = p.evaluate(_SMALL_TEXT, MIN_TEXT_PX)
     assert small == [], small
-    assert _axe(p) == []
+    assert axe_violations(p) == []
     # The page before any session, too.
     p.click("[data-testid=stop]")
     p.wait_for_selector("[data-testid=session-state]:text('no session')")
-    assert _axe(p) == []
+    assert axe_violations(p) == []
     assert p.evaluate(_SMALL_TEXT, MIN_TEXT_PX) == []

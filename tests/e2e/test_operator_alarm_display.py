@@ -2,8 +2,9 @@
 
 ISA-18.2 states each with its own shape and word, in the order firing, then cleared and
 unacknowledged, newest first within a severity; a click or Enter opens the mode's trend;
-model-wide alarms once, at the model; the history's filters and pages; the wall layout at
-2560x1440; one whole operator task with the keyboard alone; a shelve stated in both clocks.
+model-wide alarms once, at the model; the history's filters and pages; one whole operator
+task with the keyboard alone; a shelve stated in both clocks. (The wall layout at 2560x1440 is
+test_wall_layout.py's.)
 
 Alarms in many states at once are injected into the session's real websocket (Playwright's
 ``route_web_socket``) as frames built with the server's own pydantic models, so their ISA
@@ -260,66 +261,6 @@ def test_history_filters_and_pages_ask_the_server(tab: Page, setup: PlantSetup) 
     assert "state=cleared_unacknowledged" in asked[-1]
     assert "kind=damping" in asked[-1]
     assert "severity=MAJOR" in asked[-1]
-
-
-def test_wall_layout_shows_12_active_rows_and_every_column_without_scrolling(
-    tab: Page, setup: PlantSetup
-) -> None:
-    p = tab.page
-    p.set_viewport_size({"width": 2560, "height": 1440})
-    p.route(
-        re.compile(r"/api/sessions/[^/]+/alarms\?.*order=newest"),
-        lambda route: route.fulfill(
-            status=200,
-            headers={"Content-Type": "application/json", "X-Total-Count": "14"},
-            body=json.dumps(_page_body(route.request.url, 14)),
-        ),
-    )
-    sockets = _relay(p)
-    sid = start_session(p, setup.model, setup.steady, "1")
-    p.locator(f"[data-testid=mode-table] tr[data-model='{setup.model}']").nth(1).wait_for()
-    for k in range(14):
-        a = _info(setup.model, f"w{k}", mode=k % 2, since_s=100.0 + k, acknowledged=k % 3 == 0)
-        sockets[-1].send(_frame(sid, a))
-    p.wait_for_function(
-        "() => document.querySelectorAll('[data-testid=alarm-active] li[data-alarm]').length === 14"
-    )
-    p.wait_for_selector("[data-testid=history-count]:text('1–14 of 14')")
-    p.wait_for_timeout(500)  # plots settle
-    fit = p.evaluate(
-        """() => {
-            const inside = (e, box) => {
-                const r = e.getBoundingClientRect();
-                return r.height > 0 && r.top >= box.top - 1 && r.bottom <= box.bottom + 1
-                    && r.left >= box.left - 1 && r.right <= box.right + 1;
-            };
-            const view = {top: 0, left: 0, bottom: innerHeight, right: innerWidth};
-            const list = document.querySelector('[data-testid=alarm-active]');
-            const lb = list.getBoundingClientRect();
-            const rows = [...list.querySelectorAll('li[data-alarm]')]
-                .filter((li) => inside(li, lb) && inside(li, view)).length;
-            const hist = document.querySelector('#alarm-history-box').getBoundingClientRect();
-            const heads = [...document.querySelectorAll('#alarm-history thead th')]
-                .filter((th) => getComputedStyle(th).display !== 'none');
-            const cut = heads.filter((th) => !inside(th, hist) || !inside(th, view))
-                .map((th) => th.textContent);
-            const cells = [...document.querySelectorAll('#alarm-history tbody tr:first-child td')]
-                .filter((td) => getComputedStyle(td).display !== 'none')
-                .filter((td) => !inside(td, hist)).length;
-            const buttons = [...list.querySelectorAll('li[data-alarm] button')]
-                .filter((b) => inside(b, lb)).filter((b) => !inside(b, view)).length;
-            return {scroll: document.scrollingElement.scrollHeight, inner: innerHeight, rows,
-                    cut, cells, buttons, heads: heads.map((th) => th.textContent)};
-        }"""
-    )
-    p.screenshot(path=str(SHOTS / "wall-2560x1440.png"))
-    assert fit["scroll"] <= fit["inner"], fit
-    assert fit["rows"] >= 12, fit
-    assert "ref" in fit["heads"]
-    assert "ack" in fit["heads"]
-    assert fit["cut"] == [], fit
-    assert fit["cells"] == 0, fit
-    assert fit["buttons"] == 0, fit
 
 
 def _tab_to(page: Any, selector: str, limit: int = 80) -> int:

@@ -108,6 +108,12 @@ export function updateModeFilter() {
 }
 
 export function wireAlarmHistory() {
+  // The history scrolls inside its box and its rows take no focus: the box does, so the
+  // keyboard can scroll it (axe-core's scrollable-region-focusable).
+  const box = $("#alarm-history-box");
+  box.tabIndex = 0;
+  box.setAttribute("role", "region");
+  box.setAttribute("aria-label", "Alarm history, newest first");
   for (const name of ["mode", "kind", "severity", "state"]) {
     $(`#hf-${name}`).addEventListener("change", () => {
       view.offset = 0;

@@ -85,16 +85,18 @@ export function utcText(iso, { seconds = false } = {}) {
 }
 
 /**
- * What an alarm is about, most telling first (mode, quantity, value against reference), so a
- * narrow list still shows it; the model's name only when several models alarm.
+ * What an alarm is about, most telling first, so a narrow list still shows it: the model's name
+ * when several models alarm (two models watching one plant raise the same mode's alarm: the
+ * name tells their rows apart, and at the end it was cut off), then mode, quantity, value
+ * against reference.
  */
 export function alarmText(a, { model = alarmModels().size > 1, message = false } = {}) {
   const mode = a.mode === null ? (a.model === "*" ? "session · " : "whole model · ") : `mode ${a.mode} · `;
   const unit = ALARM_UNIT[a.kind];
   const val = a.value !== null ? ` ${fmt(a.value)}${unit}` : "";
   const ref = a.reference !== null ? ` (ref ${fmt(a.reference)}${unit})` : "";
-  const who = model && a.model !== "*" ? ` · ${modelName(state, a.model)}` : "";
-  return `${mode}${KIND_TEXT[a.kind]}${val}${ref}${who}${message && a.message ? `\n${a.message}` : ""}`;
+  const who = model && a.model !== "*" ? `${modelName(state, a.model)} · ` : "";
+  return `${who}${mode}${KIND_TEXT[a.kind]}${val}${ref}${message && a.message ? `\n${a.message}` : ""}`;
 }
 
 /** Who acknowledged it, why and when ("" when nobody did). */
