@@ -14,6 +14,7 @@ from fastapi.staticfiles import StaticFiles
 from .handlers import install_error_handlers
 from .routes import (
     controller,
+    fleet,
     health,
     identifications,
     models,
@@ -77,7 +78,17 @@ def create_app(settings: Settings | None = None, *, clock: Clock | None = None) 
     app.state.settings = settings
     app.state.hub = hub
     install_error_handlers(app)
-    for mod in (health, models, controller, recordings, references, identifications, sessions, ws):
+    for mod in (
+        health,
+        models,
+        controller,
+        recordings,
+        references,
+        identifications,
+        sessions,
+        ws,
+        fleet,
+    ):
         app.include_router(mod.router)
     app.include_router(alarm_stats_router)
     _mount_frontend(app)

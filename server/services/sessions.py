@@ -117,6 +117,8 @@ class Session:
         self._stopping = False
         self._last_status_wall = -math.inf
         self.ready = asyncio.Event()
+        #: clock time the session last took a sample (the fleet's data age); None before
+        self.last_data_s: float | None = None
 
     # ------------------------------------------------------------------ views
     @property
@@ -252,7 +254,10 @@ class Session:
                 async with self._lock:
                     if self.state is not SessionState.PLAYING:  # paused while we waited
                         continue
+                    before = self.position_s
                     events = await self.worker.advance(self._target_s, fast=fast)
+                    if self.position_s > before:
+                        self.last_data_s = self.clock.now()
                     self._handle(events)
             except WorkerDiedError as exc:
                 self.detail = str(exc)
@@ -353,6 +358,7 @@ class Session:
         """Feed live samples (live sessions only)."""
         async with self._lock:
             events = await self.worker.feed(signals)
+            self.last_data_s = self.clock.now()
             self._handle(events)
         if self.clock.now() - self._last_status_wall >= 1.0:
             self._last_status_wall = self.clock.now()
