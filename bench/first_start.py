@@ -59,6 +59,22 @@ async def watch(base: str, t0: float, timeout_s: float) -> dict[str, float]:
                 out["first firing alarm"] = time.monotonic() - t0
                 out["  its session time s"] = float(msg.get("t", float("nan")))
                 print(f"  alarm: {a.get('message')}")
+    # the demo's other suspensions are built after the first one runs: until they run too
+    async with httpx.AsyncClient(base_url=base, timeout=5.0) as c:
+        while time.monotonic() - t0 < timeout_s:
+            try:
+                h = (await c.get("/api/health")).json()
+            except httpx.TransportError:  # a busy server: ask again
+                await asyncio.sleep(0.5)
+                continue
+            members = h.get("demo", {}).get("members", {})
+            for name, phase in members.items():
+                key = f"{name} {phase}"
+                if key not in out and (phase == "running" or phase.startswith("failed")):
+                    out[key] = time.monotonic() - t0
+            if all(p == "running" or p.startswith("failed") for p in members.values()):
+                break
+            await asyncio.sleep(0.5)
     return out
 
 

@@ -78,13 +78,16 @@ def write_demo(
     step_stop_s: float = math.inf,
     step_factor: float = 1.0,
     parts: str = "all",
+    variation: float = 0.0,
 ) -> DemoSet:
     """Write the demo set: the paper's three 1800 s experiments and a drifting ambient session.
 
-    Files: ``WE_exc_xCorr.mcap``, ``WE_exc_zCorr.mcap``, ``WE_exc_tyCorr.mcap`` and
-    ``WE_ambient_temperature_drift.mcap``, each with ``.truth.json`` beside it, and
-    ``WE_plant.truth.json`` (the plant's analytic modes). The plant is the nominal one
-    (:func:`superattenuator_plant` with ``seed``), the loops open.
+    Files (for ``suspension`` WE): ``WE_exc_xCorr.mcap``, ``WE_exc_zCorr.mcap``,
+    ``WE_exc_tyCorr.mcap`` and ``WE_ambient_temperature_drift.mcap``, each with
+    ``.truth.json`` beside it, and ``WE_plant.truth.json`` (the plant's analytic modes). The
+    plant is :func:`superattenuator_plant` with ``seed`` and ``variation`` (0: the nominal
+    plant of the seed; 1: the seed's member of the simulator's family, as a second
+    suspension of the paper, WI beside WE, differs from the first), the loops open.
 
     Parameters
     ----------
@@ -106,12 +109,14 @@ def write_demo(
         Write only the excitations or only the ambient session (the same files as
         ``"all"``, so two processes can write them side by side); the returned paths of
         the part not written are where ``"all"`` puts them.
+    variation : float
+        In [0, 1]: how far the plant lies from the nominal one (:mod:`.family`).
     """
     if parts not in ("all", "experiments", "ambient"):
         raise RecordingError(f"parts must be all, experiments or ambient, not {parts!r}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    plant = superattenuator_plant(seed)
+    plant = superattenuator_plant(seed, variation=variation)
     truth: dict[str, Path] = {}
     experiments = _write_experiments(
         out, plant, seed, experiment_s, ambient_s, suspension, progress, truth, parts != "ambient"

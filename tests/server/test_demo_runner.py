@@ -60,3 +60,56 @@ def test_a_failed_session_is_left_alone(tmp_path: Any) -> None:
     # in a thread of its own: a browser test's Playwright may hold this thread's loop
     run_async(lambda: asyncio.wait_for(_runner(tmp_path)._slow_down(sess), 5.0))
     assert sess.speeds == []
+
+
+class _FakeSessions:
+    def __init__(self) -> None:
+        self.calls: list[tuple[str, list[str], float, str]] = []
+
+    async def create_replay(
+        self, recording: str, models: list[str], *, speed: float, loop: bool, sid: str
+    ) -> Any:
+        assert loop
+        self.calls.append((recording, models, speed, sid))
+        return SimpleNamespace(id=sid)
+
+
+def _two_member_runner(tmp: Any, *, wi_ready: bool) -> tuple[DemoRunner, _FakeSessions]:
+    import json
+
+    from server.services.demo import DEMO_MEMBERS
+
+    root = tmp / "demo"
+    root.mkdir()
+    for m in DEMO_MEMBERS if wi_ready else DEMO_MEMBERS[:1]:
+        info = {"ambient_id": f"{m.prefix}ambient", "model_id": f"model-{m.suspension}"}
+        (root / m.ready).write_text(json.dumps(info))
+    settings: Any = SimpleNamespace(demo_speed=120.0, data_dir=tmp, demo_fast_start=False)
+    sessions = _FakeSessions()
+    none: Any = None
+    runner = DemoRunner(settings=settings, sessions=sessions, recordings=none, models=none)  # type: ignore[arg-type]
+    return runner, sessions
+
+
+def test_the_demo_replays_both_suspensions_we_first(tmp_path: Any) -> None:
+    runner, sessions = _two_member_runner(tmp_path, wi_ready=True)
+    run_async(lambda: asyncio.wait_for(runner._run(), 5.0))
+    assert sessions.calls == [
+        ("demo-ambient", ["model-WE"], 120.0, "demo"),
+        ("demo-WI-ambient", ["model-WI"], 120.0, "demo-WI"),
+    ]
+    assert runner.state["state"] == "running"
+    assert runner.state["members"] == {"WE": "running", "WI": "running"}
+
+
+def test_a_failed_second_suspension_leaves_the_first_running(tmp_path: Any) -> None:
+    runner, sessions = _two_member_runner(tmp_path, wi_ready=False)
+
+    async def broken(member: Any) -> dict[str, Any]:
+        raise RuntimeError(f"no plant for {member.suspension}")
+
+    runner._build = broken  # type: ignore[method-assign]
+    run_async(lambda: asyncio.wait_for(runner._run(), 5.0))
+    assert [c[3] for c in sessions.calls] == ["demo"]
+    assert runner.state["state"] == "running"
+    assert runner.state["members"]["WI"] == "failed: RuntimeError: no plant for WI"
