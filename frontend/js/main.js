@@ -7,6 +7,7 @@ import { drawMessage } from "./plots.js";
 import { mark, start, timings, urgent } from "./scheduler.js";
 import { state } from "./state.js";
 import { $, toast } from "./ui.js";
+import { fleetRoute } from "./fleet_route.js";
 import { wireAlarmStats } from "./panels/alarm_stats.js";
 import { cue, refreshAlarms, renderAlarms, wireAlarms } from "./panels/alarms.js";
 import { wireController } from "./panels/controller.js";
@@ -90,12 +91,16 @@ async function pollHealth() {
 }
 
 async function main() {
+  const route = await fleetRoute(); // several suspensions: `/` is the fleet page
+  if (route.redirected) return;
   wire();
   drawMessage($("#trend-plot"), "Start a session, then pick a mode in the table.");
   await Promise.all([loadModels(), pollHealth()]);
   await loadRecordings();
-  // Open on the demo's replay when it runs, so the first look shows a live dashboard.
-  const demo = state.live.find((x) => x.id === "demo");
+  // Open on the suspension's session (from the fleet), else on the demo's replay when it
+  // runs, so the first look shows a live dashboard.
+  if (route.error) toast(route.error);
+  const demo = state.live.find((x) => x.id === (route.session ?? "demo"));
   if (demo && !state.session) {
     $("#source-select").value = `live:${demo.id}`;
     joinLive(demo.id);
