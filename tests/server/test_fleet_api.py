@@ -129,7 +129,8 @@ def test_a_suspension_known_only_by_a_model_has_no_data(client: TestClient) -> N
 
 
 @pytest.mark.parametrize(
-    "name", ["..%2F..%2Fetc", "W%2FE", "W%5CE", "%2E%2E", "W..E", "WE.json", "a" * 40, "W%20E", "%00"]
+    "name",
+    ["..%2F..%2Fetc", "W%2FE", "W%5CE", "%2E%2E", "W..E", "WE.json", "a" * 40, "W%20E", "%00"],
 )
 def test_a_suspension_name_with_path_characters_is_a_clear_422(
     client: TestClient, name: str
