@@ -135,7 +135,8 @@ class DemoRunner:
 
     def start(self) -> None:
         """Start the background task (returns at once)."""
-        self.state = {"state": "starting", "progress": 0.0, "detail": None, "members": {}}
+        members = {m.suspension: "queued" for m in DEMO_MEMBERS}
+        self.state = {"state": "starting", "progress": 0.0, "detail": None, "members": members}
         self.task = asyncio.create_task(self._run(), name="demo")
 
     async def stop(self) -> None:
