@@ -161,7 +161,7 @@ def _measure(browser: Any, base: str, size: dict[str, int], args: argparse.Names
     errors: list[str] = []
     page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
     page.on("pageerror", lambda e: errors.append(f"uncaught: {e}"))
-    page.goto(base + "/")
+    page.goto(base + "/?suspension=WE")  # the demo has two suspensions: / is the fleet
     page.wait_for_selector("body[data-ready='1']")
     page.wait_for_selector(
         "[data-testid=source-select] option[value='demo-ambient']", state="attached"
