@@ -6,6 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Path, Query
 
+from ..schemas import errors
 from ..schemas_fleet import FleetMember, FleetResponse
 from ..services.fleet import DEFAULT_STALE_AFTER_S, fleet_member, fleet_members
 from ._deps import HubDep
@@ -22,7 +23,11 @@ StaleAfter = Annotated[
 ]
 
 
-@router.get("/fleet", summary="Every suspension: modes, alarms, observer health, data age")
+@router.get(
+    "/fleet",
+    summary="Every suspension: modes, alarms, observer health, data age",
+    responses=errors(422),
+)
 async def fleet(hub: HubDep, stale_after_s: StaleAfter = DEFAULT_STALE_AFTER_S) -> FleetResponse:
     """One entry per suspension known by a model, a recording or a running session."""
     members = fleet_members(
@@ -38,7 +43,7 @@ async def fleet(hub: HubDep, stale_after_s: StaleAfter = DEFAULT_STALE_AFTER_S) 
 @router.get(
     "/fleet/{suspension:path}",
     summary="One suspension's fleet entry",
-    responses={404: {"description": "No such suspension"}, 422: {"description": "Bad name"}},
+    responses=errors(404, 422),
 )
 async def fleet_suspension(
     suspension: Annotated[str, Path(description="e.g. WE")],
