@@ -15,6 +15,7 @@ from .handlers import install_error_handlers
 from .routes import (
     compare,
     controller,
+    fleet,
     health,
     identifications,
     models,
@@ -88,6 +89,7 @@ def create_app(settings: Settings | None = None, *, clock: Clock | None = None) 
         identifications,
         sessions,
         ws,
+        fleet,
     ):
         app.include_router(mod.router)
     app.include_router(alarm_stats_router)
