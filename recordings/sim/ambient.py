@@ -23,7 +23,7 @@ from .loops import DampingLoops, closed_loop_modes, closed_loop_system, damping_
 from .plant import Plant
 from .scenarios import ReadoutFault, Scenario, scenario_named
 from .sessions import DEMO_T0_NS, Simulation, plant_truth
-from .timedomain import band_noise, ground_motion, mm, n_samples, run_modal
+from .timedomain import accelerometer_noise, band_noise, ground_motion, mm, n_samples, run_modal
 
 __all__ = ["simulate_ambient"]
 
@@ -88,8 +88,12 @@ def _readout_gain(d: _Drive, a: int) -> FloatArray:
 
 def _run(
     plant: Plant, sc: Scenario, d: _Drive, seg: int, loops: DampingLoops | None
-) -> tuple[FloatArray, FloatArray, list[dict[str, Any]]]:
-    """Run the pieces; return the readouts before noise, the corrections' states, tracks."""
+) -> tuple[FloatArray, FloatArray, list[dict[str, Any]], FloatArray]:
+    """Run the pieces: readouts before noise, corrections' states, tracks, accelerometers.
+
+    The accelerometers' readouts are before noise and without the drives' feedthrough
+    (the corrections are known only after the run).
+    """
     total = d.t_s.size
     cuts = set(range(0, total, seg))
     if loops is not None and d.fault is not None and 0 < d.fault.k0 < total:
@@ -97,6 +101,7 @@ def _run(
     edges = [*sorted(cuts), total]
     y = np.empty((3, total))
     xk = np.zeros((3, total))
+    acc = np.empty((3, total))
     state = np.zeros(plant.n_states + (3 if loops is not None else 0))
     tracks: list[dict[str, Any]] = []
     current, key, system, system_for = plant, None, None, None
@@ -123,7 +128,8 @@ def _run(
             zs, state = run_modal(A_cl, mm(B_cl, np.vstack([d.r[:, a:b], g, noise[:, a:b]])), state)
             xs, xk[:, a:b] = zs[: plant.n_states], zs[plant.n_states :]
         y[:, a:b] = mm(current.C_y, xs) - mm(current.S_g, g)
-    return y, xk, tracks
+        acc[:, a:b] = mm(current.C_acc, xs) + mm(current.G_acc, g)
+    return y, xk, tracks, acc
 
 
 def simulate_ambient(
@@ -137,6 +143,7 @@ def simulate_ambient(
     warmup_s: float = 200.0,
     t0_ns: int = DEMO_T0_NS,
     loops: DampingLoops | str | None = None,
+    accelerometers: bool = False,
 ) -> Simulation:
     """Simulate an ambient monitoring session, stationary or with a scenario.
 
@@ -162,6 +169,9 @@ def simulate_ambient(
         damping loops, designed for ``plant`` by :func:`damping_loops` with ``"closed"``
         and kept as designed while a scenario changes the plant. The recorded coil
         signals are then the loops' corrections plus the calibration drive.
+    accelerometers : bool
+        Also simulate the top-ring accelerometers (``Simulation.acc``, their own random
+        stream: the other signals are the same either way).
 
     Returns
     -------
@@ -186,7 +196,7 @@ def simulate_ambient(
     noise = plant.lvdt_noise[:, None] * rng.standard_normal((3, total))
     drive = _Drive(t_s, r, g, noise, sc.readout_fault(t_s, plant, rng), warm)
     seg = max(1, round(segment_s * fs)) if sc.varying else total
-    y, xk, tracks = _run(plant, sc, drive, seg, closed)
+    y, xk, tracks, acc = _run(plant, sc, drive, seg, closed)
     y += noise
     if drive.fault is not None:
         drive.fault.apply(y)
@@ -194,6 +204,12 @@ def simulate_ambient(
     if closed is not None:
         _, _, C_k, D_k = closed.state_space()
         u = r + mm(C_k, xk) + mm(D_k, y)
+    acc_out = None
+    if accelerometers:
+        acc += mm(plant.D_acc, u) + accelerometer_noise(
+            np.random.default_rng((seed, 0xACC)), total, plant
+        )
+        acc_out = acc[:, warm:]
     truth = {
         "kind": "ambient",
         "excitation": "none" if excitation_rms <= 0 else "calibration",
@@ -206,4 +222,4 @@ def simulate_ambient(
         "plant": plant_truth(plant),
         **({} if closed is None else {"loops": closed.truth()}),
     }
-    return Simulation(u[:, warm:], y[:, warm:], fs, t0_ns, truth, excitation="none")
+    return Simulation(u[:, warm:], y[:, warm:], fs, t0_ns, truth, excitation="none", acc=acc_out)

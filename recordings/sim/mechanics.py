@@ -68,6 +68,12 @@ class PlantParameters:
     ground_microseism_m: float = 4e-7
     ground_microseism_hz: float = 0.25
     ground_yaw_rad: float = 3e-8
+    # top-ring accelerometers (three tangential at 120 degrees, like the LVDTs)
+    accelerometer_radius_m: float = 0.45
+    acc_noise_asd_ms2: float = 1e-8  # white floor, m/s^2/sqrt(Hz)
+    acc_noise_asd_rads2: float = 2e-8  # yaw combination's floor, rad/s^2/sqrt(Hz)
+    acc_noise_corner_hz: float = 0.1  # below it the noise rises as 1/f (amplitude)
+    ring_tilt_per_leg_tilt: float = 1e-3  # ring tilt over the legs' tilt (x - ground) / L
 
 
 @dataclass(frozen=True, eq=False)
@@ -85,6 +91,10 @@ class Mechanics:
         Virtual drive to generalized force on the ring (true coils, nominal combination).
     readout : (3, 3) array
         Ring (x, z, ty) to virtual readout (true LVDTs, nominal combination).
+    acc_readout : (3, 3) array
+        Ring acceleration (x, z, ty) to virtual accelerometer readout (true accelerometers,
+        nominal combination); their calibration errors are drawn from their own stream,
+        so adding them left every LVDT and coil draw of a seed as it was.
     """
 
     M: FloatArray
@@ -93,6 +103,7 @@ class Mechanics:
     top: list[int]
     drive: FloatArray
     readout: FloatArray
+    acc_readout: FloatArray
 
 
 def chain_matrices(
@@ -242,6 +253,14 @@ def build_mechanics(params: PlantParameters, rng_seed: int, temperature_k: float
         sen_angles + pr.calibration_angle_error_rad * rng.uniform(-1, 1, 3),
         1 + pr.calibration_gain_error * rng.uniform(-1, 1, 3),
     )
+    acc_rng = np.random.default_rng((rng_seed, 0xACC))
+    acc_angles = nominal
+    Acc_nom = _tangential_matrix(pr.accelerometer_radius_m, acc_angles, np.ones(3))
+    Acc_true = _tangential_matrix(
+        pr.accelerometer_radius_m,
+        acc_angles + pr.calibration_angle_error_rad * acc_rng.uniform(-1, 1, 3),
+        1 + pr.calibration_gain_error * acc_rng.uniform(-1, 1, 3),
+    )
     return Mechanics(
         M=M,
         K=K,
@@ -249,6 +268,7 @@ def build_mechanics(params: PlantParameters, rng_seed: int, temperature_k: float
         top=top,
         drive=A_true.T @ np.linalg.inv(A_nom.T),  # virtual drive -> generalized force on ring
         readout=np.linalg.inv(S_nom) @ S_true,  # ring (x, z, ty) -> virtual readout
+        acc_readout=np.linalg.inv(Acc_nom) @ Acc_true,
     )
 
 

@@ -20,13 +20,21 @@ from observer import FloatArray, StateSpaceModel
 
 from ..errors import RecordingError
 from .family import FREQUENCY_SPREAD, family_parameters
-from .mechanics import N_STAGES, PlantParameters, build_mechanics, modes_and_damping
+from .mechanics import G_MS2, N_STAGES, PlantParameters, build_mechanics, modes_and_damping
 
-__all__ = ["INPUT_NAMES", "OUTPUT_NAMES", "Plant", "PlantMode", "superattenuator_plant"]
+__all__ = [
+    "ACC_NAMES",
+    "INPUT_NAMES",
+    "OUTPUT_NAMES",
+    "Plant",
+    "PlantMode",
+    "superattenuator_plant",
+]
 
 
 INPUT_NAMES: Final = ("xCorr", "zCorr", "tyCorr")
 OUTPUT_NAMES: Final = ("xLvdt", "zLvdt", "tyLvdt")
+ACC_NAMES: Final = ("xAcc", "zAcc", "tyAcc")
 
 
 @dataclass(frozen=True)
@@ -78,6 +86,12 @@ class Plant:
         Zero-order-hold equivalents at ``sample_rate_hz``.
     modes : tuple of PlantMode
         Sorted by frequency.
+    C_acc, D_acc, G_acc : (3, 30), (3, 3), (3, 3) arrays
+        State, virtual drive and ground to the virtual accelerometer readouts
+        (m/s^2, m/s^2, rad/s^2), tilt coupling included.
+    acc_noise_asd : (3,) array
+        The accelerometers' white noise floor, per sqrt(Hz); it rises as ``1/f`` below
+        ``params.acc_noise_corner_hz``.
     """
 
     params: PlantParameters
@@ -97,6 +111,10 @@ class Plant:
     G_d: FloatArray
     modes: tuple[PlantMode, ...]
     lvdt_noise: FloatArray
+    C_acc: FloatArray
+    D_acc: FloatArray
+    G_acc: FloatArray
+    acc_noise_asd: FloatArray
     ip_temperature_k: float = 0.0
     variation: float = 0.0
     extras: dict[str, Any] = field(default_factory=dict)
@@ -122,6 +140,19 @@ class Plant:
             input_names=INPUT_NAMES,
             output_names=OUTPUT_NAMES,
             name="superattenuator plant (truth)",
+        )
+
+    def accelerometer_state_space(self) -> StateSpaceModel:
+        """Return the discrete plant from the virtual drives to the accelerometers."""
+        return StateSpaceModel(
+            A=self.A_d,
+            B=self.B_d,
+            C=self.C_acc,
+            D=self.D_acc,
+            dt_s=self.dt_s,
+            input_names=INPUT_NAMES,
+            output_names=ACC_NAMES,
+            name="superattenuator plant, accelerometers (truth)",
         )
 
     def poles_continuous(self) -> NDArray[np.complex128]:
@@ -303,6 +334,14 @@ def _assemble(
     C_y = np.zeros((3, 2 * nd))
     C_y[:, b.top] = b.readout
     A_d, BG = _zoh(A_c, np.hstack([B_c, G_c]), 1.0 / fs)
+    # accelerometers: S_a (q''_top + T (q_top - ground)), T the tilt term g kappa / L
+    tilt = np.diag([G_MS2 * pr.ring_tilt_per_leg_tilt / pr.ip_leg_length_m] * 2 + [0.0])
+    acc_rows = [nd + i for i in b.top]
+    C_acc = A_c[acc_rows, :].copy()
+    C_acc[:, b.top] += tilt
+    C_acc = b.acc_readout @ C_acc
+    D_acc = b.acc_readout @ B_c[acc_rows, :]
+    G_acc = b.acc_readout @ (G_c[acc_rows, :] - tilt)
     names = _mode_names(groups)
     modes = tuple(
         PlantMode(
@@ -333,6 +372,12 @@ def _assemble(
         G_d=BG[:, 3:],
         modes=modes,
         lvdt_noise=np.array([pr.lvdt_noise_m, pr.lvdt_noise_m, pr.lvdt_noise_rad]),
+        C_acc=C_acc,
+        D_acc=D_acc,
+        G_acc=G_acc,
+        acc_noise_asd=np.array(
+            [pr.acc_noise_asd_ms2, pr.acc_noise_asd_ms2, pr.acc_noise_asd_rads2]
+        ),
         ip_temperature_k=ip_temperature_k,
         variation=variation,
     )

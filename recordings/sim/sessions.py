@@ -19,8 +19,16 @@ import scipy.signal as sig
 from observer import FloatArray
 
 from ..errors import RecordingError
-from .plant import INPUT_NAMES, OUTPUT_NAMES, Plant
-from .timedomain import band_noise, ground_motion, mm, n_samples, run_modal
+from .plant import ACC_NAMES, INPUT_NAMES, OUTPUT_NAMES, Plant
+from .timedomain import (
+    accelerometer_noise,
+    accelerometer_readout,
+    band_noise,
+    ground_motion,
+    mm,
+    n_samples,
+    run_modal,
+)
 
 __all__ = [
     "DEMO_T0_NS",
@@ -44,6 +52,9 @@ class Simulation:
         Virtual drives xCorr, zCorr, tyCorr (N, N, N m).
     y : (3, N) array
         Virtual readouts xLvdt, zLvdt, tyLvdt (m, m, rad).
+    acc : (3, N) array or None
+        Virtual accelerometer readouts xAcc, zAcc, tyAcc (m/s^2, m/s^2, rad/s^2), when
+        simulated (``accelerometers=True``); written to ``/S/accelerometers``.
     sample_rate_hz : float
     t0_ns : int
         Time of the first sample, ns since the Unix epoch.
@@ -57,6 +68,7 @@ class Simulation:
     t0_ns: int
     truth: dict[str, Any]
     excitation: str = "none"
+    acc: FloatArray | None = None
 
     @property
     def duration_s(self) -> float:
@@ -67,6 +79,8 @@ class Simulation:
         """Return the signals by contract name, for :meth:`RecordingWriter.write_block`."""
         out = {n: self.u[i] for i, n in enumerate(INPUT_NAMES)}
         out.update({n: self.y[i] for i, n in enumerate(OUTPUT_NAMES)})
+        if self.acc is not None:
+            out.update({n: self.acc[i] for i, n in enumerate(ACC_NAMES)})
         return out
 
 
@@ -82,6 +96,7 @@ def plant_truth(plant: Plant) -> dict[str, Any]:
         "n_states": plant.n_states,
         "inputs": list(INPUT_NAMES),
         "outputs": list(OUTPUT_NAMES),
+        "accelerometers": list(ACC_NAMES),
         "modes": plant.mode_table(),
     }
     if plant.variation > 0:
@@ -145,6 +160,7 @@ def simulate_experiment(
     warmup_s: float = 200.0,
     t0_ns: int = DEMO_T0_NS,
     with_snr: bool = False,
+    accelerometers: bool = False,
 ) -> Simulation:
     """Simulate one of the paper's open-loop experiments.
 
@@ -167,6 +183,9 @@ def simulate_experiment(
         Time of the first sample.
     with_snr : bool
         Put each mode's :func:`mode_snr_db` and ``excited`` flag in the truth.
+    accelerometers : bool
+        Also simulate the top-ring accelerometers (``Simulation.acc``); their noise has
+        its own random stream, so the LVDT and coil signals are the same either way.
 
     Returns
     -------
@@ -186,6 +205,11 @@ def simulate_experiment(
     x, _ = run_modal(plant.A_d, mm(plant.B_d, u) + mm(plant.G_d, g), np.zeros(plant.n_states))
     y = mm(plant.C_y, x) - mm(plant.S_g, g)
     y += plant.lvdt_noise[:, None] * rng.standard_normal(y.shape)
+    acc = None
+    if accelerometers:
+        acc = accelerometer_readout(plant, x, u, g)
+        acc += accelerometer_noise(np.random.default_rng((seed, 0xACC)), acc.shape[1], plant)
+        acc = acc[:, warm:]
     snr = mode_snr_db(plant, drive, level, band_hz, seed=seed + 7919) if with_snr else None
     truth = {
         "kind": "experiment",
@@ -198,4 +222,4 @@ def simulate_experiment(
         "duration_s": n / fs,
         "plant": plant_truth(plant),
     }
-    return Simulation(u[:, warm:], y[:, warm:], fs, t0_ns, truth, excitation=drive)
+    return Simulation(u[:, warm:], y[:, warm:], fs, t0_ns, truth, excitation=drive, acc=acc)

@@ -16,7 +16,15 @@ from observer import ComplexArray, FloatArray
 from ..errors import RecordingError
 from .plant import Plant
 
-__all__ = ["band_noise", "ground_motion", "mm", "n_samples", "run_modal"]
+__all__ = [
+    "accelerometer_noise",
+    "accelerometer_readout",
+    "band_noise",
+    "ground_motion",
+    "mm",
+    "n_samples",
+    "run_modal",
+]
 
 
 _EIG_CACHE: dict[int, tuple[FloatArray, ComplexArray, ComplexArray, ComplexArray]] = {}
@@ -98,6 +106,47 @@ def ground_motion(rng: np.random.Generator, n: int, plant: Plant) -> FloatArray:
         g = peak / peak.std() + 0.3 * drift / drift.std()
         out[i] = level * g / g.std()
     return out
+
+
+def accelerometer_noise(rng: np.random.Generator, n: int, plant: Plant) -> FloatArray:
+    """Return the accelerometers' noise (3, n): a white floor and a ``1/f`` rise below it.
+
+    The amplitude spectral density is ``a0`` (``plant.acc_noise_asd``) above the corner
+    ``f_c`` and ``a0 f_c / f`` below it, down to 1 mHz (a first-order low-pass on white
+    noise, started in its stationary state): the tilt and thermal drift of real
+    accelerometers at the IP's frequencies.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+    n : int
+    plant : Plant
+
+    Returns
+    -------
+    (3, n) array
+    """
+    fs = plant.sample_rate_hz
+    f_c = plant.params.acc_noise_corner_hz
+    f_p = min(1e-3, f_c / 10)
+    a = float(np.exp(-2 * np.pi * f_p / fs))
+    sigma = plant.acc_noise_asd[:, None] * np.sqrt(fs / 2)  # white at ASD a0
+    white = sigma * rng.standard_normal((3, n))
+    sigma_d = sigma * (f_c / f_p)  # the low-pass's gain is f_p / f above f_p
+    drive = sigma_d * rng.standard_normal((3, n))
+    # start in the stationary state: var = (1 - a) sigma_d^2 / (1 + a)
+    y_prev = sigma_d * np.sqrt((1 - a) / (1 + a)) * rng.standard_normal((3, 1))
+    red = sig.lfilter([1 - a], [1.0, -a], drive, axis=1, zi=a * y_prev)[0]
+    return np.asarray(white + red, dtype=np.float64)
+
+
+def accelerometer_readout(plant: Plant, x: FloatArray, u: FloatArray, g: FloatArray) -> FloatArray:
+    """Return the accelerometers' readouts (3, N) before noise, tilt coupling included.
+
+    ``C_acc x + D_acc u + G_acc g``: the ring's inertial acceleration at each sample for
+    the held drive ``u`` and ground ``g``, plus ``g`` times the ring's tilt.
+    """
+    return mm(plant.C_acc, x) + mm(plant.D_acc, u) + mm(plant.G_acc, g)
 
 
 def n_samples(duration_s: float, fs: float) -> int:
