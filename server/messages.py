@@ -24,9 +24,12 @@ from pydantic import (
     model_validator,
 )
 
+from .messages_agreement import ModeAgreement
+
 __all__ = [
     "ISA_STATES",
     "VERSION",
+    "AgreementMessage",
     "AlarmInfo",
     "AlarmMessage",
     "BodeMessage",
@@ -243,7 +246,7 @@ class AlarmInfo(BaseModel):
     id: str
     model: str
     mode: int | None
-    kind: Literal["frequency", "damping", "observer_health", "no_data"]
+    kind: Literal["frequency", "damping", "observer_health", "no_data", "sensor_disagreement"]
     state: Literal["pending", "firing", "resolved"]
     severity: Literal["NO_ALARM", "MINOR", "MAJOR", "INVALID"]
     since_s: float
@@ -325,6 +328,17 @@ class AlarmInfo(BaseModel):
         )
 
 
+class AgreementMessage(_Frame):
+    """Per mode matched between an LVDT and an accelerometer model: whether they agree."""
+
+    type: Literal["agreement"] = "agreement"
+    model: str = Field(description='The pair, "<lvdt model>+<accelerometer model>".')
+    lvdt_model: str
+    acc_model: str
+    k_sigma: float = Field(description="Beyond this many sigmas a quantity disagrees.")
+    modes: list[ModeAgreement]
+
+
 class AlarmMessage(_Frame):
     """An alarm's new state."""
 
@@ -380,6 +394,7 @@ Message = Annotated[
     | BodeMessage
     | HsvMessage
     | AlarmMessage
+    | AgreementMessage
     | TrendMessage
     | HealthMessage
     | DroppedMessage,

@@ -96,7 +96,7 @@ AlarmStateName = Literal[
     "suppressed",
     "normal",
 ]
-AlarmKind = Literal["frequency", "damping", "observer_health", "no_data"]
+AlarmKind = Literal["frequency", "damping", "observer_health", "no_data", "sensor_disagreement"]
 Severity = Literal["NO_ALARM", "MINOR", "MAJOR", "INVALID"]
 
 

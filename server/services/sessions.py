@@ -28,6 +28,7 @@ from pydantic import BaseModel
 
 from ..messages import AlarmInfo, AlarmMessage, HealthMessage, ModesMessage, StatusMessage, dump
 from ..settings import Settings
+from .agreement import AgreementMonitor
 from .alarms import AlarmDB, AlarmEngine, Thresholds
 from .clock import Clock
 from .errors import ConflictError, InvalidInputError
@@ -110,6 +111,7 @@ class Session:
         self._estimates: dict[str, dict[int, Estimate]] = {}
         self._refs: dict[str, list[dict[str, Any]]] = {}
         self._static: dict[str, dict[str, Any]] = {}  # each model's entry of the info
+        self.agreement = AgreementMonitor([])  # LVDT against accelerometer observers
         self._target_s = start_s
         self._wake = asyncio.Event()
         self._lock = asyncio.Lock()
@@ -167,6 +169,7 @@ class Session:
         frames: list[BaseModel] = [self.status_message(), *self.static_frames]
         frames.extend(self.latest_modes.values())
         frames.extend(self.latest_health.values())
+        frames.extend(self.agreement.latest)
         frames.extend(
             AlarmMessage(t=self.position_s, session=self.id, alarm=a)
             for a in self.alarms.list()
@@ -210,6 +213,7 @@ class Session:
             self._refs[m["model"]] = m["modes"]
             self._estimates.setdefault(m["model"], {})
         self.static_frames = static_frames(self.info, self.position_s)
+        self.agreement = AgreementMonitor.for_session(self.worker.cfg.models, self._refs)
 
     async def _run(self, play: bool) -> None:
         try:
@@ -403,6 +407,12 @@ class Session:
                     self.publish(bode_message(ev, self._static[ev.model]))
                 case NoDataEvent():
                     changed += self.alarms.observe_data(ev.t, False)
+        agreement, more = self.agreement.step(
+            events, self.position_s, self.alarms.observe_agreement
+        )
+        changed += more
+        for frame in agreement:
+            self.publish(frame)
         # the newest rows go first, as they did uncoalesced: behind 50 clients' trend frames
         # they reached them ~70 ms later (bench/server.py p95 latency 83 -> 154 ms)
         self.publisher.end_batch()

@@ -209,6 +209,10 @@ class AlarmEngine:
         r = self._sensors.observe(t_s, faults)
         return self._apply(AlarmKey("*", None, "observer_health"), r, t_s)
 
+    def observe_agreement(self, t_s: float, model: str, mode: int, r: Reading) -> list[AlarmInfo]:
+        """Feed a sensor-agreement reading (:mod:`..agreement`); return changed alarms."""
+        return self._apply(AlarmKey(model, mode, "sensor_disagreement"), r, t_s)
+
     def observe_data(self, t_s: float, present: bool) -> list[AlarmInfo]:
         """Record whether a block had data; a gap raises an INVALID ``no_data`` alarm."""
         self._pass_has_data = True

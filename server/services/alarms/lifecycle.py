@@ -44,7 +44,7 @@ CHATTER_CYCLES = 3
 #: the window of the chattering rule, s of session time (EEMUA 191: 3 in 10 min)
 CHATTER_WINDOW_S = 600.0
 
-Kind = Literal["frequency", "damping", "observer_health", "no_data"]
+Kind = Literal["frequency", "damping", "observer_health", "no_data", "sensor_disagreement"]
 
 
 class AlarmState(StrEnum):
