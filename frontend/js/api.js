@@ -258,6 +258,13 @@ const DECODERS = {
   trend: (m) => ({ resolution: m.resolution, series: decodeSeries(m.series) }),
   health: (m) => ({ model: m.model, ok: m.ok, nis: num(m.nis), nis_expected: num(m.nis_expected), whiteness: num(m.whiteness) }),
   dropped: (m) => ({ count: m.count, first_seq: m.first_seq, last_seq: m.last_seq }),
+  agreement: (m) => ({
+    model: m.model,
+    lvdt_model: m.lvdt_model,
+    acc_model: m.acc_model,
+    k_sigma: m.k_sigma,
+    modes: m.modes.map((e) => ({ ...e, frequency_sigmas: num(e.frequency_sigmas), damping_sigmas: num(e.damping_sigmas), amplitude_sigmas: num(e.amplitude_sigmas), amplitude_ratio: num(e.amplitude_ratio) })),
+  }),
 };
 
 /** The message types this module reads: exactly those of the pinned schema. */

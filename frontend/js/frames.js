@@ -214,6 +214,13 @@ function health(state, f) {
   return c;
 }
 
+function agreement(state, f) {
+  const c = change();
+  state.agreement.set(f.model, f);
+  c.dirty.push("table");
+  return c;
+}
+
 function dropped(state, f) {
   const c = change();
   state.dropped += f.count;
@@ -222,7 +229,7 @@ function dropped(state, f) {
 }
 
 /** The handlers, by message type: exactly the types of the pinned message schema. */
-export const HANDLERS = Object.freeze({ status, modes, bode, hsv, alarm, trend, health, dropped });
+export const HANDLERS = Object.freeze({ status, modes, bode, hsv, alarm, trend, health, dropped, agreement });
 
 /**
  * Reduce one decoded frame into the state; returns {dirty, urgent, effects}.

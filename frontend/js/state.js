@@ -35,6 +35,8 @@ export function freshStream() {
     hsv: new Map(),
     /** model -> the latest decoded `health` frame (NIS and whiteness). */
     health: new Map(),
+    /** "<lvdt model>+<acc model>" -> the latest decoded `agreement` frame (LVDT vs accelerometer observers). */
+    agreement: new Map(),
     /** Frames the server said it dropped for this tab (`dropped` frames' counts). */
     dropped: 0,
     /** Sequence numbers this tab never received (gaps in `seq`). */

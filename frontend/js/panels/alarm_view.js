@@ -40,8 +40,8 @@ export const byPriority = (a, b) => ISA_RANK[a.isa_state] - ISA_RANK[b.isa_state
 
 // What an alarm's value is, and its unit: the tracked frequency in Hz, the damping ratio (no
 // unit), the observer's mean NIS over its expected value.
-export const ALARM_UNIT = { frequency: " Hz", damping: "", observer_health: " × expected NIS", no_data: "" };
-export const KIND_TEXT = { frequency: "frequency", damping: "damping ratio", observer_health: "observer health (NIS)", no_data: "no data" };
+export const ALARM_UNIT = { frequency: " Hz", damping: "", observer_health: " × expected NIS", no_data: "", sensor_disagreement: " σ" };
+export const KIND_TEXT = { frequency: "frequency", damping: "damping ratio", observer_health: "observer health (NIS)", no_data: "no data", sensor_disagreement: "sensor disagreement (LVDT vs accelerometer)" };
 
 const alarmPasses = () => new Set([...state.alarms.values()].map((a) => a.pass_number));
 export const alarmModels = () => new Set([...state.alarms.values()].map((a) => a.model));

@@ -1,5 +1,6 @@
 // The Modes panel: one row per mode of the session's models (reference and tracked frequency
-// and damping, amplitude sparkline, severity), updated in place; a click selects its trend.
+// and damping, amplitude sparkline, LVDT/accelerometer agreement, severity), updated in place;
+// a click selects its trend.
 
 import { mark, urgent } from "../scheduler.js";
 import { SEV_RANK, keyOf, modelName, state } from "../state.js";
@@ -29,7 +30,7 @@ function makeRow(key, r) {
   const cells = {};
   const select = () => selectMode(key);
   const tr = el("tr", { "data-key": key, "data-model": r.model, "data-mode": r.index, tabindex: "0", onclick: select, onkeydown: onEnter(select) });
-  for (const [name, cls] of [["model", "l name col-model"], ["index", ""], ["fref", ""], ["f", ""], ["df", ""], ["zref", ""], ["z", ""], ["amp", ""], ["sev", "l"]]) {
+  for (const [name, cls] of [["model", "l name col-model"], ["index", ""], ["fref", ""], ["f", ""], ["df", ""], ["zref", ""], ["z", ""], ["amp", ""], ["agree", "l col-agree"], ["sev", "l"]]) {
     cells[name] = el("td", { class: cls });
     tr.append(cells[name]);
   }
@@ -95,6 +96,40 @@ function updateSeverity(row, r) {
   return left;
 }
 
+/** The word and glyph of an agreement state (never colour alone). */
+const AGREE = { agree: ["✓", "agree"], disagree: ["✗", "disagree"], warming_up: ["…", "warming up"] };
+
+/** This mode's entry in the agreement frames (LVDT against accelerometer observer), or null. */
+function agreementOf(model, index) {
+  for (const f of state.agreement.values()) {
+    for (const e of f.modes) {
+      if (f.lvdt_model === model && e.lvdt_mode === index) return { f, e, other: f.acc_model };
+      if (f.acc_model === model && e.acc_mode === index) return { f, e, other: f.lvdt_model };
+    }
+  }
+  return null;
+}
+
+const sig = (x) => (x === null ? "–" : `${x.toFixed(1)} σ`);
+
+/** The sensors cell: do the two observers of this mode agree (frequency, damping, amplitude)? */
+function updateAgreement(row, r) {
+  const c = row.cells;
+  const hit = agreementOf(r.model, r.index);
+  const st = hit ? hit.e.state : "none";
+  const text = hit ? `${AGREE[st][0]} ${AGREE[st][1]}` : "–";
+  if (c.agree.textContent !== text) c.agree.textContent = text;
+  c.agree.dataset.agreement = st;
+  c.agree.className = `l col-agree agree-${st}`;
+  if (!hit) {
+    c.agree.title = state.agreement.size ? "no matching mode in the other sensor's model" : "";
+    return;
+  }
+  const e = hit.e;
+  const ratio = e.amplitude_ratio === null ? "–" : e.amplitude_ratio.toPrecision(3);
+  c.agree.title = `with ${modelName(state, hit.other)} (mode ${hit.other === hit.f.acc_model ? e.acc_mode : e.lvdt_mode}): frequency ${sig(e.frequency_sigmas)}, damping ${sig(e.damping_sigmas)}, amplitude ratio ${ratio} (${sig(e.amplitude_sigmas)}); over ${hit.f.k_sigma} σ disagrees. ${e.message}`;
+}
+
 function updateRow(key, row, r) {
   const c = row.cells;
   // The session time of the values this row shows (the state moves on between redraws).
@@ -110,6 +145,7 @@ function updateRow(key, row, r) {
   c.amp.title = `amplitude ${fmt(r.amplitude)}`;
   const b = state.buffers.get(key);
   c.poly.setAttribute("points", b ? sparkPath(b.amplitude) : "");
+  updateAgreement(row, r);
   const left = updateSeverity(row, r);
   row.tr.classList.toggle("selected", key === state.selected);
   // A mode the server does not track (a real pole, a heavily damped pair): greyed, with why.
@@ -207,6 +243,7 @@ export function renderTable() {
   }
   const shown = new Set(keys.map((k) => state.modeRows.get(k).model));
   $("#mode-table").classList.toggle("one-model", shown.size <= 1);
+  $("#mode-table").classList.toggle("no-agreement", state.agreement.size === 0);
   renderHint(keys);
 }
 
