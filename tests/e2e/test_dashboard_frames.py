@@ -15,6 +15,7 @@ import pytest
 from e2e_support import Page
 
 from server import messages as m
+from server.messages_agreement import ModeAgreement
 
 pytestmark = pytest.mark.e2e
 
@@ -92,6 +93,24 @@ def _one_of_each() -> dict[str, str]:
             t=3.0, session="s1", model="m", nis=float("nan"), nis_expected=3.0, ok=False
         ),
         m.DroppedMessage(t=3.0, session="s1", count=4, first_seq=7, last_seq=10),
+        m.AgreementMessage(
+            t=3.0,
+            session="s1",
+            model="m+a",
+            lvdt_model="m",
+            acc_model="a",
+            k_sigma=3.0,
+            modes=[
+                ModeAgreement(
+                    lvdt_mode=0,
+                    acc_mode=0,
+                    reference_frequency_hz=0.5,
+                    state="agree",
+                    amplitude_ratio=1.01,
+                    amplitude_sigmas=0.3,
+                )
+            ],
+        ),
     ]
     out = {f.type: m.dump(f) for f in frames}
     assert set(out) == _schema_types()  # this test's own frames cover the schema
@@ -134,6 +153,7 @@ def test_the_reducer_handles_every_schema_message_type_and_nothing_else(dashboar
                     [...state.history.series.keys()]],
             health: [state.health.get("m").ok, state.health.get("m").nis],
             dropped: state.dropped,
+            agreement: state.agreement.get("m+a").modes[0].state,
             unknown: refused({ v: 1, type: "summary", t: 1, seq: 1, session: "s1", models: [] }),
             version: refused({ v: 2, type: "hsv", t: 1, seq: 1, session: "s1", model: "m",
                                values: [] }),
@@ -148,6 +168,7 @@ def test_the_reducer_handles_every_schema_message_type_and_nothing_else(dashboar
     # What each frame changed in the state, and what it asked of the page.
     assert got["session"] == ["paused", 10, 3]
     assert got["row"] == [0.51, 2, True, 3]
+    assert got["agreement"] == "agree"
     assert got["buffer"] == [3]
     assert got["bode"] == [[1, 1], [0, 90], [0.9, 0.8], [0.1, 1.0]]
     assert got["hsv"] == [3, 2, 1]
