@@ -14,6 +14,7 @@ from observer import bode_matrix
 from recordings import open_recording
 from recordings.sim import (
     PlantParameters,
+    simulate_ambient,
     simulate_experiment,
     superattenuator_plant,
     write_simulation,
@@ -133,3 +134,26 @@ def test_lvdt_and_coils_unchanged_by_asking_for_accelerometers(tmp_path: Path) -
         assert {"xAcc", "zAcc", "tyAcc"} <= set(rec.signals)
         _, data = rec.read(["xAcc", "tyAcc"])
     np.testing.assert_allclose(data, b.acc[[0, 2]], rtol=1e-12)
+
+
+@pytest.mark.parametrize("loops", ["open", "closed"])
+def test_ambient_sessions_write_accelerometers_too(loops: str) -> None:
+    """Ambient, loops open or closed: the same LVDTs, and accelerometers that see the ring.
+
+    (In the microseism band the LVDTs read mostly the ground, ring minus ground above the
+    IP's resonance, and the accelerometers the isolated ring: the two are not coherent
+    there, as on the real suspension.)
+    """
+    plant = superattenuator_plant(0)
+    a = simulate_ambient(plant, 200.0, seed=2, loops=loops, warmup_s=50, excitation_rms=0.02)
+    b = simulate_ambient(
+        plant, 200.0, seed=2, loops=loops, warmup_s=50, excitation_rms=0.02, accelerometers=True
+    )
+    np.testing.assert_array_equal(a.y, b.y)
+    np.testing.assert_array_equal(a.u, b.u)
+    assert b.acc is not None
+    assert b.acc.shape == b.y.shape
+    assert set(b.signals()) >= {"xAcc", "zAcc", "tyAcc", "xLvdt"}
+    assert np.isfinite(b.acc).all()
+    floor = accelerometer_noise(np.random.default_rng(0), b.acc.shape[1], plant).std(axis=1)
+    assert np.all(b.acc.std(axis=1) > 3 * floor)  # the ring's motion, well above the noise
