@@ -17,23 +17,17 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-import orjson
 
 from observer import FloatArray, IntArray
 
-from . import _audit, _decode, _follow, _layout, _mcap, _records, _signals
+from . import _audit, _decode, _follow, _layout, _mcap, _reader_attachments, _signals
 from ._decode import Signal
 from ._files import map_file
 from ._source import ChunkSource
 from ._timing import TimingIssue, TimingReport, timing_report
 from ._types import Attachment, ChannelInfo, channel_infos
-from .errors import (
-    InvalidMessageError,
-    RecordingError,
-    TimingWarning,
-    UnknownSignalError,
-)
-from .schema import ALARM_TOPIC, MODEL_MEDIA_TYPE, SESSION_METADATA
+from .errors import RecordingError, TimingWarning, UnknownSignalError
+from .schema import ALARM_TOPIC, SESSION_METADATA
 
 __all__ = [
     "Attachment",
@@ -137,10 +131,7 @@ class Recording:
             if name == SESSION_METADATA:
                 session.update(data)
         self.metadata = session
-        self.attachments = tuple(
-            Attachment(a.name, a.media_type, a.log_time_ns, a.create_time_ns, a.size)
-            for a in layout.attachments
-        )
+        self.attachments = _reader_attachments.public_attachments(layout)
         self.message_count = int(layout.message_count or 0)
         self.start_ns = int(layout.start_ns or 0)
         self.end_ns = int(layout.end_ns if layout.end_ns is not None else self.start_ns)
@@ -227,27 +218,11 @@ class Recording:
         """
         if self._src.closed:
             raise RecordingError(f"{self.path}: the recording is closed")
-        for ref in self._layout.attachments:
-            if ref.name == name:
-                return _records.attachment_at(self._buf, str(self.path), ref.offset).data
-        raise UnknownSignalError(
-            f"{self.path}: no attachment {name!r} "
-            f"(attachments: {', '.join(a.name for a in self.attachments) or 'none'})"
-        )
+        return _reader_attachments.attachment_data(self._buf, str(self.path), self._layout, name)
 
     def model_document(self) -> dict[str, Any] | None:
         """Return the attached observer model document (the last JSON one), or None."""
-        for a in reversed(self.attachments):
-            if a.media_type == MODEL_MEDIA_TYPE:
-                try:
-                    doc = orjson.loads(self.attachment(a.name))
-                except orjson.JSONDecodeError as exc:
-                    raise InvalidMessageError(
-                        f"{self.path}: attachment {a.name!r} is not valid JSON: {exc}"
-                    ) from None
-                if isinstance(doc, dict):
-                    return doc
-        return None
+        return _reader_attachments.model_document(str(self.path), self.attachments, self.attachment)
 
     def alarms(self) -> list[dict[str, Any]]:
         """Return the alarm transitions logged on ``/modescope/alarms``, in time order.
