@@ -7,7 +7,6 @@ from typing import Any
 
 from fastapi import APIRouter, Depends, Query, Request, Response
 from pydantic import BaseModel, ConfigDict, Field
-from starlette.datastructures import UploadFile
 
 from ..auth import require_token
 from ..messages import ComplexMatrix
@@ -22,6 +21,7 @@ from ..services.models import (
     parse_upload,
 )
 from ._deps import HubDep
+from ._uploads import file_field, read_file
 
 router = APIRouter(prefix="/api/models", tags=["models"])
 
@@ -106,13 +106,9 @@ async def upload_model(request: Request, hub: HubDep) -> ModelSummary:
                 f"the upload has {size} bytes, above this server's limit of {limit} bytes"
             )
         async with request.form(max_part_size=limit) as form:
-            upload = form.get("file")
-            if not isinstance(upload, UploadFile):
-                raise BadRequestError("the multipart form has no file field named 'file'")
-            data = await upload.read(limit + 1)
+            upload = file_field(form)
+            data = await read_file(upload, limit)
             filename = upload.filename or "upload"
-        if len(data) > limit:
-            raise PayloadTooLargeError(f"the upload exceeds this server's limit of {limit} bytes")
         model, extra = parse_upload(data, filename)
     else:
         raise UnsupportedMediaError(

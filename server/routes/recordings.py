@@ -3,69 +3,46 @@
 from __future__ import annotations
 
 from collections.abc import AsyncIterator
-from typing import Any
 
 from fastapi import APIRouter, Depends, Request
 from starlette.datastructures import UploadFile
 
 from ..auth import require_token
 from ..schemas import RecordingSummary, errors
-from ..services.errors import (
-    BadRequestError,
-    InvalidInputError,
-)
+from ..services.errors import InvalidInputError
 from ._deps import HubDep
-from ._uploads import check_multipart
+from ._uploads import check_multipart, file_field, multipart_form, text_field
 
 router = APIRouter(prefix="/api/recordings", tags=["recordings"])
 
-_UPLOAD_BODY: dict[str, Any] = {
-    "requestBody": {
-        "required": True,
-        "content": {
-            "multipart/form-data": {
-                "schema": {
-                    "type": "object",
-                    "required": ["file"],
-                    "properties": {
-                        "file": {
-                            "type": "string",
-                            "format": "binary",
-                            "description": "an .mcap recording, or a frame file (.gwf, .h5, "
-                            ".hdf5, .csv, .npz) converted into one",
-                        },
-                        "suspension": {
-                            "type": "string",
-                            "description": "frame files: the suspension (e.g. WE); required",
-                        },
-                        "rate": {
-                            "type": "number",
-                            "description": "frame files: the recording's rate, Hz (default 50)",
-                        },
-                        "channels": {
-                            "type": "string",
-                            "description": "frame files: channel map, TOML text, one line "
-                            'per signal (xLvdt = "V1:Sa_WE_F0_LVDT_X_500Hz"); default: '
-                            "the built-in pattern for the suspension",
-                        },
-                    },
-                }
-            }
+_UPLOAD_BODY = multipart_form(
+    ["file"],
+    {
+        "file": {
+            "type": "string",
+            "format": "binary",
+            "description": "an .mcap recording, or a frame file (.gwf, .h5, "
+            ".hdf5, .csv, .npz) converted into one",
         },
-    }
-}
+        "suspension": {
+            "type": "string",
+            "description": "frame files: the suspension (e.g. WE); required",
+        },
+        "rate": {
+            "type": "number",
+            "description": "frame files: the recording's rate, Hz (default 50)",
+        },
+        "channels": {
+            "type": "string",
+            "description": "frame files: channel map, TOML text, one line "
+            'per signal (xLvdt = "V1:Sa_WE_F0_LVDT_X_500Hz"); default: '
+            "the built-in pattern for the suspension",
+        },
+    },
+)
 
 
-def _text(value: object) -> str | None:
-    if value is None:
-        return None
-    if not isinstance(value, str):
-        raise BadRequestError("the form fields suspension, rate and channels are text, not files")
-    return value
-
-
-def _rate(value: object) -> float | None:
-    text = _text(value)
+def _rate(text: str | None) -> float | None:
     if text is None or not text.strip():
         return None
     try:
@@ -96,15 +73,13 @@ async def upload_recording(request: Request, hub: HubDep) -> RecordingSummary:
     check_multipart(request, limit, "recording")
     # Starlette spools file parts to a temporary file on disk, never all in memory.
     async with request.form(max_files=1) as form:
-        upload = form.get("file")
-        if not isinstance(upload, UploadFile):
-            raise BadRequestError("the multipart form has no file field named 'file'")
+        upload = file_field(form)
         summary = await hub.recordings.add_upload(
             _chunks(upload),
             upload.filename or "upload.mcap",
-            suspension=_text(form.get("suspension")),
-            rate_hz=_rate(form.get("rate")),
-            channels_toml=_text(form.get("channels")),
+            suspension=text_field(form, "suspension"),
+            rate_hz=_rate(text_field(form, "rate")),
+            channels_toml=text_field(form, "channels"),
         )
     return RecordingSummary(**summary)
 

@@ -2,10 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 from fastapi import APIRouter, Depends, Query, Request, Response
-from starlette.datastructures import UploadFile
 
 from ..auth import require_token
 from ..schemas import (
@@ -15,48 +12,28 @@ from ..schemas import (
     ReferenceSummary,
     errors,
 )
-from ..services.errors import BadRequestError, PayloadTooLargeError
 from ..services.references import COHERENCE_THRESHOLD, check_reference, compare_model
 from ._deps import HubDep
-from ._uploads import check_multipart
+from ._uploads import check_multipart, file_field, multipart_form, read_file, text_field
 
 router = APIRouter(tags=["references"])
 
-_UPLOAD_BODY: dict[str, Any] = {
-    "requestBody": {
-        "required": True,
-        "content": {
-            "multipart/form-data": {
-                "schema": {
-                    "type": "object",
-                    "required": ["file", "suspension"],
-                    "properties": {
-                        "file": {
-                            "type": "string",
-                            "format": "binary",
-                            "description": "a diaggui (DTT) .xml file with transfer functions",
-                        },
-                        "suspension": {"type": "string", "description": "e.g. WE"},
-                        "channels": {
-                            "type": "string",
-                            "description": "channel map, TOML text (as for frame files); "
-                            "default: the built-in pattern for the suspension",
-                        },
-                    },
-                }
-            }
+_UPLOAD_BODY = multipart_form(
+    ["file", "suspension"],
+    {
+        "file": {
+            "type": "string",
+            "format": "binary",
+            "description": "a diaggui (DTT) .xml file with transfer functions",
         },
-    }
-}
-
-
-def _text(form: Any, key: str) -> str:
-    value = form.get(key)
-    if value is None:
-        return ""
-    if not isinstance(value, str):
-        raise BadRequestError(f"the form field {key!r} is text, not a file")
-    return value
+        "suspension": {"type": "string", "description": "e.g. WE"},
+        "channels": {
+            "type": "string",
+            "description": "channel map, TOML text (as for frame files); "
+            "default: the built-in pattern for the suspension",
+        },
+    },
+)
 
 
 @router.post(
@@ -72,14 +49,11 @@ async def upload_reference(request: Request, hub: HubDep) -> ReferenceSummary:
     limit = hub.settings.max_upload_bytes
     check_multipart(request, limit, "reference")
     async with request.form(max_files=1, max_part_size=limit) as form:
-        upload = form.get("file")
-        if not isinstance(upload, UploadFile):
-            raise BadRequestError("the multipart form has no file field named 'file'")
-        data = await upload.read(limit + 1)
+        upload = file_field(form)
+        data = await read_file(upload, limit)
         filename = upload.filename or "reference.xml"
-        suspension, channels = _text(form, "suspension"), _text(form, "channels")
-    if len(data) > limit:
-        raise PayloadTooLargeError(f"the upload exceeds this server's limit of {limit} bytes")
+        suspension = text_field(form, "suspension") or ""
+        channels = text_field(form, "channels") or ""
     summary = hub.references.add_upload(
         data, filename, suspension=suspension, channels_toml=channels
     )
