@@ -17,6 +17,9 @@ on the three experiments, order 30 and order=None, and the merged model), the ob
 without the subprocess anchors (the in-process ones stay: ours over ``scipy.signal.dlsim``
 is a ratio the host's load does not move), a 600 s recording, the demo's 2-hour replay and a
 20 s fan-out of 50 clients. A benchmark a tree cannot run is said so in the table.
+``bench/server.py`` is the same file in both trees but for this tree's client timeout (the
+fan-out's session start took longer than httpx's 5 s default under load, in both trees), so
+this tree's copy runs in both (``Bench.this_script``); it imports the tree it sits in.
 
 Then the module sizes of each tree: per package, the modules, how many are over 400
 lines, the largest, and the total lines.
@@ -68,6 +71,9 @@ class Bench:
     script: str
     args: tuple[str, ...]
     parse: Callable[[str, Path], Figures]
+    #: Run this tree's copy of the script in both trees (each still imports its own tree's
+    #: code): for a script that is the same in both but for a fix of the bench itself.
+    this_script: bool = False
 
 
 # --------------------------------------------------------------------------- parsers
@@ -168,12 +174,13 @@ BENCHES = (
     Bench(
         "recordings", "bench/recordings.py", ("--duration-s", "600", "--repeats", "3"), _recordings
     ),
-    Bench("replay", "bench/server.py", ("--only", "replay", "--data-dir", "{demo}"), _replay),
+    Bench("replay", "bench/server.py", ("--only", "replay", "--data-dir", "{demo}"), _replay, True),
     Bench(
         "fanout",
         "bench/server.py",
         ("--only", "fanout", "--data-dir", "{demo}", "--fanout-s", "20"),
         _fanout,
+        True,  # the before tree's copy lacks the client timeout a loaded machine needs
     ),
 )
 
@@ -199,6 +206,8 @@ def check_imports(tree: Path) -> None:
 def run_bench(bench: Bench, tree: Path, fill: dict[str, str], scratch: Path) -> Figures | str:
     """Run one benchmark in ``tree``; its figures, or why it could not run."""
     script = tree / bench.script
+    if bench.this_script and tree != ROOT:
+        shutil.copy(ROOT / bench.script, script)
     if not script.exists():
         return f"cannot run: {bench.script} not in this tree"
     out = scratch / f"{bench.name}-{tree.name}.json"

@@ -153,7 +153,9 @@ def bench_fanout(data_dir: Path | None, seconds: float, n_clients: int = 50) -> 
     async def run() -> None:
         import httpx
 
-        async with httpx.AsyncClient(base_url=f"http://127.0.0.1:{port}") as c:
+        # the session's worker process can take over httpx's 5 s default to start on a
+        # loaded machine (12-14 s measured at a load average of 20 on 2 cores)
+        async with httpx.AsyncClient(base_url=f"http://127.0.0.1:{port}", timeout=60.0) as c:
             r = await c.post(
                 "/api/sessions", json={"recording": "amb", "models": [mid], "speed": 1}
             )
