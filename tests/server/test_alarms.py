@@ -367,17 +367,55 @@ def test_cusum_untracked_mode_says_why(db: AlarmDB) -> None:
         rel = 0.05 if t > 2000 else 0.0
         f = F0 * (1 + rel + 1e-3 * rng.standard_normal())
         eng.observe_mode(float(t), "m", 0, "frequency", f, F0, 1e-3 * F0, 300.0, fit_sigma=1e-4)
-        eng.observe_mode(float(t), "m", 0, "damping", 0.05, 0.005, 1e-4, 300.0)
+        eng.observe_mode(float(t), "m", 0, "damping", 0.0005, 0.005, 1e-4, 300.0)
     tracked, why = eng.tracking_status("m", 0)
     assert not tracked
     assert why is not None
-    assert "damping 10 times" in why
+    assert "tracked damping ratio 0.0005" in why
+    assert "under 1/3 of the model's 0.005" in why
     assert eng.list() == []
     eng.observe_mode(0.0, "m", 1, "frequency", math.nan, F0, 1e-3, 300.0)
     assert eng.tracking_status("m", 1) == (
         False,
         "the tracker matched no pole to this mode in any window so far",
     )
+
+
+def test_a_closed_loop_mode_is_tracked_at_its_damping_as_operated(db: AlarmDB) -> None:
+    """A damping loop makes the mode 4 times as damped as the open-loop model: still locked.
+
+    The frequency scatter is at the physics limit of the damping as operated, so the mode is
+    tracked and a 3 % drift of it fires; the old gate (within 3 times the model's damping)
+    called it untracked and never alarmed.
+    """
+    eng = AlarmEngine(db, "s", CU)
+    rng = np.random.default_rng(31)
+    z_model, z_op, win = 0.0186, 0.0714, 900.0
+    sig = F0 * math.sqrt(z_op / (2 * math.pi * F0 * win))  # the limit as operated
+    out = []
+    for t in np.arange(0, 9000, 30.0):
+        rel = -0.03 if t > 4000 else 0.0
+        f = F0 * (1 + rel) + sig * rng.standard_normal()
+        out += eng.observe_mode(float(t), "m", 0, "frequency", f, F0, sig, win)
+        z = z_op * (1 + 0.2 * rng.standard_normal())
+        out += eng.observe_mode(float(t), "m", 0, "damping", z, z_model, 0.2 * z_op, win)
+    assert eng.tracking_status("m", 0) == (True, None)
+    assert eng.trackable("m", 0)
+    assert any(a.state == "firing" and a.kind == "frequency" for a in out)
+
+
+def test_a_mode_overdamped_as_operated_is_not_tracked(db: AlarmDB) -> None:
+    """A loop that overdamps the mode (tracked zeta 0.4) leaves no frequency to alarm on."""
+    eng = AlarmEngine(db, "s", CU)
+    rng = np.random.default_rng(32)
+    for t in np.arange(0, 3600, 30.0):
+        f = F0 * (1 + 1e-3 * rng.standard_normal())
+        eng.observe_mode(float(t), "m", 0, "frequency", f, F0, 1e-3 * F0, 300.0)
+        eng.observe_mode(float(t), "m", 0, "damping", 0.4, 0.02, 1e-2, 300.0)
+    tracked, why = eng.tracking_status("m", 0)
+    assert not tracked
+    assert why is not None
+    assert "overdamped as operated" in why
 
 
 def test_cusum_limits_hold_still_when_the_window_sigma_jitters(db: AlarmDB) -> None:

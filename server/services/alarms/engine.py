@@ -6,10 +6,9 @@ no data or a broken observer (NIS non-finite or far off). The detectors are in
 ``bench/detection.py``: IP-x -3 % over 30 min fires 31 min after onset, 1 % chain steps
 90-510 s after, none in 4 h stationary.
 
-Only modes the tracker locks on alarm (:meth:`AlarmEngine.trackable`): over the reference
-period the tracked damping's median within a factor 3 of the model's, and the single-window
-frequency scatter at most 1.5 times its physics limit. The rest (weakly excited or spurious
-modes of an identified model) are tracked and published but never alarm.
+Only modes the tracker locks on alarm (:mod:`.gate`, judged against the mode as operated:
+a closed damping loop's damping is not a failure to lock); the rest are tracked and
+published but never alarm.
 
 False-alarm rate: the frequency CUSUM is calibrated for 1 per trackable mode per 30 days
 (``Thresholds.false_alarms_per_day``, from Siegmund's run length), assuming Gaussian
@@ -31,6 +30,7 @@ from typing import Any, Literal
 from ...messages import AlarmInfo
 from ..errors import NotFoundError
 from .detectors import FrequencyCusum, MedianDrift, ModeDetector, TrackedValue
+from .gate import trackable, tracking_status
 from .health import HealthDetector, NoDataDetector
 from .lifecycle import AlarmKey, Reading, Slot, step
 from .query import with_suppression
@@ -234,96 +234,22 @@ class AlarmEngine:
         return [changed]
 
     # ------------------------------------------------------------------ the gate
-    def _frequency(self, model: str, mode: int) -> ModeDetector | None:
-        return self._modes.get(AlarmKey(model, mode, "frequency"))
-
-    def _damping(self, model: str, mode: int) -> ModeDetector | None:
-        return self._modes.get(AlarmKey(model, mode, "damping"))
+    def _pair(self, model: str, mode: int) -> tuple[ModeDetector | None, ModeDetector | None]:
+        get = self._modes.get
+        return get(AlarmKey(model, mode, "frequency")), get(AlarmKey(model, mode, "damping"))
 
     def warming_up(self, model: str, mode: int) -> bool:
         """Whether a mode has no tracked estimate yet in this pass (its window is filling)."""
-        f = self._frequency(model, mode)
+        f = self._pair(model, mode)[0]
         return f is None or f.n_seen == 0
 
     def tracking_status(self, model: str, mode: int) -> tuple[bool, str | None]:
-        """Return whether a mode is tracked and, when not, why (for the dashboard)."""
-        f = self._frequency(model, mode)
-        if f is None or f.n_seen == 0:
-            return False, "no tracked estimate yet: the mode's window is still filling"
-        if f.n_valid == 0:
-            return False, "the tracker matched no pole to this mode in any window so far"
-        d = self._damping(model, mode)
-        if self._overdamped(model, mode):
-            zeta = d.reference if d is not None else math.nan
-            return False, (
-                f"the model's damping ratio is {zeta:.2g}: an overdamped pole pair, "
-                "not a resonance, so it has no frequency to drift"
-            )
-        if f.calibration is None and 2 * f.n_valid < f.n_seen:
-            # before the reference period ends: a mode the data do not hold still gives a
-            # periodogram spike now and then (1 window in 10 or so), a real one nearly always
-            return False, (
-                f"the tracker matched a pole to this mode in only {f.n_valid} of "
-                f"{f.n_seen} windows so far (weakly excited or not in the data)"
-            )
-        if f.calibration is None or self.trackable(model, mode):
-            return True, None
-        if len(f.raw) < self.th.min_gate_points:
-            return False, (
-                f"the tracker matched a pole to this mode in only {len(f.raw)} of "
-                f"{f.ref_seen} windows of the reference period"
-            )
-        r = self.th.max_damping_ratio_error
-        if d is None or d.calibration is None:
-            return False, "no damping estimate over the reference period"
-        ratio = 1.0 + d.calibration.baseline
-        if not (1.0 / r <= ratio <= r):
-            return False, (
-                f"tracked damping {ratio:.2g} times the model's over the reference period: "
-                "the tracker does not lock on this mode"
-            )
-        return False, (
-            f"tracked frequency scatter {f.excess:.2g} times the physics limit over the "
-            "reference period (weakly excited or spurious mode)"
-        )
-
-    def _overdamped(self, model: str, mode: int) -> bool:
-        """Whether the model's own damping ratio for this mode is past a resonance's.
-
-        Identified models carry a few pole pairs at damping ratios of 0.4 to 1 (noise
-        dynamics, not modes of the suspension); the tracker can still match a pole to
-        them, and their frequency alarms were spurious.
-        """
-        d = self._damping(model, mode)
-        return d is not None and d.reference >= self.th.max_reference_damping
+        """Return whether a mode is tracked and, when not, why (:func:`.gate.tracking_status`)."""
+        return tracking_status(self.th, *self._pair(model, mode))
 
     def trackable(self, model: str, mode: int) -> bool:
-        """Whether the tracker locks on this mode (judged from the reference period).
-
-        A mode is alarmed on only when, over the reference period, its tracked damping's
-        median is within ``max_damping_ratio_error`` times the model's (a tracker that
-        reports ten times the damping is fitting noise or a neighbour, not this mode) and
-        the robust spread of its single-window frequencies, in units of each window's
-        physics limit, is at most ``max_excess`` (``bench/detection.py``: in the
-        simulator the well-excited modes' reference scatter is 0.2 to 1.0 times the limit,
-        the weak or spurious ones 1.9 to 14 times). Modes that fail this raise no frequency
-        or damping alarm; their estimates are still published.
-        """
-        f = self._frequency(model, mode)
-        d = self._damping(model, mode)
-        if f is None or f.calibration is None or self._overdamped(model, mode):
-            return False
-        if len(f.raw) < self.th.min_gate_points:
-            # too short a reference to judge the tracker: the benefit of the doubt, unless
-            # it had many windows and matched a pole in few (then it is not locked on)
-            return f.ref_seen < 2 * self.th.min_gate_points
-        if d is None or d.calibration is None:
-            return False
-        r = self.th.max_damping_ratio_error
-        ratio = 1.0 + d.calibration.baseline
-        if not (1.0 / r <= ratio <= r):
-            return False
-        return bool(f.excess <= self.th.max_excess)
+        """Whether the tracker locks on this mode, as operated (:func:`.gate.trackable`)."""
+        return trackable(self.th, *self._pair(model, mode))
 
     # ------------------------------------------------------------------ operator actions
     def get(self, alarm_id: str) -> AlarmInfo:
