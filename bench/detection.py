@@ -131,6 +131,15 @@ def main() -> int:
     ap.add_argument("--jobs", type=int, default=2, help="replays run side by side")
     ap.add_argument("--cache-dir", type=Path, default=CACHE_DIR)
     ap.add_argument("--only", choices=["drift", "step", "stationary"], default=None)
+    ap.add_argument(
+        "--statistic", choices=["cusum", "glr"], default="cusum", help="frequency detector"
+    )
+    ap.add_argument(
+        "--drift-onset",
+        type=float,
+        default=T_ON,
+        help="IP drift onset, s (the GLR learns its baseline from the hours before it)",
+    )
     args = ap.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
     loops = args.loops.split(",")
@@ -145,7 +154,9 @@ def main() -> int:
         c
         for s in seeds
         for lp in loops
-        for c in case_plan(s, lp, quick=args.quick)
+        for c in case_plan(
+            s, lp, quick=args.quick, statistic=args.statistic, drift_onset_s=args.drift_onset
+        )
         if args.only in (None, c.kind)
     ]
     total_h = sum(c.duration_s for c in cases) / 3600

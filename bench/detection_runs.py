@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from observer import cusum_threshold, cusum_update
+from observer.changepoint import buffer_length, glr_scan, pipeline_step, table_threshold
 from recordings.sim import (
     INPUT_NAMES,
     Plant,
@@ -50,6 +51,8 @@ class Case:
     loops: str
     kind: str
     duration_s: float
+    statistic: str = "cusum"
+    onset_s: float = T_ON
 
 
 def plant_of(seed: int) -> Plant:
@@ -78,15 +81,21 @@ def identify(seed: int, cache_dir: Path) -> dict[str, Any]:
     return doc
 
 
-def case_plan(seed: int, loops: str, *, quick: bool) -> list[Case]:
-    """The three sessions of one plant and loop condition."""
+def case_plan(
+    seed: int, loops: str, *, quick: bool, statistic: str = "cusum", drift_onset_s: float = T_ON
+) -> list[Case]:
+    """The three sessions of one plant and loop condition.
+
+    ``drift_onset_s``: the IP drift's onset (the GLR's baseline is the data before it; in
+    operation the mode has been watched for hours).
+    """
     drift_s = {"open": 90 * 60.0, "closed": 6 * 3600.0}[loops]
     if quick:
         drift_s = {"open": 60 * 60.0, "closed": 3.25 * 3600.0}[loops]
     return [
-        Case(seed, loops, "drift", T_ON + drift_s),
-        Case(seed, loops, "step", T_ON + 15 * 60.0),
-        Case(seed, loops, "stationary", (2.0 if quick else 8.0) * 3600.0),
+        Case(seed, loops, "drift", drift_onset_s + drift_s, statistic, drift_onset_s),
+        Case(seed, loops, "step", T_ON + 15 * 60.0, statistic),
+        Case(seed, loops, "stationary", (2.0 if quick else 8.0) * 3600.0, statistic),
     ]
 
 
@@ -111,7 +120,9 @@ def _scenario(plant: Plant, case: Case) -> tuple[Any, dict[int, float]]:
         dk = abs(IP_DRIFT) / abs(1 - warm / plant.modes[ix].frequency_hz)
         hot = plant.rebuilt(ip_temperature_k=dk)
         moved = {m.index: hot.modes[m.index].frequency_hz / m.frequency_hz - 1 for m in plant.modes}
-        sc = scenario_named("temperature_drift", start_s=T_ON, ramp_s=RAMP_S, temperature_k=dk)
+        sc = scenario_named(
+            "temperature_drift", start_s=case.onset_s, ramp_s=RAMP_S, temperature_k=dk
+        )
         return sc, {k: v for k, v in moved.items() if abs(v) > 1e-3}
     if case.kind == "step":
         pm = chain_mode(plant)
@@ -162,7 +173,7 @@ def _replay(case: Case, doc: dict[str, Any], tmp: Path, scenario: Any) -> dict[s
     eng = AlarmEngine(
         AlarmDB(tmp / "alarms.sqlite"),
         "bench",
-        Thresholds(reference_period_s=st.reference_period_s),
+        Thresholds(reference_period_s=st.reference_period_s, frequency_statistic=case.statistic),  # type: ignore[arg-type]
     )
     tracks: dict[int, list[tuple[float, float, float]]] = {}
     t = 0.0
@@ -207,7 +218,8 @@ def run_case(case: Case, doc: dict[str, Any]) -> dict[str, Any]:
         r = _replay(case, doc, Path(d), sc)
     refs, fired = r["refs"], r["fired"]
     moving = {k for pm in moved if (k := _match(refs, plant.modes[pm].frequency_hz)) is not None}
-    false = [a for a in fired if a["mode"] not in moving or (a["t"] or 0) < T_ON]
+    on = case.onset_s
+    false = [a for a in fired if a["mode"] not in moving or (a["t"] or 0) < on]
     out: dict[str, Any] = {"false": false, "drifting": [], "stepped": None, "scatter": []}
 
     def judged(pm: int, rel: float) -> dict[str, Any]:
@@ -215,16 +227,21 @@ def run_case(case: Case, doc: dict[str, Any]) -> dict[str, Any]:
         f, z = op[pm]
         win = _window(r["tracks"].get(k, []), f) if k is not None else math.nan
         hits = [
-            a["t"] - T_ON
+            a["t"] - on
             for a in fired
-            if a["mode"] == k and a["kind"] == "frequency" and a["t"] >= T_ON
+            if a["mode"] == k and a["kind"] == "frequency" and a["t"] >= on
         ]
+        ramp = RAMP_S if case.kind == "drift" else 0.0
+        if case.statistic == "glr":
+            bound = glr_bound_delay(f, z, win, rel, ramp, on)
+        else:
+            bound = bound_delay(f, z, win, rel, ramp)
         tracked = k is not None and bool(r["status"][k][0])
         return {
             "name": plant.modes[pm].name,
             "drift": rel,
             "delay_s": min(hits, default=math.inf),
-            "bound_s": bound_delay(f, z, win, rel, RAMP_S if case.kind == "drift" else 0.0),
+            "bound_s": bound,
             "tracked": tracked,
             "why": None if k is None else r["status"][k][1],
         }
@@ -309,4 +326,37 @@ def bound_delay(f_hz: float, zeta: float, window_s: float, shift: float, ramp_s:
             return t + step
         if t > 48 * 3600:
             break
+    return math.inf
+
+
+def glr_bound_delay(
+    f_hz: float, zeta: float, window_s: float, shift: float, ramp_s: float, watched_s: float
+) -> float:
+    """Delay of an estimator at the physics bound through the GLR detector, s.
+
+    Noise-free estimates every ``max(30 s, W / 10)`` (the mean shift over each window
+    ``W``), after ``watched_s`` of stationary estimates; one estimate's sigma is the bound
+    ``sqrt(zeta / (2 pi f W))`` (the detector's floor, :class:`FrequencyGlr`), the threshold
+    the detector's own (:func:`observer.changepoint.table_threshold`); the alarm fires one
+    estimate after the statistic passes it.
+    """
+    if not (math.isfinite(window_s) and window_s > 0 and zeta > 0):
+        return math.inf
+    step = pipeline_step(window_s)
+    r = window_s / step
+    k = buffer_length(r)
+    sig = max(math.sqrt(zeta / (2 * math.pi * f_hz * window_s)), Thresholds().min_unit)
+    h = table_threshold(1.0 / 30.0, window_s, step)
+    t_est = np.arange(-watched_s + window_s, 24 * 3600.0, step)
+    level = np.empty(t_est.size)
+    for j, t in enumerate(t_est):
+        tau = np.linspace(t - window_s, t, 64)
+        lv = np.clip(tau / ramp_s, 0.0, 1.0) if ramp_s > 0 else (tau >= 0).astype(float)
+        level[j] = shift * float(np.mean(lv))
+    for j in range(t_est.size):
+        if t_est[j] <= 0:
+            continue
+        buf = level[max(0, j + 1 - k) : j + 1]
+        if glr_scan(buf, r, floor=sig)[0] >= h:
+            return float(t_est[j] + step)
     return math.inf

@@ -31,6 +31,7 @@ from ...messages import AlarmInfo
 from ..errors import NotFoundError
 from .detectors import FrequencyCusum, MedianDrift, ModeDetector, TrackedValue
 from .gate import trackable, tracking_status
+from .glr import FrequencyGlr
 from .health import HealthDetector, NoDataDetector
 from .lifecycle import AlarmKey, Reading, Slot, step
 from .query import with_suppression
@@ -136,8 +137,11 @@ class AlarmEngine:
         key = AlarmKey(model, mode, kind)
         det: FrequencyCusum | MedianDrift | None = self._modes.get(key)
         if det is None:
-            cusum = kind == "frequency" and self.th.frequency_statistic == "cusum"
-            det = FrequencyCusum(self.th) if cusum else MedianDrift(self.th, kind=kind)
+            stat = self.th.frequency_statistic if kind == "frequency" else "median"
+            if stat == "median":
+                det = MedianDrift(self.th, kind=kind)
+            else:
+                det = FrequencyGlr(self.th) if stat == "glr" else FrequencyCusum(self.th)
             self._modes[key] = det
         det.count(value, reference)
         gate = det.calibration is not None and self.trackable(model, mode)

@@ -34,7 +34,7 @@ class Thresholds:
     false_alarms_per_day: float | None = 1.0 / 30.0
     max_damping_ratio_error: float = 3.0
     max_reference_damping: float = MAX_RESONANCE_DAMPING
-    frequency_statistic: Literal["cusum", "median"] = "cusum"
+    frequency_statistic: Literal["cusum", "glr", "median"] = "cusum"
     design_shift: float = 0.01
     cusum_h: float = 4.0
     cusum_min_h: float = 0.5
