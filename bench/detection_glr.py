@@ -28,7 +28,7 @@ from observer.changepoint import (
     GLR_TABLE,
     WINDOWS_S,
     _scan_series,
-    buffer_length,
+    glr_buffer_length,
     glr_threshold,
     pipeline_step,
 )
@@ -38,7 +38,7 @@ def _fresh_alarms(window_s: float, h: float, days: float, seed: int) -> int:
     """Alarm episodes (upcrossings re-armed below h / 2) on fresh noise at the limit."""
     dt = pipeline_step(window_s)
     r = window_s / dt
-    k = buffer_length(r)
+    k = glr_buffer_length(r)
     rw = max(1, round(r))
     rng = np.random.default_rng(seed)
     w = rng.standard_normal(int(days * 86400 / dt) + k + rw - 1)

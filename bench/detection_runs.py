@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from observer import cusum_threshold, cusum_update
-from observer.changepoint import buffer_length, glr_scan, pipeline_step, table_threshold
+from observer.changepoint import glr_buffer_length, glr_scan, glr_table_threshold, pipeline_step
 from recordings.sim import (
     INPUT_NAMES,
     Plant,
@@ -337,16 +337,16 @@ def glr_bound_delay(
     Noise-free estimates every ``max(30 s, W / 10)`` (the mean shift over each window
     ``W``), after ``watched_s`` of stationary estimates; one estimate's sigma is the bound
     ``sqrt(zeta / (2 pi f W))`` (the detector's floor, :class:`FrequencyGlr`), the threshold
-    the detector's own (:func:`observer.changepoint.table_threshold`); the alarm fires one
+    the detector's own (:func:`observer.changepoint.glr_table_threshold`); the alarm fires one
     estimate after the statistic passes it.
     """
     if not (math.isfinite(window_s) and window_s > 0 and zeta > 0):
         return math.inf
     step = pipeline_step(window_s)
     r = window_s / step
-    k = buffer_length(r)
+    k = glr_buffer_length(r)
     sig = max(math.sqrt(zeta / (2 * math.pi * f_hz * window_s)), Thresholds().min_unit)
-    h = table_threshold(1.0 / 30.0, window_s, step)
+    h = glr_table_threshold(1.0 / 30.0, window_s, step)
     t_est = np.arange(-watched_s + window_s, 24 * 3600.0, step)
     level = np.empty(t_est.size)
     for j, t in enumerate(t_est):

@@ -6,6 +6,7 @@ aliases (``FloatArray`` ...) are exported for recordings and server, which must 
 define their own.
 """
 
+from .changepoint import glr_buffer_length, glr_scan, glr_table_threshold
 from .document import load_model_file, model_from_document, model_to_document, summarize_model
 from .drift import (
     cusum_arl,
@@ -121,6 +122,9 @@ __all__ = [
     "drift_score",
     "frequency_uncertainty",
     "from_control",
+    "glr_buffer_length",
+    "glr_scan",
+    "glr_table_threshold",
     "hankel_singular_values",
     "load_model_file",
     "lqg_regulator",

@@ -44,13 +44,13 @@ __all__ = [
     "GLR_TABLE",
     "HORIZON_WINDOWS",
     "WINDOWS_S",
-    "buffer_length",
+    "glr_buffer_length",
     "glr_scan",
+    "glr_table_threshold",
     "glr_threshold",
     "onsets",
     "overlap_variance",
     "pipeline_step",
-    "table_threshold",
 ]
 
 #: Blocks whose maxima the Gumbel fit uses, s.
@@ -198,7 +198,7 @@ def pipeline_step(window_s: float) -> float:
     return max(30.0, window_s / 10.0)
 
 
-def table_threshold(per_day: float, window_s: float, step_s: float) -> float:
+def glr_table_threshold(per_day: float, window_s: float, step_s: float) -> float:
     """Return the GLR threshold for estimates every ``step_s`` from ``window_s`` windows.
 
     With the pipeline's step and 1 false alarm per 30 days it is :data:`GLR_TABLE`'s at
@@ -224,7 +224,7 @@ def glr_threshold(per_day: float, r: float, step_s: float, *, days: float = 30.0
         Allowed false alarms per day (> 0), e.g. 1/30.
     r : float
         Overlap ``W / dt`` of successive estimates; the buffer holds
-        :data:`HORIZON_WINDOWS` windows (:func:`buffer_length`).
+        :data:`HORIZON_WINDOWS` windows (:func:`glr_buffer_length`).
     step_s : float
         Interval between estimates, s.
     days : float
@@ -239,7 +239,7 @@ def glr_threshold(per_day: float, r: float, step_s: float, *, days: float = 30.0
     """
     if not (per_day > 0 and r > 0 and step_s > 0 and days > 0):
         raise DimensionError("glr_threshold needs positive per_day, r, step_s and days")
-    k = buffer_length(r)
+    k = glr_buffer_length(r)
     rw = max(1, round(r))
     n = int(days * 86400.0 / step_s) + k
     per_block = max(1, int(_BLOCK_S / step_s))
@@ -258,6 +258,6 @@ def glr_threshold(per_day: float, r: float, step_s: float, *, days: float = 30.0
     return out
 
 
-def buffer_length(r: float) -> int:
+def glr_buffer_length(r: float) -> int:
     """Estimates the GLR keeps for an overlap ``r``: :data:`HORIZON_WINDOWS` windows, >= 48."""
     return max(48, round(HORIZON_WINDOWS * max(r, 1.0)))

@@ -11,12 +11,12 @@ from observer.changepoint import (
     GLR_TABLE,
     WINDOWS_S,
     _scan_series,
-    buffer_length,
+    glr_buffer_length,
     glr_scan,
+    glr_table_threshold,
     glr_threshold,
     overlap_variance,
     pipeline_step,
-    table_threshold,
 )
 from observer.errors import DimensionError
 
@@ -52,7 +52,7 @@ def test_scan_finds_a_step_and_its_onset() -> None:
         stats.append(stat)
         assert abs(after - 120) <= 25
     assert float(np.mean(stats)) == pytest.approx(6.1, abs=1.0)
-    assert max(quiet) < table_threshold(1 / 30, 900.0, 90.0) < min(stats)
+    assert max(quiet) < glr_table_threshold(1 / 30, 900.0, 90.0) < min(stats)
 
 
 def test_scan_rejects_bad_input() -> None:
@@ -82,13 +82,13 @@ def test_false_alarm_rate_on_fresh_noise_is_at_most_the_calibrated_one() -> None
     W = 900.0
     dt = pipeline_step(W)
     r = W / dt
-    h = table_threshold(1 / 30, W, dt)
+    h = glr_table_threshold(1 / 30, W, dt)
     rng = np.random.default_rng(99)
     for noise in (1.0, 1.7):  # at the physics limit, and above it (the learnt spread)
-        n = int(60 * 86400 / dt) + buffer_length(r)
+        n = int(60 * 86400 / dt) + glr_buffer_length(r)
         w = rng.standard_normal(n + 9)
         x = np.convolve(w, np.ones(10) / math.sqrt(10), mode="valid") * noise
-        stat = _scan_series(x, r, buffer_length(r), 1.0)
+        stat = _scan_series(x, r, glr_buffer_length(r), 1.0)
         alarms, armed = 0, True
         for s in stat:
             if armed and s >= h:

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from observer.changepoint import buffer_length, glr_scan, table_threshold
+from observer import glr_buffer_length, glr_scan, glr_table_threshold
 
 from .detectors import FrequencyCusum, TrackedValue
 from .lifecycle import Reading
@@ -79,7 +79,7 @@ class FrequencyGlr(FrequencyCusum):
         if not math.isfinite(raw) or not gate:
             return None
         r = self._overlap(x.window_s)
-        k = buffer_length(r)
+        k = glr_buffer_length(r)
         del self.times[:-k], self.buffer[:-k], self.sigmas[:-k]
         floor = max(float(np.median(self.sigmas)), self.th.min_unit)
         v = np.asarray(self.buffer)
@@ -89,7 +89,7 @@ class FrequencyGlr(FrequencyCusum):
         fa = self.th.false_alarms_per_day
         W, dt = r * self.step_s, self.step_s
         ok = fa is not None and fa > 0 and math.isfinite(W)
-        h = table_threshold(float(fa or 0.0), W, dt) if ok else self.th.cusum_h
+        h = glr_table_threshold(float(fa or 0.0), W, dt) if ok else self.th.cusum_h
         self.h, self.stat = h, stat
         shift = float(np.mean(v[-after:]) - np.mean(v[:-after])) if after else 0.0
         return Reading(
