@@ -2,17 +2,18 @@
 
 Severity (EPICS): MINOR above the set threshold, MAJOR above ``major_sigma``, INVALID for
 no data or a broken observer (NIS non-finite or far off). The detectors are in
-:mod:`.detectors`, the lifecycle in :mod:`.lifecycle`, the table in :mod:`.store`.
-``bench/detection.py``: IP-x -3 % over 30 min fires 31 min after onset, 1 % chain steps
-90-510 s after, none in 4 h stationary.
+:mod:`.detectors` and :mod:`.glr`, the lifecycle in :mod:`.lifecycle`, the table in
+:mod:`.store`.
 
 Only modes the tracker locks on alarm (:mod:`.gate`, judged against the mode as operated:
 a closed damping loop's damping is not a failure to lock); the rest are tracked and
 published but never alarm.
 
 False-alarm rate: the frequency CUSUM is calibrated for 1 per trackable mode per 30 days
-(``Thresholds.false_alarms_per_day``, from Siegmund's run length), assuming Gaussian
-estimates at the calibrated unit; ``bench/detection.py`` counts them on hold-out plants.
+(``Thresholds.false_alarms_per_day``, from Siegmund's run length), assuming the reference
+median is the true mean; at the IP's bound with a 900 s reference it raises about 6 per 30
+days (``bench/detection_glr.py --sessions 20``). The GLR (``frequency_statistic="glr"``,
+:mod:`.glr`) is calibrated with its baseline's error included, by simulation.
 A readout fault (:mod:`.sensors`) is an INVALID observer-health alarm of the session, and
 no estimate whose window holds it is judged.
 """
