@@ -24,8 +24,14 @@ bound ``sigma_f / f = sqrt(zeta / (2 pi f T))`` (``zeta`` as operated, ``T`` the
 window) through the same CUSUM (:func:`bound_delay`), and for every tracked mode of the
 stationary run the measured window-to-window scatter over that bound.
 
+``--statistic glr`` runs the frequency alarms through the GLR change detector
+(:mod:`server.services.alarms.glr`) and gives its bound delay
+(:func:`detection_runs.glr_bound_delay`); its baseline is the data before the onset, so
+``--drift-onset 10800`` lets the mode be watched for 3 h before the drift, as in operation.
+
 The hold-out seeds (:data:`HOLDOUT_SEEDS`) are never used to tune anything; tuning used
-:data:`TUNING_SEEDS` only (``--seeds 0,201,202``).
+:data:`TUNING_SEEDS` only (``--seeds 0,201,202``). The GLR's threshold is tuned on no plant
+at all (simulated Gaussian estimates, ``bench/detection_glr.py``).
 """
 
 from __future__ import annotations
