@@ -24,8 +24,14 @@ bound ``sigma_f / f = sqrt(zeta / (2 pi f T))`` (``zeta`` as operated, ``T`` the
 window) through the same CUSUM (:func:`bound_delay`), and for every tracked mode of the
 stationary run the measured window-to-window scatter over that bound.
 
+``--statistic glr`` runs the frequency alarms through the GLR change detector
+(:mod:`server.services.alarms.glr`) and gives its bound delay
+(:func:`detection_runs.glr_bound_delay`); its baseline is the data before the onset, so
+``--drift-onset 10800`` lets the mode be watched for 3 h before the drift, as in operation.
+
 The hold-out seeds (:data:`HOLDOUT_SEEDS`) are never used to tune anything; tuning used
-:data:`TUNING_SEEDS` only (``--seeds 0,201,202``).
+:data:`TUNING_SEEDS` only (``--seeds 0,201,202``). The GLR's threshold is tuned on no plant
+at all (simulated Gaussian estimates, ``bench/detection_glr.py``).
 """
 
 from __future__ import annotations
@@ -131,6 +137,15 @@ def main() -> int:
     ap.add_argument("--jobs", type=int, default=2, help="replays run side by side")
     ap.add_argument("--cache-dir", type=Path, default=CACHE_DIR)
     ap.add_argument("--only", choices=["drift", "step", "stationary"], default=None)
+    ap.add_argument(
+        "--statistic", choices=["cusum", "glr"], default="cusum", help="frequency detector"
+    )
+    ap.add_argument(
+        "--drift-onset",
+        type=float,
+        default=T_ON,
+        help="IP drift onset, s (the GLR learns its baseline from the hours before it)",
+    )
     args = ap.parse_args()
     seeds = [int(s) for s in args.seeds.split(",")]
     loops = args.loops.split(",")
@@ -145,7 +160,9 @@ def main() -> int:
         c
         for s in seeds
         for lp in loops
-        for c in case_plan(s, lp, quick=args.quick)
+        for c in case_plan(
+            s, lp, quick=args.quick, statistic=args.statistic, drift_onset_s=args.drift_onset
+        )
         if args.only in (None, c.kind)
     ]
     total_h = sum(c.duration_s for c in cases) / 3600

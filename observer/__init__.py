@@ -6,6 +6,7 @@ aliases (``FloatArray`` ...) are exported for recordings and server, which must 
 define their own.
 """
 
+from .changepoint import glr_buffer_length, glr_scan, glr_table_threshold
 from .compare import (
     DEFAULT_MAX_MATCH_COST,
     ModeMatching,
@@ -131,6 +132,9 @@ __all__ = [
     "drift_score",
     "frequency_uncertainty",
     "from_control",
+    "glr_buffer_length",
+    "glr_scan",
+    "glr_table_threshold",
     "hankel_singular_values",
     "load_model_file",
     "lqg_regulator",
