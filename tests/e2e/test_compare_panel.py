@@ -63,10 +63,18 @@ def _legend(page, testid: str) -> list[str]:
     ]
 
 
+def _open_we_dashboard(page: Any, server: Server) -> None:
+    """WE's dashboard: with a WI model on the server, `/` is the fleet page (two suspensions)."""
+    page.goto(server.base_url + "/?suspension=WE")
+    page.wait_for_selector("body[data-ready='1']")
+    page.locator("[data-testid=model-list]").wait_for()
+
+
 def test_compare_we_with_wi_from_the_models_panel(
     dashboard: Page, server: Server, we_wi: tuple[str, str]
 ) -> None:
     page = dashboard.page
+    _open_we_dashboard(page, server)
     a, b = we_wi
     # WE in focus in the models list, then Compare… by the keyboard: A is the model in focus
     row = page.locator(f"[data-testid=model-list] tr[data-model='{a}']")
@@ -119,6 +127,7 @@ def test_models_of_other_sensors_show_the_servers_sentence(
     dashboard: Page, server: Server, we_wi: tuple[str, str]
 ) -> None:
     page = dashboard.page
+    _open_we_dashboard(page, server)
     # an accelerometer model against an LVDT model: no sensor in common, no shape to compare
     doc = model_document(name="e2e compare accelerometers")
     doc["outputs"] = ["xAcc", "zAcc", "tyAcc"]
