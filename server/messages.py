@@ -24,8 +24,12 @@ from pydantic import (
     model_validator,
 )
 
+from ._message_base import VERSION, Num, _Frame
+from .messages_status import STARTUP_PHASES, StartupPhase, StartupProgress, StatusMessage
+
 __all__ = [
     "ISA_STATES",
+    "STARTUP_PHASES",
     "VERSION",
     "AlarmInfo",
     "AlarmMessage",
@@ -38,6 +42,8 @@ __all__ = [
     "Message",
     "ModeSample",
     "ModesMessage",
+    "StartupPhase",
+    "StartupProgress",
     "StatusMessage",
     "TrendMessage",
     "TrendPoint",
@@ -46,37 +52,6 @@ __all__ = [
     "message_adapter",
     "message_schema",
 ]
-
-VERSION: Literal[1] = 1
-
-Num = float | None
-"""A number that may be missing (NaN/inf are written as ``null``)."""
-
-
-class _Frame(BaseModel):
-    model_config = ConfigDict(frozen=True, ser_json_inf_nan="null")
-
-    v: Literal[1] = VERSION
-    seq: int = Field(0, description="Session stream sequence number, +1 per frame.")
-    t: float = Field(description="Session time in seconds.")
-    session: str = ""
-
-
-class StatusMessage(_Frame):
-    """The session's state; sent on connect, on every change and once per second."""
-
-    type: Literal["status"] = "status"
-    state: Literal["starting", "playing", "paused", "finished", "failed", "live"]
-    position_s: float
-    duration_s: Num
-    speed: float
-    kind: Literal["replay", "live"] = "replay"
-    recording: str | None = None
-    suspension: str = ""
-    models: list[str] = Field(default_factory=list)
-    loop: bool = False
-    worker_restarts: int = 0
-    detail: str | None = None
 
 
 class ModeSample(BaseModel):

@@ -11,7 +11,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from .messages import AlarmInfo, TrendPoint
+from .messages import AlarmInfo, StartupProgress, TrendPoint
 
 __all__ = [
     "MODEL_DOCUMENT_SCHEMA",
@@ -336,6 +336,7 @@ class SessionState(_Open):
     worker_restarts: int = 0
     clients: int = 0
     detail: str | None = None
+    startup: StartupProgress | None = Field(None, description="The start-up phase.")
 
 
 class ControlRequest(BaseModel):

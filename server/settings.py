@@ -52,6 +52,12 @@ class Settings(BaseSettings):
         "demo_speed (a first start shows an alarm within a minute also on a loaded machine).",
     )
     worker: Literal["process", "thread"] = "process"
+    worker_processes: int = Field(
+        2,
+        gt=0,
+        description="Worker processes the sessions' observers run in; more sessions share "
+        "them (a process per session did not scale to a fleet on 2 cores).",
+    )
     tick_s: float = Field(0.1, gt=0, description="Wall-clock period of the replay loop.")
     frame_interval_s: float = Field(
         0.05,

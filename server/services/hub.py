@@ -54,6 +54,7 @@ class Hub:
 
     async def start(self) -> None:
         """Start background services (called by the app's lifespan)."""
+        self.sessions.prestart()
         if self.settings.demo:
             self.demo.start()
 

@@ -192,8 +192,6 @@ class Pipeline:
         self.stage1 = Stage(len(names), self.fs, q1, keep)
         self.stage2 = Stage(len(names), self.stage1.fs, 10, keep)
         self.position_s = 0.0
-        self._live: list[FloatArray] = []
-        self._live_n = 0
         self._last_bode_s = -math.inf
 
     # ------------------------------------------------------------------ properties
@@ -207,9 +205,9 @@ class Pipeline:
         return {
             "sample_rate_hz": self.fs,
             "duration_s": self.duration_s,
-            "suspension": (
-                self.source.suspension if self.source else str(self.cfg.extra.get("suspension", ""))
-            ),
+            # a live session has no source; a recording without a name takes the session's
+            "suspension": (self.source.suspension if self.source else "")
+            or str(self.cfg.extra.get("suspension", "")),
             "signals": self.signals,
             "models": [self._static(rt) for rt in self.models],
         }
@@ -254,32 +252,29 @@ class Pipeline:
         self.sensors.reset()
         self._last_bode_s = -math.inf
 
-    def feed(self, signals: dict[str, list[float]]) -> None:
-        """Append live samples (every signal the models need, equal lengths)."""
-        missing = [s for s in self.signals if s not in signals]
-        if missing:
-            raise InvalidInputError(f"the ingest frame lacks the signals {', '.join(missing)}")
-        arrs = [np.asarray(signals[s], dtype=np.float64) for s in self.signals]
-        n = {a.size for a in arrs}
-        if len(n) != 1 or any(a.ndim != 1 for a in arrs):
-            raise InvalidInputError("every signal of an ingest frame must have the same length")
-        block = np.vstack(arrs)
-        self._live.append(block)
-        self._live_n += block.shape[1]
+    def feed(self, data: FloatArray) -> list[Event]:
+        """Process live samples ``(n_signals, n_samples)`` (the :attr:`signals` rows).
+
+        The session gathers the frames into whole blocks (:mod:`.live`) before they
+        cross to the worker; a last partial block is processed as it is.
+        """
+        if data.ndim != 2 or data.shape[0] != len(self.signals):
+            raise InvalidInputError(
+                f"live samples have shape {data.shape}, expected ({len(self.signals)}, n)"
+            )
+        nb = max(1, round(self.cfg.block_s * self.fs))
+        events: list[Event] = []
+        for k in range(0, data.shape[1], nb):
+            events.extend(self._block(data[:, k : k + nb]))
+        return events
 
     def advance(self, target_s: float, *, fast: bool = False) -> list[Event]:
-        """Process whole blocks up to ``target_s`` (or every fed sample when live)."""
+        """Process the recording's whole blocks up to ``target_s`` (a replay)."""
+        if self.source is None:
+            raise InvalidInputError("a live session is fed, not advanced")
         events: list[Event] = []
         block_s = self.cfg.fast_block_s if fast else self.cfg.block_s
         nb = max(1, round(block_s * self.fs))
-        if self.source is None:
-            if not self._live:
-                return events
-            data = np.hstack(self._live)
-            self._live, self._live_n = [], 0
-            for k in range(0, data.shape[1], nb):
-                events.extend(self._block(data[:, k : k + nb]))
-            return events
         dur = float(self.source.duration_s)
         target = min(float(target_s), dur)
         while self.position_s + nb / self.fs <= target + 1e-9 or (
@@ -298,9 +293,8 @@ class Pipeline:
     # ------------------------------------------------------------------ numerics
     def _block(self, data: FloatArray) -> list[Event]:
         n = data.shape[1]
-        t_end = self.position_s + n / self.fs if self.source is not None else self.position_s
-        if self.source is None:
-            t_end = self.position_s + n / self.fs
+        t_end = self.position_s + n / self.fs
+        if self.source is None:  # a replay's position moves in advance, by whole samples
             self.position_s = t_end
         bad = ~np.isfinite(data)
         events: list[Event] = []

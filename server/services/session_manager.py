@@ -14,6 +14,7 @@ from .models import ModelStore
 from .pipeline import PipelineConfig
 from .recordings import RecordingStore
 from .sessions import Session
+from .worker import WorkerPool
 
 __all__ = ["SessionManager"]
 
@@ -39,6 +40,11 @@ class SessionManager:
         self.recordings = recordings
         self.sessions: dict[str, Session] = {}
         self.alarm_db = AlarmDB(settings.data_dir / "alarms.sqlite")
+        self.pool = WorkerPool(mode=settings.worker, size=settings.worker_processes)
+
+    def prestart(self) -> None:
+        """Start the worker processes before the first session needs one."""
+        self.pool.prestart()
 
     def _config(
         self, sid: str, path: str | None, model_ids: list[str], fs: float
@@ -89,6 +95,7 @@ class SessionManager:
             settings=self.settings,
             clock=self.clock,
             alarm_db=self.alarm_db,
+            pool=self.pool,
             recording=recording,
             model_ids=model_ids,
             speed=speed,
@@ -127,6 +134,7 @@ class SessionManager:
             settings=self.settings,
             clock=self.clock,
             alarm_db=self.alarm_db,
+            pool=self.pool,
             recording=None,
             model_ids=ids,
             speed=1.0,
@@ -161,3 +169,4 @@ class SessionManager:
             with contextlib.suppress(Exception):
                 await self.delete(sid)
         self.alarm_db.close()
+        self.pool.close()

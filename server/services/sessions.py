@@ -1,18 +1,13 @@
 """Sessions: a replay of a recording, or a live stream from ``WS /ws/ingest``.
 
 A :class:`Session` is the driver: its task asks the session's worker for the blocks up to
-the position the clock says (``speed`` 1 = real time, 0 = as fast as the worker goes),
-hands the worker's events to the alarms and trends, has them translated to websocket
-frames (:mod:`.translate`) and publishes those (:mod:`.publisher`, which coalesces).
-Its state is an enum moved only by :meth:`Session._transition` through the table of
-:mod:`.session_state`. A worker that dies is restarted at the same position; alarms live
-here, not in the worker, so they are untouched. Trends and alarms see every block; the
-blocks of one worker call arrive together and only each model's newest ``modes`` and
-``health`` frame of them is sent.
-
-Why this module is over 400 lines: the driver's locking, worker restart and event
-dispatch belong together (each takes the session's one lock); the state table, the
-translation and the publishing are already in their own modules.
+the position the clock says (``speed`` 1 = real time, 0 = as fast as the worker goes), or
+hands it a live session's whole blocks (:mod:`.live`), and gives the worker's events to
+its :class:`~.session_events.EventDispatch` (alarms, trends, frames, published through
+:mod:`.publisher`, which coalesces). Its state is an enum moved only by
+:meth:`Session._transition` through the table of :mod:`.session_state`; its start-up
+phase (:mod:`.startup`) only forward. A worker that dies is restarted at the same
+position; alarms live here, not in the worker, so they are untouched.
 """
 
 from __future__ import annotations
@@ -26,28 +21,29 @@ from typing import Any, Literal
 
 from pydantic import BaseModel
 
-from ..messages import AlarmInfo, AlarmMessage, HealthMessage, ModesMessage, StatusMessage, dump
+from ..messages import (
+    AlarmInfo,
+    AlarmMessage,
+    HealthMessage,
+    ModesMessage,
+    StartupProgress,
+    StatusMessage,
+    dump,
+)
 from ..settings import Settings
 from .alarms import AlarmDB, AlarmEngine, Thresholds
 from .clock import Clock
 from .errors import ConflictError, InvalidInputError
-from .events import BlockEvent, BodeEvent, Event, NoDataEvent, TrackEvent
+from .events import Event
 from .fanout import Fanout
+from .live import LiveBuffer
 from .pipeline import PipelineConfig
 from .publisher import Publisher
+from .session_events import EventDispatch
 from .session_state import Action, SessionState, next_state
-from .translate import (
-    Estimate,
-    Warmup,
-    bode_message,
-    estimate,
-    health_message,
-    modes_message,
-    static_frames,
-    trend_messages,
-)
+from .startup import Startup
 from .trends import TrendStore
-from .worker import WorkerDiedError, WorkerHandle
+from .worker import WorkerDiedError, WorkerHandle, WorkerPool
 
 __all__ = ["Session"]
 
@@ -66,6 +62,7 @@ class Session:
         settings: Settings,
         clock: Clock,
         alarm_db: AlarmDB,
+        pool: WorkerPool,
         recording: str | None,
         model_ids: list[str],
         speed: float,
@@ -83,7 +80,7 @@ class Session:
         self.loop = loop
         self._state = SessionState.LIVE if kind == "live" else SessionState.STARTING
         self.detail: str | None = None
-        self.worker = WorkerHandle(cfg, mode=settings.worker)
+        self.worker = WorkerHandle(cfg, pool=pool)
         self.worker.position_s = start_s
         self.fanout = Fanout(
             sid,
@@ -101,15 +98,14 @@ class Session:
             # a replay that starts from the beginning again (the demo after a server
             # restart): the previous run's open alarms are closed, history kept
             self.alarms.new_pass(0.0, "closed: the session started again")
-        self.trends = TrendStore()
+        self.dispatch = EventDispatch(
+            cfg, self.publisher, self.alarms, lambda: self.position_s, fill_start_s=start_s
+        )
         self.info: dict[str, Any] = {}
-        self.static_frames: list[BaseModel] = []
-        self.latest_modes: dict[str, ModesMessage] = {}
-        self.latest_health: dict[str, HealthMessage] = {}
-        self._fill_start_s = start_s  # where the tracking windows started filling
-        self._estimates: dict[str, dict[int, Estimate]] = {}
-        self._refs: dict[str, list[dict[str, Any]]] = {}
-        self._static: dict[str, dict[str, Any]] = {}  # each model's entry of the info
+        self._startup = Startup(
+            self.dispatch, n_models=len(model_ids), shared_with=lambda: self.worker.shared_with
+        )
+        self._live: LiveBuffer | None = None
         self._target_s = start_s
         self._wake = asyncio.Event()
         self._lock = asyncio.Lock()
@@ -123,6 +119,26 @@ class Session:
     def state(self) -> SessionState:
         """Where the session is (changed only by :meth:`_transition`)."""
         return self._state
+
+    @property
+    def trends(self) -> TrendStore:
+        """The session's trend history."""
+        return self.dispatch.trends
+
+    @property
+    def static_frames(self) -> list[BaseModel]:
+        """Each model's ``hsv`` and model ``bode`` frame."""
+        return self.dispatch.static_frames
+
+    @property
+    def latest_modes(self) -> dict[str, ModesMessage]:
+        """Each model's newest ``modes`` frame."""
+        return self.dispatch.latest_modes
+
+    @property
+    def latest_health(self) -> dict[str, HealthMessage]:
+        """Each model's newest ``health`` frame."""
+        return self.dispatch.latest_health
 
     @property
     def position_s(self) -> float:
@@ -145,7 +161,7 @@ class Session:
             "duration_s": self.duration_s,
             "speed": self.speed,
             "recording": self.recording,
-            "suspension": self.info.get("suspension", ""),
+            "suspension": self.suspension,
             "models": self.model_ids,
             "loop": self.loop,
             "worker_restarts": self.worker.restarts,
@@ -153,13 +169,24 @@ class Session:
             "detail": self.detail,
             "thresholds": dataclasses.asdict(self.alarms.th),
             "calibrations": self.alarms.calibrations(),
+            "startup": self.startup().model_dump(),
         }
+
+    @property
+    def suspension(self) -> str:
+        """The suspension: a live session's from its start, a replay's from its recording."""
+        return str(self.info.get("suspension") or self.worker.cfg.extra.get("suspension", ""))
+
+    def startup(self) -> StartupProgress:
+        """How far the session's start has come (see :mod:`.startup`)."""
+        return self._startup.progress(self.position_s)
 
     def status_message(self) -> StatusMessage:
         """Return a ``status`` frame of the current state."""
         d = self.state_dict()
-        for k in ("id", "clients", "thresholds", "calibrations"):
+        for k in ("id", "clients", "thresholds", "calibrations", "startup"):
             d.pop(k)
+        d["startup"] = self.startup()
         return StatusMessage(t=self.position_s, session=self.id, **d)
 
     def greeting(self) -> list[str]:
@@ -204,12 +231,15 @@ class Session:
         self._task = asyncio.create_task(self._run(play), name=f"session-{self.id}")
 
     async def _open(self) -> None:
+        self._status()  # the worker phase
+        await self.worker.started()
+        self._startup.to("observers")
+        self._status()
         self.info = await self.worker.open()
-        for m in self.info.get("models", []):
-            self._static[m["model"]] = m
-            self._refs[m["model"]] = m["modes"]
-            self._estimates.setdefault(m["model"], {})
-        self.static_frames = static_frames(self.info, self.position_s)
+        self.dispatch.load(self.info)
+        if self.kind == "live":
+            nb = max(1, round(self.worker.cfg.block_s * float(self.info["sample_rate_hz"])))
+            self._live = LiveBuffer(self.info["signals"], nb)
 
     async def _run(self, play: bool) -> None:
         try:
@@ -231,6 +261,8 @@ class Session:
         self.ready.set()
         for f in self.static_frames:
             self.publish(f)
+        self._startup.to("warmup")
+        self._startup.check_warm(self.position_s)
         self._status()
         if self.kind == "live":
             return
@@ -282,7 +314,7 @@ class Session:
                 await self.worker.seek(0.0)
                 closed = self.alarms.new_pass(0.0, "closed: the replay looped")
             self._target_s = 0.0
-            self._windows_restart(0.0)
+            self.dispatch.windows_restart(0.0)
             for a in closed:
                 self.publish(AlarmMessage(t=0.0, alarm=a))
             self._status()
@@ -290,17 +322,6 @@ class Session:
         self._transition(Action.END)
         self._status()
         return True
-
-    def _windows_restart(self, t_s: float) -> None:
-        """Note that the worker's tracking windows fill again from ``t_s`` (a seek, a loop).
-
-        The modes' last estimates belong to another stretch of the recording: they are
-        dropped, and each mode warms up again until the tracker has an estimate from the
-        new stretch (or its window is full).
-        """
-        self._fill_start_s = t_s
-        for st in self._estimates.values():
-            st.clear()
 
     async def control(
         self, action: str, *, position_s: float | None = None, speed: float | None = None
@@ -324,7 +345,7 @@ class Session:
             async with self._lock:
                 await self.worker.seek(position_s)
             self._target_s = self.position_s
-            self._windows_restart(self.position_s)
+            self.dispatch.windows_restart(self.position_s)
             self._transition(Action.SEEK)
         elif action == "restart":
             await self._restart()
@@ -345,15 +366,24 @@ class Session:
             await self.worker.seek(0.0)
             closed = self.alarms.new_pass(0.0, "closed: the replay was restarted from zero")
         self._target_s = 0.0
-        self._windows_restart(0.0)
+        self.dispatch.windows_restart(0.0)
         for a in closed:
             self.publish(AlarmMessage(t=0.0, alarm=a))
 
     async def ingest(self, signals: dict[str, list[float]]) -> None:
-        """Feed live samples (live sessions only)."""
-        async with self._lock:
-            events = await self.worker.feed(signals)
-            self._handle(events)
+        """Feed live samples (live sessions only); whole blocks go to the worker."""
+        if self._live is None:
+            raise ConflictError(f"session {self.id} takes no live samples")
+        blocks = self._live.add(signals)
+        if blocks is not None:
+            async with self._lock:
+                try:
+                    events = await self.worker.feed(blocks)
+                except WorkerDiedError as exc:  # rebuilt where it was: the blocks again
+                    self.detail = str(exc)
+                    self._status()
+                    events = await self.worker.feed(blocks)
+                self._handle(events)
         if self.clock.now() - self._last_status_wall >= 1.0:
             self._last_status_wall = self.clock.now()
             self._status()
@@ -382,81 +412,6 @@ class Session:
 
     # ------------------------------------------------------------------ events
     def _handle(self, events: list[Event]) -> None:
-        # one worker call's blocks arrive at once: their frames are coalesced to the newest
-        self.publisher.begin_batch()
-        try:
-            self._handle_events(events)
-        finally:
-            self.publisher.end_batch()
-
-    def _handle_events(self, events: list[Event]) -> None:
-        changed: list[AlarmInfo] = []
-        for ev in events:
-            match ev:
-                case BlockEvent():
-                    changed += self._on_block(ev)
-                    changed += self.alarms.observe_data(ev.t, True)
-                    changed += self.alarms.observe_sensors(ev.t, ev.sensor_faults)
-                case TrackEvent():
-                    changed += self._on_track(ev)
-                case BodeEvent() if ev.model in self._static:
-                    self.publish(bode_message(ev, self._static[ev.model]))
-                case NoDataEvent():
-                    changed += self.alarms.observe_data(ev.t, False)
-        # the newest rows go first, as they did uncoalesced: behind 50 clients' trend frames
-        # they reached them ~70 ms later (bench/server.py p95 latency 83 -> 154 ms)
-        self.publisher.end_batch()
-        for a in self.alarms.views(changed):
-            self.publish(AlarmMessage(t=self.position_s, alarm=a))
-        fresh = {res: self.trends.take_fresh(res) for res in ("1s", "1m")}
-        for msg in trend_messages(fresh, self.position_s):
-            self.publish(msg)
-
-    def _on_block(self, ev: BlockEvent) -> list[AlarmInfo]:
-        mid, t = ev.model, ev.t
-        refs = self._refs.get(mid, [])
-        for k, r in enumerate(refs):
-            self.trends.add(f"{mid}/{r['index']}/amplitude", t, ev.amplitude[k])
-        c = self.worker.cfg
-        # the first estimate comes once the shorter of a window and the least window is full
-        warm = Warmup(self._fill_start_s, min(c.tracking_window_s, c.tracking_min_window_s))
-        est = self._estimates.setdefault(mid, {})
-        msg = modes_message(ev, refs, est, self.alarms, warm)
-        self.latest_modes[mid] = msg
-        self.publish(msg)
-        self.trends.add(f"{mid}/nis", t, ev.nis)
-        health = health_message(ev)
-        self.latest_health[mid] = health
-        self.publish(health)
-        return self.alarms.observe_health(t, mid, ev.nis / max(1, ev.p))
-
-    def _on_track(self, ev: TrackEvent) -> list[AlarmInfo]:
-        mid, mode, t = ev.model, ev.mode, ev.t
-        ref = next((r for r in self._refs.get(mid, []) if r["index"] == mode), None)
-        if ref is None:
-            return []
-        self.trends.add(f"{mid}/{mode}/frequency_hz", t, ev.frequency_hz)
-        self.trends.add(f"{mid}/{mode}/damping_ratio", t, ev.damping_ratio)
-        changed = self.alarms.observe_mode(
-            t,
-            mid,
-            mode,
-            "frequency",
-            ev.frequency_hz,
-            ref["frequency_hz"],
-            ev.frequency_sigma_hz,
-            ev.window_s,
-            fit_sigma=ev.fit_frequency_sigma_hz,
-        )
-        changed += self.alarms.observe_mode(
-            t,
-            mid,
-            mode,
-            "damping",
-            ev.damping_ratio,
-            ref["damping_ratio"],
-            ev.damping_sigma,
-            ev.window_s,
-        )
-        self._estimates.setdefault(mid, {})[mode] = estimate(ev, ref["frequency_hz"])
-        return changed
+        self.dispatch.handle(events)
+        if self._startup.check_warm(self.position_s):
+            self._status()

@@ -15,7 +15,7 @@ from server.services.alarms import Thresholds
 from server.services.hub import Hub
 from server.services.models import parse_document
 from server.services.pipeline import PipelineConfig
-from server.services.worker import WorkerHandle
+from server.services.worker import WorkerHandle, WorkerPool
 from server.settings import Settings
 
 
@@ -69,9 +69,10 @@ def test_a_closed_worker_is_terminated_even_in_the_middle_of_a_call() -> None:
     # server had exited, under the next benchmark).
     async def main() -> tuple[bool, bool]:
         handle = WorkerHandle(
-            PipelineConfig(session_id="w", source_path=None, models=()), mode="process"
+            PipelineConfig(session_id="w", source_path=None, models=()),
+            pool=WorkerPool(mode="process", size=2),
         )
-        ex = handle._executor()
+        ex = handle._slot.executor()
         busy = ex.submit(time.sleep, 120.0)  # stands for a long block
         procs = list(getattr(ex, "_processes", {}).values())
         assert procs
