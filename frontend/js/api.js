@@ -116,6 +116,7 @@ export function decodeSession(s, id = s.id) {
     models: s.models,
     loop: s.loop,
     detail: s.detail,
+    startup: s.startup ? { phase: s.startup.phase, fraction: num(s.startup.fraction), detail: s.startup.detail } : null,
   };
 }
 

@@ -2,33 +2,27 @@
 
 A :class:`Pipeline` is plain synchronous code with no asyncio and no I/O besides reading
 its recording, so it runs unchanged in a worker process (:mod:`server.services.worker`)
-or, in tests, in a thread. ``advance(target_s)`` processes every whole block up to
-``target_s`` and returns frozen, picklable events (:mod:`server.services.events`) for the
-session to publish.
+or, in tests, in a thread. ``advance(target_s)`` processes a replay's whole blocks up to
+``target_s``, ``feed(data)`` a live session's blocks; both return frozen, picklable
+events (:mod:`server.services.events`) for the session to publish. Each model's part is a
+:class:`~server.services.model_runtime.ModelRuntime`.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from observer import (
     MAX_RESONANCE_DAMPING,
     FloatArray,
     KalmanObserver,
-    ModalModel,
-    Mode,
-    StateSpaceModel,
     bode_matrix,
-    hankel_singular_values,
     modal_form,
-    modal_h2_norms,
     model_from_document,
     track_modes,
     transfer_function_estimate,
@@ -38,9 +32,9 @@ from observer import (
 from .buffers import Ring, Stage
 from .errors import InvalidInputError
 from .events import BlockEvent, BodeEvent, Event, NoDataEvent, TrackEvent
+from .model_runtime import ModelRuntime, lists, shadowed_modes, static_entry
 from .sensor_check import SensorCheck
 from .sources import SignalSource, open_source
-from .wire import complex_parts
 
 __all__ = ["ModelRuntime", "Pipeline", "PipelineConfig", "shadowed_modes"]
 
@@ -62,71 +56,6 @@ class PipelineConfig:
     bode_every_s: float = 120.0
     health_window_s: float = 60.0
     extra: dict[str, Any] = field(default_factory=dict)
-
-
-@dataclass
-class ModelRuntime:
-    """One model's observer state inside a pipeline."""
-
-    model_id: str
-    model: StateSpaceModel
-    stream: KalmanObserver
-    Tinv: FloatArray
-    refs: tuple[Mode, ...]
-    in_idx: list[int]
-    out_idx: list[int]
-    innovations: Ring
-    last_track_s: dict[int, float] = field(default_factory=dict)
-    #: refs position -> why the mode is not tracked (a pole its neighbour would take)
-    not_tracked: dict[int, str] = field(default_factory=dict)
-
-
-#: The tracker's search band (``observer.track_modes``' default ``band``).
-_TRACK_BAND = 1.15
-
-#: A resonance whose response to the model's inputs is below this share of a neighbour's
-#: within the tracker's competition band is not tracked (see :func:`shadowed_modes`).
-SHADOW_RATIO = 0.01
-
-
-def shadowed_modes(modal: ModalModel, refs: Sequence[Mode]) -> dict[int, str]:
-    """Resonances a neighbour outshines in the model's own response to its inputs.
-
-    Each mode's share of the input-to-output response is the H2 norm of its modal block
-    (:func:`observer.modal_h2_norms`). A pole pair
-    whose share is below :data:`SHADOW_RATIO` of a neighbour's within the tracker's
-    competition band (``f / 1.15^2 .. f 1.15^2``) is noise dynamics or a mode the actuators
-    do not reach: the demo model's 0.0407 Hz pair between IP-z and IP-x (0.3 % of their
-    response, the noise model's coloured ground motion) took their poles in outputs-only
-    windows and raised 2 false alarms in 4 h. It is not tracked, nor does it compete for
-    the neighbours' poles. Returns refs position -> the reason shown on its row.
-    """
-    if modal.model.n_inputs == 0 or not np.any(modal.model.B):
-        return {}
-    norms = modal_h2_norms(modal)
-    h2 = [float(norms[r.index]) for r in refs]
-    out = {}
-    band2 = _TRACK_BAND**2
-    for k, r in enumerate(refs):
-        if not math.isfinite(h2[k]):
-            continue
-        near = [
-            (h2[j], refs[j])
-            for j in range(len(refs))
-            if j != k
-            and math.isfinite(h2[j])
-            and r.frequency_hz / band2 < refs[j].frequency_hz < r.frequency_hz * band2
-        ]
-        if not near:
-            continue
-        top, nb = max(near, key=lambda x: x[0])
-        if h2[k] < SHADOW_RATIO * top:
-            out[k] = (
-                f"its response to the actuators is {100 * h2[k] / top:.2g} % of mode "
-                f"{nb.index}'s at {nb.frequency_hz:.4g} Hz beside it: noise dynamics or a mode "
-                "the drives do not reach, whose pole the neighbour would take"
-            )
-    return out
 
 
 class Pipeline:
@@ -209,33 +138,7 @@ class Pipeline:
             "suspension": (self.source.suspension if self.source else "")
             or str(self.cfg.extra.get("suspension", "")),
             "signals": self.signals,
-            "models": [self._static(rt) for rt in self.models],
-        }
-
-    def _static(self, rt: ModelRuntime) -> dict[str, Any]:
-        m = rt.model
-        f_hi = 0.45 * self.fs
-        freq = np.logspace(math.log10(max(1e-3, f_hi / 2000)), math.log10(f_hi), 120)
-        H = _lists(bode_matrix(m, freq))
-        # the paper's Fig. 6: from each input to each estimated modal state
-        Hm = _lists(bode_matrix(m, freq, modal_states=True))
-        return {
-            "model": rt.model_id,
-            "hsv": hankel_singular_values(m).tolist(),
-            "freq_hz": freq.tolist(),
-            "inputs": list(m.input_names),
-            "outputs": list(m.output_names),
-            "H": H,
-            "H_modal": Hm,
-            "modes": [
-                {
-                    "index": r.index,
-                    "frequency_hz": r.frequency_hz,
-                    "damping_ratio": r.damping_ratio,
-                    "not_tracked": rt.not_tracked.get(k),
-                }
-                for k, r in enumerate(rt.refs)
-            ],
+            "models": [static_entry(rt, self.fs) for rt in self.models],
         }
 
     # ------------------------------------------------------------------ driving
@@ -411,14 +314,9 @@ class Pipeline:
                     t=t,
                     model=rt.model_id,
                     freq_hz=est.freq_hz.tolist(),
-                    H=_lists(est.H),
-                    H_model=_lists(bode_matrix(rt.model, est.freq_hz)),
+                    H=lists(est.H),
+                    H_model=lists(bode_matrix(rt.model, est.freq_hz)),
                     coherence=np.round(coh, 4).tolist(),
                 )
             )
         return out
-
-
-def _lists(H: NDArray[np.complex128]) -> list[Any]:
-    """``[re, im]`` nested lists, rounded as every response on the wire (``wire.DIGITS``)."""
-    return list(complex_parts(H))

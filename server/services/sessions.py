@@ -21,15 +21,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel
 
-from ..messages import (
-    AlarmInfo,
-    AlarmMessage,
-    HealthMessage,
-    ModesMessage,
-    StartupProgress,
-    StatusMessage,
-    dump,
-)
+from ..messages import AlarmInfo, AlarmMessage, StartupProgress, StatusMessage, dump
 from ..settings import Settings
 from .alarms import AlarmDB, AlarmEngine, Thresholds
 from .clock import Clock
@@ -126,21 +118,6 @@ class Session:
         return self.dispatch.trends
 
     @property
-    def static_frames(self) -> list[BaseModel]:
-        """Each model's ``hsv`` and model ``bode`` frame."""
-        return self.dispatch.static_frames
-
-    @property
-    def latest_modes(self) -> dict[str, ModesMessage]:
-        """Each model's newest ``modes`` frame."""
-        return self.dispatch.latest_modes
-
-    @property
-    def latest_health(self) -> dict[str, HealthMessage]:
-        """Each model's newest ``health`` frame."""
-        return self.dispatch.latest_health
-
-    @property
     def position_s(self) -> float:
         """Session time of the last processed sample."""
         return self.worker.position_s
@@ -191,9 +168,9 @@ class Session:
 
     def greeting(self) -> list[str]:
         """Frames a newly connected client gets first (status, static frames, latest modes)."""
-        frames: list[BaseModel] = [self.status_message(), *self.static_frames]
-        frames.extend(self.latest_modes.values())
-        frames.extend(self.latest_health.values())
+        frames: list[BaseModel] = [self.status_message(), *self.dispatch.static_frames]
+        frames.extend(self.dispatch.latest_modes.values())
+        frames.extend(self.dispatch.latest_health.values())
         frames.extend(
             AlarmMessage(t=self.position_s, session=self.id, alarm=a)
             for a in self.alarms.list()
@@ -259,7 +236,7 @@ class Session:
         if self.kind == "replay":
             self._transition(Action.PLAY if play else Action.PAUSE)
         self.ready.set()
-        for f in self.static_frames:
+        for f in self.dispatch.static_frames:
             self.publish(f)
         self._startup.to("warmup")
         self._startup.check_warm(self.position_s)
@@ -311,12 +288,7 @@ class Session:
             return False
         if self.loop:
             async with self._lock:
-                await self.worker.seek(0.0)
-                closed = self.alarms.new_pass(0.0, "closed: the replay looped")
-            self._target_s = 0.0
-            self.dispatch.windows_restart(0.0)
-            for a in closed:
-                self.publish(AlarmMessage(t=0.0, alarm=a))
+                await self._from_zero("closed: the replay looped")
             self._status()
             return False
         self._transition(Action.END)
@@ -363,8 +335,12 @@ class Session:
         """From zero, playing: what a loop does at the end, on the operator's word."""
         async with self._lock:
             self._transition(Action.RESTART)
-            await self.worker.seek(0.0)
-            closed = self.alarms.new_pass(0.0, "closed: the replay was restarted from zero")
+            await self._from_zero("closed: the replay was restarted from zero")
+
+    async def _from_zero(self, reason: str) -> None:
+        """Go back to zero, a new pass of the alarms (the open ones closed for ``reason``)."""
+        await self.worker.seek(0.0)
+        closed = self.alarms.new_pass(0.0, reason)
         self._target_s = 0.0
         self.dispatch.windows_restart(0.0)
         for a in closed:

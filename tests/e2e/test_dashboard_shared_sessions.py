@@ -6,6 +6,7 @@ leaves a joined one; Restart goes back to zero; a session being started shows it
 
 from __future__ import annotations
 
+import re
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -73,11 +74,17 @@ def test_ones_own_session_starts_with_progress_restarts_and_stops(
     page.click("[data-testid=start]")
     page.wait_for_selector("[data-testid=connection]:text('connected')")
     sid = page.evaluate("() => window.modescope.sessionId()")
-    # The start showed its progress, then the progress went once the first estimates came.
+    # The start showed its progress: what was asked while the request was out, then the
+    # server's own start-up phase (the warm-up of the tracking windows, with its share)
+    # while the rows had no estimate yet; it went when the server said the session runs.
     page.wait_for_selector("[data-testid=mode-table] tbody tr")
-    page.wait_for_selector("[data-testid=session-progress]", state="hidden")
+    page.wait_for_selector("[data-testid=session-progress]", state="hidden", timeout=60_000)
     seen = page.evaluate("window.__progress")
     assert any(t.startswith("starting: opening shared.mcap and 1 model") for t in seen), seen
+    warm = [t for t in seen if t.startswith("started: warming up: ")]
+    assert warm, seen
+    assert re.search(r"of the 120 s of data the tracking windows need .* · \d+ %$", warm[0])
+    assert _state(server, sid)["startup"]["phase"] == "running"
     assert page.inner_text("[data-testid=session-owner]") == "your replay"
     assert page.inner_text("[data-testid=stop]") == "Stop"
     # Restart: from zero, at once (it is one's own), playing.

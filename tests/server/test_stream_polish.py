@@ -113,9 +113,9 @@ def test_a_stalled_client_ends_with_the_sessions_newest_modes(settings: Settings
     modes = [f for f in frames if f.type == "modes"]
     health = [f for f in frames if f.type == "health"]
     assert modes, "the newest modes frame was among the lost ones and was not sent again"
-    assert modes[-1].t == sess.latest_modes[mid].t == sess.position_s
+    assert modes[-1].t == sess.dispatch.latest_modes[mid].t == sess.position_s
     assert health
-    assert health[-1].t == sess.latest_health[mid].t
+    assert health[-1].t == sess.dispatch.latest_health[mid].t
     seqs = [f.seq for f in frames]
     assert seqs == sorted(seqs)
 
@@ -155,8 +155,8 @@ def test_modes_and_health_are_coalesced_without_gaps_or_lost_alarms(settings: Se
         for f in frames:
             by_type.setdefault(f.type, []).append(f)
         # the newest rows always arrive (a status frame sends what is held)
-        assert by_type["modes"][-1].t == sess.latest_modes[mid].t == sess.position_s
-        assert by_type["health"][-1].t == sess.latest_health[mid].t
+        assert by_type["modes"][-1].t == sess.dispatch.latest_modes[mid].t == sess.position_s
+        assert by_type["health"][-1].t == sess.dispatch.latest_health[mid].t
         runs[interval] = by_type
     full, coalesced = runs[0.0], runs[30.0]
     assert len(coalesced["modes"]) < len(full["modes"]) / 2
@@ -240,7 +240,7 @@ def test_after_a_seek_modes_warm_up_again_without_their_old_estimates(
             assert time.monotonic() - t0 < 60, "the replay did not reach 450 s"
             time.sleep(0.01)
         c.post(ctl, json={"action": "pause"})
-        before = {m.index: m for m in sess.latest_modes[mid].modes}
+        before = {m.index: m for m in sess.dispatch.latest_modes[mid].modes}
         assert before[0].tracking_state == "tracked"
         assert before[0].frequency_hz is not None
         client = sess.fanout.add()

@@ -40,9 +40,14 @@ export function confirmShared(what) {
   });
 }
 
-/** A session being started or joined: its progress until the first estimates arrive. */
+/**
+ * A session being started or joined: its progress until the first estimates arrive. While
+ * the request is out the pill says what was asked and counts seconds; from the first
+ * answer or status frame on it shows the server's start-up phase (worker, observers,
+ * warm-up) in the server's words, with the share of the start done.
+ */
 let progressTimer = null;
-/** null, "opening" (the request is out) or "streaming" (shown, no estimate yet). */
+/** null, "opening" (the request is out) or "streaming" (shown, the server tells the phase). */
 let phase = null;
 
 export function showProgress(words) {
@@ -51,17 +56,24 @@ export function showProgress(words) {
   window.clearInterval(progressTimer);
   const tick = () => {
     const s = state.session;
-    const secs = Math.floor((performance.now() - t0) / 1000);
-    let text = words;
+    let text = `${words} · ${Math.floor((performance.now() - t0) / 1000)} s`;
     if (s && phase === "streaming") {
-      if (state.modeRows.size > 0 || !s.models.length || ["failed", "finished"].includes(s.state)) {
+      const up = s.startup;
+      if ((up && up.phase === "running") || !s.models.length || ["failed", "finished"].includes(s.state)) {
         endProgress();
         return;
       }
-      text = `${s.joined ? "joined" : "started"}: waiting for the first estimates`;
+      // a server without start-up phases: the rows of the first frame end the wait
+      if (!up && state.modeRows.size > 0) {
+        endProgress();
+        return;
+      }
+      const who = s.joined ? "joined" : "started";
+      text = up ? `${who}: ${up.detail} · ${Math.round(100 * (up.fraction ?? 0))} %` : `${who}: waiting for the first estimates`;
+      pill.dataset.phase = up ? up.phase : "";
     }
     pill.hidden = false;
-    pill.textContent = `${text} · ${secs} s`;
+    pill.textContent = text;
     $("#modes-empty").textContent = `${text}…`;
   };
   phase = "opening";
@@ -74,6 +86,7 @@ export function endProgress() {
   progressTimer = null;
   phase = null;
   $("#session-progress").hidden = true;
+  $("#session-progress").dataset.phase = "";
   $("#modes-empty").textContent = "Start a session to see the observer's modes.";
 }
 
