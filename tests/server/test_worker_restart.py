@@ -85,3 +85,51 @@ def test_a_closed_worker_is_terminated_even_in_the_middle_of_a_call() -> None:
         return started, any(p.is_alive() for p in procs)
 
     assert run_async(main) == (True, False)
+
+
+def test_the_pool_gives_each_session_a_worker_while_it_has_room_then_shares() -> None:
+    pool = WorkerPool(mode="thread", size=2)
+    a, b, c = (pool.assign(s) for s in ("a", "b", "c"))
+    assert a is not b  # a worker each while there is room
+    assert c in (a, b)  # then the least loaded is shared
+    assert sorted(len(s.sessions) for s in (a, b)) == [1, 2]
+    pool.release("a", a)
+    pool.release("b", b)
+    pool.release("c", c)
+    d = pool.assign("d")  # an idle worker is used again, none started beside it
+    assert d in (a, b)
+    assert not d.sessions - {"d"}
+    pool.close()
+    with pytest.raises(ValueError, match="at least one worker"):
+        WorkerPool(mode="thread", size=0)
+
+
+@pytest.mark.slow
+def test_a_worker_shared_by_two_sessions_dies_and_both_are_rebuilt(tmp_path: Path) -> None:
+    async def main() -> None:
+        s = Settings(
+            data_dir=tmp_path, demo=False, worker="process", worker_processes=1, block_s=1.0
+        )
+        hub = Hub(s)
+        rec = hub.recordings.add_arrays(
+            suspension="WE", sample_rate_hz=10.0, data=simulate_plant(300, seed=4)
+        )
+        mid = hub.models.add(parse_document(model_document())).id
+        one = await hub.sessions.create_replay(rec["id"], [mid], speed=0)
+        two = await hub.sessions.create_replay(rec["id"], [mid], speed=0)
+        assert one.worker.shared_with == two.worker.shared_with == 1
+        await one.control("pause")
+        await two.control("pause")
+        await one.crash_worker()
+        assert one.worker.restarts == 1
+        await one.control("play")
+        await two.control("play")  # its pipeline died with the worker: rebuilt, it goes on
+        for sess in (one, two):
+            while sess.state != "finished":
+                await asyncio.sleep(0.05)
+            assert sess.position_s == pytest.approx(300)
+        assert two.worker.restarts == 1
+        assert "restarted" in (two.detail or "")
+        await hub.stop()
+
+    run_async(main)
