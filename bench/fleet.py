@@ -125,7 +125,10 @@ async def _stream(
     sig = {k: v * (MICRO if k in OUTPUT_NAMES else 1.0) for k, v in sim.signals().items()}
     refused = 0
     async with connect(
-        f"ws://127.0.0.1:{port}/ws/ingest/{name}", additional_headers=AUTH, max_size=None
+        f"ws://127.0.0.1:{port}/ws/ingest/{name}",
+        additional_headers=AUTH,
+        max_size=None,
+        open_timeout=60,
     ) as ws:
         k = 0
         total = int(seconds * fs)
@@ -162,7 +165,9 @@ async def _watch(
             await asyncio.sleep(0.2)
     seqs: list[int] = []
     delays: list[float] = []
-    async with connect(f"ws://127.0.0.1:{port}/ws/sessions/{sid}", max_size=None) as ws:
+    async with connect(
+        f"ws://127.0.0.1:{port}/ws/sessions/{sid}", max_size=None, open_timeout=60
+    ) as ws:
         t_end = t_start + seconds + 3.0
         while time.time() < t_end:
             try:
@@ -257,7 +262,9 @@ def main() -> int:
             )
             return streams, watches, _tree_cpu_s(srv.pid) - cpu0, time.time() - w0
 
+        load0 = os.getloadavg()[0]
         streams, watches, cpu, wall = asyncio.run(run())
+        load1 = os.getloadavg()[0]
     finally:
         srv.terminate()
         srv.wait(timeout=20)
@@ -289,6 +296,10 @@ def main() -> int:
         f"slowest {firsts[-1]:.1f} s (session start; then {a.warmup_s:.0f} s of warm-up)"
     )
     print(f"  server CPU (worker processes included): {cpu / wall:.2f} cores of {os.cpu_count()}")
+    print(
+        f"  machine load average (1 min) at the start and the end: {load0:.1f}, {load1:.1f} "
+        "(the load generator runs on the same cores; compare runs at like loads)"
+    )
     print(
         f"  delay from a block's last sample to its modes frame at the dashboard client: "
         f"p50 {p50 * 1e3:.0f} ms, p95 {p95 * 1e3:.0f} ms, max {delays[-1] * 1e3:.0f} ms "

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import dataclasses
 import uuid
@@ -117,9 +118,14 @@ class SessionManager:
         if sid in self.sessions:
             return self.sessions[sid]
         self._check_room()
+        # the store reads every model's file: 20 suspensions starting at once blocked the
+        # event loop for seconds (ingest and dashboard handshakes timed out) when it ran here
+        summaries = await asyncio.to_thread(self.models.list)
+        if sid in self.sessions:  # another frame of this suspension started it meanwhile
+            return self.sessions[sid]
         ids = [
             m["id"]
-            for m in self.models.list()
+            for m in summaries
             if m.get("suspension") == suspension
             and set(m.get("inputs", [])) | set(m.get("outputs", [])) <= set(signals)
             and abs(float(m.get("sample_rate_hz", sample_rate_hz)) - sample_rate_hz) < 1e-6

@@ -133,6 +133,8 @@ class _Slot:
         self.generation = 0
         self._ex: Executor | None = None
         self._up: Future[int] | None = None
+        #: calls submitted and not answered (a busy worker is stopped, not left running)
+        self.calls = 0
 
     def executor(self) -> Executor:
         if self._ex is None:
@@ -145,6 +147,11 @@ class _Slot:
                     self._ex = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pipeline")
                 self._up = self._ex.submit(_w_ready)
         return self._ex
+
+    @property
+    def running(self) -> bool:
+        """Whether the worker has been started (and not stopped since)."""
+        return self._ex is not None
 
     async def started(self) -> None:
         """Wait until the worker has started (a spawned process has imported its modules)."""
@@ -216,9 +223,13 @@ class WorkerPool:
             s.executor()
 
     def release(self, session_id: str, slot: _Slot) -> None:
-        """``session_id`` is closed: its worker stops once it holds no session."""
+        """Forget ``session_id``; a worker left busy with no session is stopped.
+
+        An idle worker stays up for the next session (its imports took seconds); a busy
+        one would run its call to the end for nobody (minutes of CPU at speed 0).
+        """
         slot.sessions.discard(session_id)
-        if not slot.sessions:
+        if not slot.sessions and slot.calls:
             slot.terminate()
 
     def close(self) -> None:
@@ -252,8 +263,13 @@ class WorkerHandle:
 
     async def _submit(self, fn: Any, *args: Any) -> Any:
         loop = asyncio.get_running_loop()
-        fut = self._slot.executor().submit(fn, *args)
-        return await asyncio.wrap_future(fut, loop=loop)
+        slot = self._slot
+        fut = slot.executor().submit(fn, *args)
+        slot.calls += 1
+        try:
+            return await asyncio.wrap_future(fut, loop=loop)
+        finally:
+            slot.calls -= 1
 
     async def _call(self, fn: Any, *args: Any) -> Any:
         gen = self._slot.generation
@@ -313,11 +329,11 @@ class WorkerHandle:
         return self.pool.mode
 
     async def close(self) -> None:
-        """Forget the pipeline; the worker stops when it holds no other session's."""
+        """Forget the pipeline (see :meth:`WorkerPool.release` for its worker)."""
         slot, sid = self._slot, self.cfg.session_id
         if self.mode == "thread":
             _PIPELINES.pop(sid, None)
-        elif len(slot.sessions) > 1 and self._generation == slot.generation:
+        elif self._generation == slot.generation and slot.running:
             with contextlib.suppress(Exception):
                 slot.executor().submit(_w_close, sid)
         self.pool.release(sid, slot)

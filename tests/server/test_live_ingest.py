@@ -71,8 +71,17 @@ def _frames(ws: Any, n: int) -> list[dict[str, Any]]:
 
 
 def test_a_live_session_gathers_frames_into_blocks_and_names_its_suspension(
-    client: TestClient,
+    client: TestClient, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    sent: list[StatusMessage] = []
+
+    class Recording(sessions_module.Publisher):
+        def publish(self, msg: BaseModel) -> None:
+            if isinstance(msg, StatusMessage):
+                sent.append(msg)
+            super().publish(msg)
+
+    monkeypatch.setattr(sessions_module, "Publisher", Recording)
     mid = client.post("/api/models", json=model_document()).json()["id"]
     data = simulate_plant(30.0, seed=7)  # 10 Hz; blocks of 1 s = 10 samples
     hub = client.app.state.hub  # type: ignore[attr-defined]
@@ -107,6 +116,11 @@ def test_a_live_session_gathers_frames_into_blocks_and_names_its_suspension(
     assert status.startup is not None
     assert status.startup.phase == "warmup"  # 15 s of the 120 s the first estimates need
     assert "15 of the 120 s" in status.startup.detail
+    # every status frame names it, the first ones (sent before the worker has built the
+    # pipeline and its info) too
+    assert sent[0].startup is not None
+    assert sent[0].startup.phase == "worker"
+    assert {m.suspension for m in sent} == {"WE"}
     st = client.get("/api/sessions/live-WE").json()
     assert st["suspension"] == "WE"
     assert st["startup"]["phase"] == "warmup"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import math
 import time
@@ -72,8 +73,9 @@ def test_a_closed_worker_is_terminated_even_in_the_middle_of_a_call() -> None:
             PipelineConfig(session_id="w", source_path=None, models=()),
             pool=WorkerPool(mode="process", size=2),
         )
+        await handle.started()
         ex = handle._slot.executor()
-        busy = ex.submit(time.sleep, 120.0)  # stands for a long block
+        busy = asyncio.ensure_future(handle._submit(time.sleep, 120.0))  # a long block
         procs = list(getattr(ex, "_processes", {}).values())
         assert procs
         await asyncio.sleep(0.2)
@@ -82,6 +84,8 @@ def test_a_closed_worker_is_terminated_even_in_the_middle_of_a_call() -> None:
         for p in procs:
             p.join(timeout=10)
         busy.cancel()
+        with contextlib.suppress(BaseException):
+            await busy
         return started, any(p.is_alive() for p in procs)
 
     assert run_async(main) == (True, False)
