@@ -117,12 +117,12 @@ class SessionManager:
         sid = f"live-{suspension}"
         if sid in self.sessions:
             return self.sessions[sid]
-        self._check_room()
         # the store reads every model's file: 20 suspensions starting at once blocked the
         # event loop for seconds (ingest and dashboard handshakes timed out) when it ran here
         summaries = await asyncio.to_thread(self.models.list)
         if sid in self.sessions:  # another frame of this suspension started it meanwhile
             return self.sessions[sid]
+        self._check_room()
         ids = [
             m["id"]
             for m in summaries
