@@ -133,8 +133,9 @@ class _Slot:
         self.generation = 0
         self._ex: Executor | None = None
         self._up: Future[int] | None = None
-        #: calls submitted and not answered (a busy worker is stopped, not left running)
-        self.calls = 0
+        #: calls submitted and not done: the worker's, not the callers' (a caller cancelled
+        #: by a session's stop leaves its call running in the worker)
+        self._pending: set[Future[Any]] = set()
 
     def executor(self) -> Executor:
         if self._ex is None:
@@ -147,6 +148,18 @@ class _Slot:
                     self._ex = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pipeline")
                 self._up = self._ex.submit(_w_ready)
         return self._ex
+
+    def submit(self, fn: Any, *args: Any) -> Future[Any]:
+        """Submit a call to the worker (started if need be)."""
+        fut = self.executor().submit(fn, *args)
+        self._pending.add(fut)
+        fut.add_done_callback(self._pending.discard)
+        return fut
+
+    @property
+    def busy(self) -> bool:
+        """Whether a call is running or waiting in the worker."""
+        return any(not f.done() for f in tuple(self._pending))
 
     @property
     def running(self) -> bool:
@@ -222,15 +235,17 @@ class WorkerPool:
         for s in self._slots:
             s.executor()
 
-    def release(self, session_id: str, slot: _Slot) -> None:
-        """Forget ``session_id``; a worker left busy with no session is stopped.
+    def release(self, session_id: str, slot: _Slot) -> bool:
+        """Forget ``session_id``; stop a worker left busy with no session (then True).
 
         An idle worker stays up for the next session (its imports took seconds); a busy
         one would run its call to the end for nobody (minutes of CPU at speed 0).
         """
         slot.sessions.discard(session_id)
-        if not slot.sessions and slot.calls:
+        if not slot.sessions and slot.busy:
             slot.terminate()
+            return True
+        return False
 
     def close(self) -> None:
         """Stop every worker."""
@@ -263,13 +278,7 @@ class WorkerHandle:
 
     async def _submit(self, fn: Any, *args: Any) -> Any:
         loop = asyncio.get_running_loop()
-        slot = self._slot
-        fut = slot.executor().submit(fn, *args)
-        slot.calls += 1
-        try:
-            return await asyncio.wrap_future(fut, loop=loop)
-        finally:
-            slot.calls -= 1
+        return await asyncio.wrap_future(self._slot.submit(fn, *args), loop=loop)
 
     async def _call(self, fn: Any, *args: Any) -> Any:
         gen = self._slot.generation
@@ -333,10 +342,11 @@ class WorkerHandle:
         slot, sid = self._slot, self.cfg.session_id
         if self.mode == "thread":
             _PIPELINES.pop(sid, None)
-        elif self._generation == slot.generation and slot.running:
+        if self.pool.release(sid, slot) or self.mode == "thread":
+            return
+        if self._generation == slot.generation and slot.running:
             with contextlib.suppress(Exception):
-                slot.executor().submit(_w_close, sid)
-        self.pool.release(sid, slot)
+                slot.submit(_w_close, sid)
 
 
 def _child(fn: Any, args: tuple[Any, ...], q: Any) -> None:  # pragma: no cover - child

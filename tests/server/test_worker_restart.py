@@ -80,12 +80,12 @@ def test_a_closed_worker_is_terminated_even_in_the_middle_of_a_call() -> None:
         assert procs
         await asyncio.sleep(0.2)
         started = all(p.is_alive() for p in procs)
+        busy.cancel()  # as a session's stop cancels its driver: the call runs on in the worker
+        with contextlib.suppress(BaseException):
+            await busy
         await handle.close()
         for p in procs:
             p.join(timeout=10)
-        busy.cancel()
-        with contextlib.suppress(BaseException):
-            await busy
         return started, any(p.is_alive() for p in procs)
 
     assert run_async(main) == (True, False)
