@@ -15,7 +15,8 @@ its CPU use, worker processes included, is measured apart from the load generato
    noise so that the server solves the Riccati equation for K) under the suspension's name;
 2. simulates each suspension's ambient session (ground motion, LVDT noise, loops closed)
    and streams it at real time in frames of ``--chunk-s`` seconds, time-stamped in Unix
-   time, each on its own websocket, checking every ``{"ok": true}`` answer;
+   time, each on its own websocket, checking every ``{"ok": true}`` answer (up to
+   ``WINDOW`` frames ahead of their answers, as an acquisition streams);
 3. one dashboard client per suspension subscribes to ``/ws/sessions/live-<suspension>``
    and records, for every ``modes`` frame, now minus the Unix time of the last sample the
    frame covers (the observer's block is ``MODESCOPE_BLOCK_S``, 1 s by default: a frame can
@@ -117,22 +118,41 @@ def _tree_cpu_s(pid: int) -> float:
     return total
 
 
+#: Ingest frames a streamer sends ahead of their answers (5 s of 0.1 s frames): a data
+#: acquisition sends a frame when it is acquired, not when the previous one is answered;
+#: waiting for each answer made the server's answer time part of every sample's delay and
+#: left a session that started late catching up at one round trip per frame.
+WINDOW = 50
+
+
 async def _stream(
     port: int, name: str, sim: Any, seconds: float, chunk_s: float, t_start: float, out: dict
 ) -> None:
     fs = sim.sample_rate_hz
     n = max(1, round(chunk_s * fs))
     sig = {k: v * (MICRO if k in OUTPUT_NAMES else 1.0) for k, v in sim.signals().items()}
-    refused = 0
+    total = int(seconds * fs)
+    n_frames = len(range(0, total, n))
+    window = asyncio.Semaphore(WINDOW)
     async with connect(
         f"ws://127.0.0.1:{port}/ws/ingest/{name}",
         additional_headers=AUTH,
         max_size=None,
         open_timeout=60,
     ) as ws:
-        k = 0
-        total = int(seconds * fs)
-        while k < total:
+
+        async def answers() -> None:
+            refused = 0
+            for _ in range(n_frames):
+                ans = json.loads(await ws.recv())
+                window.release()
+                if not ans.get("ok"):
+                    refused += 1
+                    out.setdefault("refusals", []).append(ans.get("detail"))
+            out["refused"] = refused
+
+        reader = asyncio.create_task(answers())
+        for k in range(0, total, n):
             t0 = t_start + k / fs
             # real time: a chunk is sent once its last sample has happened
             delay = t0 + n / fs - time.time()
@@ -143,13 +163,9 @@ async def _stream(
                 "sample_rate_hz": fs,
                 "signals": {s: [float(v) for v in sig[s][k : k + n]] for s in sig},
             }
+            await window.acquire()
             await ws.send(json.dumps(frame))
-            ans = json.loads(await ws.recv())
-            if not ans.get("ok"):
-                refused += 1
-                out.setdefault("refusals", []).append(ans.get("detail"))
-            k += n
-    out["refused"] = refused
+        await reader
 
 
 async def _watch(
