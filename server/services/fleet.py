@@ -103,7 +103,7 @@ def _mode_state(m: ModeSample, firing: dict[int, str], pending: set[int]) -> str
 
 def _modes(sess: Session, alarms: list[AlarmInfo]) -> list[FleetMode]:
     out: list[FleetMode] = []
-    for mid, msg in sess.latest_modes.items():
+    for mid, msg in sess.dispatch.latest_modes.items():
         firing: dict[int, str] = {}
         pending: set[int] = set()
         for a in alarms:
@@ -145,7 +145,7 @@ def _alarm_counts(alarms: list[AlarmInfo]) -> FleetAlarmCounts:
 def _observers(sess: Session) -> list[FleetObserver]:
     return [
         FleetObserver(model=mid, ok=h.ok, nis=h.nis, nis_expected=h.nis_expected)
-        for mid, h in sess.latest_health.items()
+        for mid, h in sess.dispatch.latest_health.items()
     ]
 
 

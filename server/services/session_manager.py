@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import dataclasses
 import uuid
@@ -14,6 +15,7 @@ from .models import ModelStore
 from .pipeline import PipelineConfig
 from .recordings import RecordingStore
 from .sessions import Session
+from .worker import WorkerPool
 
 __all__ = ["SessionManager"]
 
@@ -39,6 +41,11 @@ class SessionManager:
         self.recordings = recordings
         self.sessions: dict[str, Session] = {}
         self.alarm_db = AlarmDB(settings.data_dir / "alarms.sqlite")
+        self.pool = WorkerPool(mode=settings.worker, size=settings.worker_processes)
+
+    def prestart(self) -> None:
+        """Start the worker processes before the first session needs one."""
+        self.pool.prestart()
 
     def _config(
         self, sid: str, path: str | None, model_ids: list[str], fs: float
@@ -89,6 +96,7 @@ class SessionManager:
             settings=self.settings,
             clock=self.clock,
             alarm_db=self.alarm_db,
+            pool=self.pool,
             recording=recording,
             model_ids=model_ids,
             speed=speed,
@@ -109,10 +117,15 @@ class SessionManager:
         sid = f"live-{suspension}"
         if sid in self.sessions:
             return self.sessions[sid]
+        # the store reads every model's file: 20 suspensions starting at once blocked the
+        # event loop for seconds (ingest and dashboard handshakes timed out) when it ran here
+        summaries = await asyncio.to_thread(self.models.list)
+        if sid in self.sessions:  # another frame of this suspension started it meanwhile
+            return self.sessions[sid]
         self._check_room()
         ids = [
             m["id"]
-            for m in self.models.list()
+            for m in summaries
             if m.get("suspension") == suspension
             and set(m.get("inputs", [])) | set(m.get("outputs", [])) <= set(signals)
             and abs(float(m.get("sample_rate_hz", sample_rate_hz)) - sample_rate_hz) < 1e-6
@@ -127,6 +140,7 @@ class SessionManager:
             settings=self.settings,
             clock=self.clock,
             alarm_db=self.alarm_db,
+            pool=self.pool,
             recording=None,
             model_ids=ids,
             speed=1.0,
@@ -161,3 +175,4 @@ class SessionManager:
             with contextlib.suppress(Exception):
                 await self.delete(sid)
         self.alarm_db.close()
+        self.pool.close()
