@@ -13,13 +13,14 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from . import _validation as check
 from .errors import DimensionError
-from .types import ComplexArray, FloatArray, Mode
+from .types import ComplexArray, FloatArray
 
 __all__ = ["DEFAULT_MAX_MATCH_COST", "ModeMatching", "ModePair", "match_modes", "modal_assurance"]
 
@@ -34,6 +35,24 @@ __all__ = ["DEFAULT_MAX_MATCH_COST", "ModeMatching", "ModePair", "match_modes", 
 #: Plants 2 and 3 mix their IP x and z modes differently (MAC 0.62-0.64): at 0.3 those two
 #: pairs (cost 0.45, 0.49) stay unmatched, as their shapes say; a caller raises the gate.
 DEFAULT_MAX_MATCH_COST = 0.3
+
+
+class ModeLike(Protocol):
+    """What :func:`match_modes` reads of a mode (:class:`observer.Mode` has it all)."""
+
+    @property
+    def frequency_hz(self) -> float: ...
+
+    @property
+    def damping_ratio(self) -> float: ...
+
+    @property
+    def shape(self) -> ComplexArray: ...
+
+    @property
+    def is_real(self) -> bool: ...
+
+
 # The price of an assignment the gate forbids (a real pole against a pair): never chosen,
 # since leaving both modes unmatched costs at most ``max_cost``.
 _FORBIDDEN = 1e6
@@ -148,7 +167,7 @@ class ModeMatching:
     max_cost: float
 
 
-def _shapes(modes: Sequence[Mode], outputs: Sequence[int] | None, name: str) -> ComplexArray:
+def _shapes(modes: Sequence[ModeLike], outputs: Sequence[int] | None, name: str) -> ComplexArray:
     if not modes:
         return np.zeros((0, 0 if outputs is None else len(outputs)), dtype=np.complex128)
     p = modes[0].shape.size
@@ -162,8 +181,8 @@ def _shapes(modes: Sequence[Mode], outputs: Sequence[int] | None, name: str) -> 
 
 
 def match_modes(
-    modes_a: Sequence[Mode],
-    modes_b: Sequence[Mode],
+    modes_a: Sequence[ModeLike],
+    modes_b: Sequence[ModeLike],
     *,
     outputs_a: Sequence[int] | None = None,
     outputs_b: Sequence[int] | None = None,
@@ -174,7 +193,8 @@ def match_modes(
     Parameters
     ----------
     modes_a, modes_b : sequence of Mode
-        The two mode tables (:func:`observer.modal_form` ``.modes``), any lengths.
+        The two mode tables (:func:`observer.modal_form` ``.modes``, or anything with their
+        ``frequency_hz``, ``damping_ratio``, ``shape`` and ``is_real``), any lengths.
     outputs_a, outputs_b : sequence of int, optional
         Which entries of each model's shapes to compare, in matching order (the outputs
         the two models share); default all, which needs the same outputs in both.

@@ -2,8 +2,9 @@
 
 A session running an LVDT model and an accelerometer model of the same suspension (the
 paper's two models, Eqs. 7-12) watches the same motion through two kinds of sensor. Per
-mode matched by frequency between the two models (mutual nearest within
-:data:`MATCH_TOLERANCE`), :class:`AgreementMonitor` compares
+mode matched between the two models (:func:`observer.match_modes` on frequency and shape
+at their shared readouts, then within :data:`MATCH_TOLERANCE` in frequency;
+:mod:`.agreement_modes`), :class:`AgreementMonitor` compares
 
 * the tracked frequencies and damping ratios, ``|a - b| / sqrt(sigma_a^2 + sigma_b^2)``
   with the trackers' own sigmas;
@@ -33,10 +34,16 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-from observer import modal_form, model_from_document
-
 from ..messages import AgreementMessage, AlarmInfo
 from ..messages_agreement import ModeAgreement
+from .agreement_modes import (
+    MATCH_TOLERANCE,
+    Kind,
+    ModeGeometry,
+    ModelSensors,
+    pair_modes,
+    sensor_kind,
+)
 from .alarms.lifecycle import Reading
 from .events import BlockEvent, Event, TrackEvent
 
@@ -48,12 +55,12 @@ __all__ = [
     "K_SIGMA",
     "MATCH_TOLERANCE",
     "AgreementMonitor",
+    "ModeGeometry",
     "ModelSensors",
+    "pair_modes",
     "sensor_kind",
 ]
 
-#: Modes of the two models are the same mode when their frequencies differ by less.
-MATCH_TOLERANCE = 0.05
 #: A quantity further apart than this many sigmas disagrees.
 K_SIGMA = 3.0
 #: How long a disagreement must last before the alarm fires (and an agreement to clear it).
@@ -66,98 +73,6 @@ CALIBRATION_TOLERANCE = 0.04
 FRAME_EVERY_S = 1.0
 
 Apply = Callable[[float, str, int, Reading], list[AlarmInfo]]
-
-Kind = Literal["lvdt", "acc"]
-_SUFFIX: dict[str, Kind] = {"Lvdt": "lvdt", "Acc": "acc"}
-
-
-def sensor_kind(outputs: Sequence[str]) -> Kind | None:
-    """Return ``"lvdt"`` or ``"acc"`` when every output name ends so, else None."""
-    kinds = set()
-    for name in outputs:
-        base = name.rsplit("/", 1)[-1]
-        kinds.add(next((k for s, k in _SUFFIX.items() if base.endswith(s)), None))
-    return next(iter(kinds)) if len(kinds) == 1 else None
-
-
-def _dof(name: str) -> str:
-    base = name.rsplit("/", 1)[-1]
-    for s in _SUFFIX:
-        if base.endswith(s):
-            return base[: -len(s)]
-    return base
-
-
-@dataclass(frozen=True)
-class ModeGeometry:
-    """One resonance of a model: its reference and its modal ``C`` columns by readout."""
-
-    position: int  # in the model's static mode table (the BlockEvent's order)
-    index: int
-    frequency_hz: float
-    damping_ratio: float
-    c0: dict[str, float]  # degree of freedom (x, z, ty) -> C_modal[row, first state]
-    c1: dict[str, float]
-
-
-@dataclass(frozen=True)
-class ModelSensors:
-    """A model of the session: its sensor kind and its modes' geometry."""
-
-    model_id: str
-    kind: Kind
-    modes: tuple[ModeGeometry, ...]
-
-    @classmethod
-    def from_document(
-        cls, model_id: str, doc: Mapping[str, Any], refs: Sequence[Mapping[str, Any]]
-    ) -> ModelSensors | None:
-        """Build it from the model document and the session's static mode table."""
-        model = model_from_document(dict(doc))
-        kind = sensor_kind(model.output_names)
-        if kind is None:
-            return None
-        modal = modal_form(model)
-        by_index = {m.index: m for m in modal.modes}
-        dofs = [_dof(n) for n in model.output_names]
-        C = modal.model.C
-        out = []
-        for pos, r in enumerate(refs):
-            m = by_index.get(int(r["index"]))
-            if m is None or len(m.states) != 2:
-                continue
-            s0, s1 = m.states
-            out.append(
-                ModeGeometry(
-                    position=pos,
-                    index=m.index,
-                    frequency_hz=float(r["frequency_hz"]),
-                    damping_ratio=float(r["damping_ratio"]),
-                    c0={d: float(C[i, s0]) for i, d in enumerate(dofs)},
-                    c1={d: float(C[i, s1]) for i, d in enumerate(dofs)},
-                )
-            )
-        return cls(model_id, kind, tuple(out))
-
-
-def match_modes(
-    a: Sequence[ModeGeometry], b: Sequence[ModeGeometry], tolerance: float = MATCH_TOLERANCE
-) -> list[tuple[ModeGeometry, ModeGeometry]]:
-    """Pair the modes of two models: mutual nearest in frequency, within ``tolerance``."""
-
-    def nearest(m: ModeGeometry, pool: Sequence[ModeGeometry]) -> ModeGeometry | None:
-        if not pool:
-            return None
-        return min(pool, key=lambda o: abs(math.log(o.frequency_hz / m.frequency_hz)))
-
-    pairs = []
-    for m in a:
-        o = nearest(m, b)
-        if o is None or nearest(o, a) is not m:
-            continue
-        if abs(o.frequency_hz / m.frequency_hz - 1.0) <= tolerance:
-            pairs.append((m, o))
-    return pairs
 
 
 @dataclass
@@ -231,7 +146,7 @@ class AgreementMonitor:
             for am in acc:
                 self.pairs[(lm.model_id, am.model_id)] = [
                     _Pair(a, b, max(a.c0, key=lambda d: math.hypot(a.c0[d], a.c1[d])))
-                    for a, b in match_modes(lm.modes, am.modes)
+                    for a, b in pair_modes(lm, am)
                 ]
         self._last_t = -math.inf
         self._last_frame_t = -math.inf

@@ -94,6 +94,7 @@ class EventDispatch:
         self.fill_start_s = t_s
         for st in self._estimates.values():
             st.clear()
+        self.agreement.reset()  # session time starts again: its windows would mix
 
     def handle(self, events: list[Event]) -> None:
         """Dispatch one worker call's events and publish their frames (coalesced)."""

@@ -17,7 +17,7 @@ from server.services.agreement import (
     AgreementMonitor,
     ModeGeometry,
     ModelSensors,
-    match_modes,
+    pair_modes,
     sensor_kind,
 )
 from server.services.events import BlockEvent, Event, TrackEvent
@@ -65,9 +65,21 @@ def test_sensor_kinds_and_mode_matching() -> None:
     assert sensor_kind(["xIn"]) is None
     a = [_geom(0, 0, 0.039, 1), _geom(1, 1, 0.0433, 1), _geom(2, 2, 0.0906, 1)]
     b = [_geom(0, 5, 0.0435, 1), _geom(1, 6, 0.0902, 1), _geom(2, 7, 0.3, 1)]
-    pairs = [(x.index, y.index) for x, y in match_modes(a, b)]
-    # 0.039 Hz's nearest is 0.0435, which is 0.0433's: mutual nearest only
+    pairs = [
+        (x.index, y.index)
+        for x, y in pair_modes(
+            ModelSensors("L", "lvdt", tuple(a)), ModelSensors("A", "acc", tuple(b))
+        )
+    ]
+    # one shape for all: the frequency decides; 0.039 Hz is left alone (0.0435 is 0.0433's)
     assert pairs == [(1, 5), (2, 6)]
+    # a shape the other model's mode does not have is no pair, at the same frequency
+    yaw = ModeGeometry(0, 9, 0.0434, 0.04, {"x": 0.0, "z": 1.0}, {"x": 0.0, "z": 0.0})
+    lone = ModelSensors("A", "acc", (yaw,))
+    assert pair_modes(ModelSensors("L", "lvdt", (a[1],)), lone) == []
+    # no shared readout: nothing to compare
+    other = ModeGeometry(0, 9, 0.0433, 0.04, {"ty": 1.0}, {"ty": 0.0})
+    assert pair_modes(ModelSensors("L", "lvdt", (a[1],)), ModelSensors("A", "acc", (other,))) == []
 
 
 def test_consistent_observers_agree() -> None:
