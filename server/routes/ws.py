@@ -11,7 +11,8 @@ import math
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 
 from ..auth import check_token
-from ..services.errors import ServiceError
+from ..services.errors import InvalidInputError, ServiceError
+from ..services.fleet import check_suspension_name
 from ._deps import HubDep
 
 router = APIRouter(tags=["websockets"])
@@ -28,7 +29,7 @@ async def session_stream(ws: WebSocket, session_id: str, hub: HubDep) -> None:
         sess = hub.sessions.get(session_id)
         client = sess.fanout.add()
     except ServiceError as exc:
-        await ws.close(code=4404 if exc.status == 404 else 4409, reason=str(exc)[:120])
+        await ws.close(code=4404 if exc.status == 404 else 4409, reason=_reason(str(exc)))
         return
     try:
         for text in sess.greeting():
@@ -61,6 +62,11 @@ async def _drain(ws: WebSocket) -> None:
                 return
 
 
+def _reason(text: str) -> str:
+    """``text`` cut to what a close frame carries (123 bytes of UTF-8, a few spare)."""
+    return text.encode()[:120].decode(errors="ignore")
+
+
 def _frame_error(data: object) -> str | None:
     if not isinstance(data, dict):
         return "an ingest frame must be a JSON object"
@@ -88,13 +94,21 @@ async def ingest(ws: WebSocket, suspension: str, hub: HubDep) -> None:
 
     Each text frame: ``{"t0": unix_s, "sample_rate_hz": 50, "signals": {"xLvdt": [...]}}``.
     The server answers each frame with ``{"ok": true, "session": id, "position_s": ...}``
-    or ``{"ok": false, "detail": "..."}``.
+    or ``{"ok": false, "detail": "..."}``. A name that cannot be a suspension's (see
+    :func:`~server.services.fleet.check_suspension_name`) is answered once with
+    ``{"ok": false, "detail"}`` and the socket closed with 1008, before anything is made.
     """
     await ws.accept()
     try:
         check_token(hub.settings, ws.headers.get("authorization"))
     except ServiceError as exc:
-        await ws.close(code=4401, reason=str(exc)[:120])
+        await ws.close(code=4401, reason=_reason(str(exc)))
+        return
+    try:
+        check_suspension_name(suspension)
+    except InvalidInputError as exc:
+        await ws.send_text(json.dumps({"ok": False, "detail": str(exc)}))
+        await ws.close(code=1008, reason=_reason(str(exc)))
         return
     try:
         while True:

@@ -10,7 +10,8 @@ a replay's do (the NIS band and the whiteness of a block then mean the same in b
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -18,7 +19,7 @@ from observer import FloatArray
 
 from .errors import InvalidInputError
 
-__all__ = ["LiveBuffer"]
+__all__ = ["LiveBuffer", "live_models"]
 
 
 class LiveBuffer:
@@ -71,3 +72,52 @@ class LiveBuffer:
         self._parts = [rest] if rest.shape[1] else []
         self._n = rest.shape[1]
         return np.ascontiguousarray(data[:, :whole])
+
+
+def live_models(
+    summaries: Iterable[Mapping[str, Any]],
+    suspension: str,
+    signals: Sequence[str],
+    sample_rate_hz: float,
+) -> list[str]:
+    """Ids of the stored models a live stream of ``suspension`` can run.
+
+    A model fits when it is of ``suspension``, every input and output it reads is among
+    the frames' ``signals`` and it runs at the frames' rate. A live session without one
+    would take frames and observe nothing (it was answered ``ok`` on every frame), so
+    none fitting is an InvalidInputError that says what to change.
+    """
+    own = [m for m in summaries if m.get("suspension") == suspension]
+    have = set(signals)
+    ids = [
+        str(m["id"])
+        for m in own
+        if set(m.get("inputs", [])) | set(m.get("outputs", [])) <= have
+        and abs(float(m.get("sample_rate_hz", sample_rate_hz)) - sample_rate_hz) < 1e-6
+    ]
+    if ids:
+        return ids
+    head = f"no model of suspension {suspension!r} matches the ingest frames"
+    if not own:
+        raise InvalidInputError(
+            f"{head}: none is stored; identify one from a recording of {suspension} "
+            "(modescope identify, or POST /api/identifications) or upload one "
+            "(POST /api/models), then send the frames again"
+        )
+    sent = ", ".join(sorted(have))
+    by_signals = [m for m in own if set(m.get("inputs", [])) | set(m.get("outputs", [])) <= have]
+    if not by_signals:
+        reads = "; ".join(
+            f"{m['id']} reads {', '.join([*m.get('inputs', []), *m.get('outputs', [])])}"
+            for m in own[:3]
+        )
+        raise InvalidInputError(
+            f"{head}: the frames carry {sent}, but {reads}; name the signals as the model "
+            "does, or upload a model of these signals"
+        )
+    rates = ", ".join(sorted({f"{float(m['sample_rate_hz']):g} Hz" for m in by_signals}))
+    raise InvalidInputError(
+        f"{head}: its models of these signals run at {rates}, the frames at "
+        f"{sample_rate_hz:g} Hz; send the frames at the model's rate or upload a model "
+        "identified at this one"
+    )

@@ -11,6 +11,7 @@ from ..settings import Settings
 from .alarms import AlarmDB, Thresholds
 from .clock import Clock
 from .errors import ConflictError, InvalidInputError, LimitError, NotFoundError
+from .live import live_models
 from .models import ModelStore
 from .pipeline import PipelineConfig
 from .recordings import RecordingStore
@@ -123,13 +124,7 @@ class SessionManager:
         if sid in self.sessions:  # another frame of this suspension started it meanwhile
             return self.sessions[sid]
         self._check_room()
-        ids = [
-            m["id"]
-            for m in summaries
-            if m.get("suspension") == suspension
-            and set(m.get("inputs", [])) | set(m.get("outputs", [])) <= set(signals)
-            and abs(float(m.get("sample_rate_hz", sample_rate_hz)) - sample_rate_hz) < 1e-6
-        ]
+        ids = live_models(summaries, suspension, signals, sample_rate_hz)
         cfg = dataclasses.replace(
             self._config(sid, None, ids, sample_rate_hz), extra={"suspension": suspension}
         )

@@ -62,8 +62,10 @@ def test_restart_plays_again_from_zero(settings: Settings, clock: FakeClock) -> 
 
 
 def test_a_live_session_cannot_be_restarted(client: TestClient) -> None:
+    client.post("/api/models", json=model_document())  # a live session needs a model
+    signals = {s: [0.0] * 10 for s in ("xCorr", "xLvdt", "zLvdt")}
     with client.websocket_connect("/ws/ingest/WE") as ws:
-        ws.send_json({"t0": 1.7e9, "sample_rate_hz": 10, "signals": {"xLvdt": [0.0] * 10}})
+        ws.send_json({"t0": 1.7e9, "sample_rate_hz": 10, "signals": signals})
         t0 = time.monotonic()
         while client.get("/api/sessions/live-WE").status_code != 200:
             assert time.monotonic() - t0 < 10
