@@ -15,7 +15,7 @@ from srv_helpers import model_document, simulate_plant
 from server.messages import StartupProgress, StatusMessage, message_adapter
 from server.services import sessions as sessions_module
 from server.services.errors import InvalidInputError
-from server.services.live import LiveBuffer
+from server.services.live import LiveBuffer, live_models
 from server.services.startup import StartupFacts, startup_progress
 
 
@@ -50,6 +50,47 @@ def test_live_buffer_refuses_a_bad_frame_with_a_sentence(frame: dict[str, Any], 
     with pytest.raises(InvalidInputError, match=match):
         buf.add(frame)
     assert buf.pending_n == 0  # nothing of a refused frame is kept
+
+
+def _summary(mid: str, suspension: str = "WE", fs: float = 10.0) -> dict[str, Any]:
+    return {
+        "id": mid,
+        "suspension": suspension,
+        "inputs": ["xCorr"],
+        "outputs": ["xLvdt", "zLvdt"],
+        "sample_rate_hz": fs,
+    }
+
+
+def test_live_models_keeps_the_suspensions_models_that_fit_the_frames() -> None:
+    stored = [
+        _summary("a"),
+        _summary("b", suspension="WI"),
+        _summary("c", fs=50.0),
+        {**_summary("d"), "outputs": ["xLvdt", "tyLvdt"]},
+        _summary("e"),
+    ]
+    frames = ["xCorr", "xLvdt", "zLvdt", "tyAcc"]  # an extra signal is no reason to refuse
+    assert live_models(stored, "WE", frames, 10.0) == ["a", "e"]
+    assert live_models(stored, "WE", ["xCorr", "xLvdt", "zLvdt", "tyLvdt"], 10.0) == [
+        "a",
+        "d",
+        "e",
+    ]
+
+
+@pytest.mark.parametrize(
+    ("signals", "fs", "match"),
+    [
+        (["xCorr", "xLvdt", "zLvdt"], 10.0, "'NE' matches the ingest frames: none is stored"),
+        (["xLvdt"], 10.0, "the frames carry xLvdt, but a reads xCorr, xLvdt, zLvdt; name"),
+        (["xCorr", "xLvdt", "zLvdt"], 20.0, "run at 10 Hz, the frames at 20 Hz"),
+    ],
+)
+def test_live_models_says_why_none_fits(signals: list[str], fs: float, match: str) -> None:
+    sus = "NE" if "none is stored" in match else "WE"
+    with pytest.raises(InvalidInputError, match=match):
+        live_models([_summary("a"), _summary("b", suspension="WI")], sus, signals, fs)
 
 
 def test_startup_progress_moves_through_its_phases_in_words() -> None:
