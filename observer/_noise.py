@@ -98,9 +98,13 @@ def _stochastic(
 
     Candidates: the DARE gains of :func:`_dare_gains` and ``K = 0`` (the output-error
     model, whose prediction is its simulation), so that ``K`` never makes prediction
-    worse than no ``K``. Each predicts the estimation data from ``x[0] = 0`` (K = 0:
-    ``res_segs``, the simulation residual). A winning DARE gain is then refitted from
-    the innovations (:func:`_gain_gauss_newton`). Returns ``K``, the innovation
+    worse than no ``K``. The DARE gains are ranked on the window of :func:`_window` (the
+    last ``max(20 n p, 10000)`` samples: the whole record for the short ones; on the
+    bench's 90,000 samples one full prediction per candidate was a fifth of the
+    identification's CPU), and only their best predicts the whole estimation data from
+    ``x[0] = 0``, against ``K = 0`` (``res_segs``, the simulation residual). A winning
+    DARE gain is then refitted from the innovations (:func:`_gain_gauss_newton`, on the
+    same window) and kept when it predicts the whole record better. Returns ``K``, the innovation
     covariance (the sample covariance of the chosen predictor's errors, or the DARE's
     when no refit step was taken), the reason and the prediction fit per output.
     """
@@ -110,7 +114,13 @@ def _stochastic(
     best_fit = fit_percent(res_segs, ys)
     r = np.hstack(res_segs)
     best = (np.zeros((n, p)), (r @ r.T) / r.shape[1], "K = 0")
-    for K, Re, scale in cands:
+    us_w, ys_w = _window(us, ys, max(20 * n * p, 10000))
+    ranked = [
+        float(np.mean(fit_percent(prediction_residuals(A, B, C, D, K, us_w, ys_w), ys_w)))
+        for K, _, _ in cands
+    ]
+    if cands:
+        K, Re, scale = cands[int(np.argmax(ranked))]
         fit = fit_percent(prediction_residuals(A, B, C, D, K, us, ys), ys)
         if float(np.mean(fit)) > float(np.mean(best_fit)):
             tag = "DARE" if scale == 1.0 else f"DARE with R x {scale:.0e}"
@@ -118,7 +128,7 @@ def _stochastic(
     oe = float(np.mean(fit_percent(res_segs, ys)))
     K, Re, tag = best
     if tag != "K = 0":
-        Kg, steps = _gain_gauss_newton(mats, us, ys, K)
+        Kg, steps = _gain_gauss_newton(mats, us_w, ys_w, K)
         eg = prediction_residuals(A, B, C, D, Kg, us, ys)
         fit_g = fit_percent(eg, ys)
         if steps and float(np.mean(fit_g)) > float(np.mean(best_fit)):
@@ -130,6 +140,23 @@ def _stochastic(
         f"the estimation data (output-error simulation {oe:.1f} %)"
     )
     return K, Re, reason, best_fit
+
+
+def _window(
+    us: list[FloatArray], ys: list[FloatArray], cap: int
+) -> tuple[list[FloatArray], list[FloatArray]]:
+    """Return the last ``cap`` samples of the record, taken from the last segments."""
+    us_w: list[FloatArray] = []
+    ys_w: list[FloatArray] = []
+    left = cap
+    for u, y in zip(us[::-1], ys[::-1], strict=True):
+        if left <= 0:
+            break
+        k = min(left, u.shape[1])
+        us_w.insert(0, u[:, -k:])
+        ys_w.insert(0, y[:, -k:])
+        left -= k
+    return us_w, ys_w
 
 
 def _spectral_noise_fit(
@@ -200,26 +227,12 @@ def _gain_gauss_newton(
     Identification*, 2nd ed., sec. 10.3, pp. 327-333): in the eigenbasis ``F = V L V^-1``
     every column is a sum of first-order filters of the innovation channels, and the
     normal equations are Gram products of those filters. Levenberg-Marquardt damped; a
-    step is kept only when the predictor stays stable and the error falls. Everything
-    runs on the last ``max(20 n p, 10000)`` samples of the record (enough for ``n p``
-    parameters; the bench's 90,000-sample runs stay fast); the caller checks the
-    result on the whole estimation data. Returns ``K`` and the steps taken.
+    step is kept only when the predictor stays stable and the error falls. The caller
+    passes the window of :func:`_window` (enough samples for ``n p`` parameters) and
+    checks the result on the whole estimation data. Returns ``K`` and the steps taken.
     """
     A, B, C, D = mats
     n, p = K.shape
-    cap = max(20 * n * p, 10000)
-    # the window: the last cap samples, taken from the last segments
-    us_w: list[FloatArray] = []
-    ys_w: list[FloatArray] = []
-    left = cap
-    for u, y in zip(us[::-1], ys[::-1], strict=True):
-        if left <= 0:
-            break
-        k = min(left, u.shape[1])
-        us_w.insert(0, u[:, -k:])
-        ys_w.insert(0, y[:, -k:])
-        left -= k
-    us, ys = us_w, ys_w
     e_all = prediction_residuals(A, B, C, D, K, us, ys)
     cost = float(sum(np.sum(e**2) for e in e_all))
     mu = 1e-3
