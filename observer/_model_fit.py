@@ -122,7 +122,7 @@ def prediction_residuals(
             Z = drive_map @ w
             for k in range(len(lam_k)):
                 Z[k] = sig.lfilter(np.array([0.0, 1.0 + 0j]), np.array([1.0, -lam_k[k]]), Z[k])
-            yhat = CV.real @ Z.real - CV.imag @ Z.imag
+            yhat = (CV @ Z).real  # one complex product: Z.real and Z.imag were copied
         else:
             x = np.zeros((A.shape[0], w.shape[1]))
             for t in range(w.shape[1] - 1):

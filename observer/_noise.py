@@ -129,8 +129,8 @@ def _stochastic(
     K, Re, tag = best
     if tag != "K = 0":
         Kg, steps = _gain_gauss_newton(mats, us_w, ys_w, K)
-        eg = prediction_residuals(A, B, C, D, Kg, us, ys)
-        fit_g = fit_percent(eg, ys)
+        eg = prediction_residuals(A, B, C, D, Kg, us, ys) if steps else []
+        fit_g = fit_percent(eg, ys) if steps else best_fit
         if steps and float(np.mean(fit_g)) > float(np.mean(best_fit)):
             e = np.hstack(eg)
             K, Re, best_fit = Kg, (e @ e.T) / e.shape[1], fit_g
@@ -247,6 +247,11 @@ def _gain_gauss_newton(
             seg = e.astype(np.complex128)
             Fm = np.empty((seg.shape[1], n, p), dtype=np.complex128)
             for k in range(n):
+                if k and lam[k].imag < 0.0 and lam[k] == np.conj(lam[k - 1]):
+                    # la.eig of a real matrix lists each pair together, exactly
+                    # conjugate: so are their filters of the real error
+                    Fm[:, k, :] = Fm[:, k - 1, :].conj()
+                    continue
                 Fm[:, k, :] = sig.lfilter(
                     np.array([0.0, 1.0 + 0j]), np.array([1.0, -lam[k]]), seg, axis=1
                 ).T
