@@ -130,7 +130,7 @@ def _order_by_validation(
     for n in cands:
         lam, shapes = _poles_from_gamma(U, s, n, data.p)
         poles, shapes = _select_poles(lam, shapes, dt * data.q, enforce_stability)
-        A, B, C, D, _, _ = _realise(est.us, est.ys, poles, shapes, dt)
+        A, B, C, D, _, _, _ = _realise(est.us, est.ys, poles, shapes, dt)
         res, ref = [], []
         for u, y, k in zip(data.us, data.ys, split, strict=True):
             e = (y - simulate(A, B, C, D, u))[:, k:]

@@ -16,6 +16,7 @@ import math
 import numpy as np
 import scipy.linalg as la
 import scipy.signal as sig
+from numpy.typing import NDArray
 
 from ._modal_regression import (
     _active_cols,
@@ -31,6 +32,8 @@ from ._model_fit import fit_percent, simulation_residuals
 from ._subspace_data import _Data
 from .types import ComplexArray, FloatArray
 
+_Mats = tuple[FloatArray, FloatArray, FloatArray, FloatArray]
+
 
 def _realise(
     us: list[FloatArray],
@@ -40,16 +43,18 @@ def _realise(
     dt: float,
     *,
     rank_one: bool = False,
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, str, int]:
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, str, int, _Mats | None]:
     """Build A, B, C, D at rate dt in real block form, and say which residue ranks were kept.
 
     Residues, feed-through and initial states by linear least squares in the time
     domain; each mode's residue matrix is reduced to the rank of :func:`_residue_rank`
     (one block per rank), modes the inputs do not excite keep the subspace step's
     output shape. With ``rank_one`` every residue is truncated to rank one (the model has
-    the poles' number of states). Returns the matrices, the account of the ranks and the
+    the poles' number of states). Returns the matrices, the account of the ranks, the
     number of parameters the ranks above one add (``2 r (p + m - r) - 2 (p + m - 1)``
-    per complex mode of rank ``r``, half for a real pole).
+    per complex mode of rank ``r``, half for a real pole) and, when that is above zero,
+    the same fit's rank-one model (what ``rank_one`` returns: the caller's test of the
+    ranks needs it, and the regression is most of the cost).
     """
     m, p = us[0].shape[0], ys[0].shape[0]
     lay = _layout(poles, m, len(us))
@@ -70,12 +75,10 @@ def _realise(
     price = math.log(max(float(np.mean(n_eff)), 2.0))
     closest = (0.0, "")
     scale_y = math.sqrt(sum(float(np.sum(y**2)) for y in ys)) + 1e-300
-    cols_A: list[FloatArray] = []
-    rows_B: list[FloatArray] = []
-    cols_C: list[FloatArray] = []
+    modes: list[list[tuple[ComplexArray, ComplexArray]]] = []
     kept: list[str] = []
     extra = 0
-    for k, (lk, rk) in enumerate(zip(lam, poles.real, strict=True)):
+    for k, rk in enumerate(poles.real):
         sl = lay.in_slices[k]
         bk = beta[sl]  # rows: (input j, tap) pairs, cols: outputs
         Mk = _mode_gram(blocks, sl)
@@ -96,6 +99,26 @@ def _realise(
             if r > 1:
                 extra += (r * (p + m - r) - (p + m - 1)) * (1 if rk else 2)
                 kept.append(f"{f_hz:.4g} Hz rank {r} ({why})")
+        modes.append(comps)
+    D = beta[lay.d_slice].T
+    A, B, C = _assemble(lam, poles.real, modes)
+    one = (*_assemble(lam, poles.real, [c[:1] for c in modes]), D) if extra else None
+    counted = (
+        f"chi2 against log(N_eff) = {price:.3g} per degree of freedom, the residual's "
+        f"{float(np.mean(n_eff)):.4g} effective samples of {rows}"
+    )
+    step = _ranks_step(len(poles.s), kept, rank_one, counted, closest, C.shape[1])
+    return A, B, C, D, step, extra, one
+
+
+def _assemble(
+    lam: ComplexArray, real: NDArray[np.bool_], modes: list[list[tuple[ComplexArray, ComplexArray]]]
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Real block form: one 1x1 (real pole) or 2x2 block per ``(c, b)`` component of a mode."""
+    cols_A: list[FloatArray] = []
+    rows_B: list[FloatArray] = []
+    cols_C: list[FloatArray] = []
+    for lk, rk, comps in zip(lam, real, modes, strict=True):
         for cvec, bvec in comps:
             if rk:
                 cols_A.append(np.array([[lk.real]]))
@@ -106,15 +129,7 @@ def _realise(
             rows_B.append(np.vstack([bvec.real, bvec.imag]))
             cols_C.append(np.column_stack([2 * cvec.real, -2 * cvec.imag]))
     A = np.asarray(la.block_diag(*cols_A), dtype=np.float64)
-    B = np.vstack(rows_B)
-    C = np.hstack(cols_C)
-    D = beta[lay.d_slice].T
-    counted = (
-        f"chi2 against log(N_eff) = {price:.3g} per degree of freedom, the residual's "
-        f"{float(np.mean(n_eff)):.4g} effective samples of {rows}"
-    )
-    step = _ranks_step(len(poles.s), kept, rank_one, counted, closest, C.shape[1])
-    return A, B, C, D, step, extra
+    return A, np.vstack(rows_B), np.hstack(cols_C)
 
 
 def _ranks_step(
@@ -262,12 +277,14 @@ def _best_realisation(
     best: tuple[float, int] | None = None
     out = []
     for k, (_, poles, shapes) in enumerate(variants):
-        A, B, C, D, ranks, extra = _realise(data.us, data.ys, poles, shapes, dt, rank_one=rank_one)
+        A, B, C, D, ranks, extra, one = _realise(
+            data.us, data.ys, poles, shapes, dt, rank_one=rank_one
+        )
         res = simulation_residuals(A, B, C, D, data.us, data.ys)
-        if extra:
+        if one is not None:
             # the ranks above one must pay for their parameters in the returned model's
             # own simulation fit, not only in the residual of the linear fit
-            A1, B1, C1, D1, _, _ = _realise(data.us, data.ys, poles, shapes, dt, rank_one=True)
+            A1, B1, C1, D1 = one
             res1 = simulation_residuals(A1, B1, C1, D1, data.us, data.ys)
             pays, why = _ranks_pay(res1, res, extra)
             if not pays:
