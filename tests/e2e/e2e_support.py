@@ -4,7 +4,13 @@ session bar's start."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import contextlib
+import os
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -50,6 +56,63 @@ class Server:
     def log_tail(self, n: int = 40) -> str:
         lines = self.log_path.read_text(errors="replace").splitlines()
         return "\n".join(lines[-n:])
+
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@contextlib.contextmanager
+def serve(data_dir: Path, log_path: Path, env: Mapping[str, str]) -> Iterator[Server]:
+    """A real ``uvicorn`` of the app on a free loopback port, until the block ends.
+
+    ``env`` adds to (or overrides) the server's environment: no demo, thread workers and
+    one BLAS thread by default, never a token. It fails the test with the server's log
+    when uvicorn exits or does not answer ``/api/health`` within 60 s.
+    """
+    port = _free_port()
+    full = {
+        **os.environ,
+        "MODESCOPE_DATA_DIR": str(data_dir),
+        "MODESCOPE_DEMO": "false",
+        "MODESCOPE_WORKER": "thread",
+        "OMP_NUM_THREADS": "1",
+        "OPENBLAS_NUM_THREADS": "1",
+        **env,
+    }
+    full.pop("MODESCOPE_TOKEN", None)
+    cmd = [sys.executable, "-m", "uvicorn", "--factory", "server.app:create_app"]
+    cmd += ["--host", "127.0.0.1", "--port", str(port), "--log-level", "warning"]
+    with log_path.open("wb") as log:
+        proc = subprocess.Popen(cmd, cwd=ROOT, env=full, stdout=log, stderr=subprocess.STDOUT)
+    srv = Server(f"http://127.0.0.1:{port}", data_dir, log_path)
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            if proc.poll() is not None:
+                pytest.fail(f"uvicorn exited with {proc.returncode}:\n{srv.log_tail()}")
+            try:
+                if srv.http.get("/api/health").status_code == 200:
+                    break
+            except httpx.TransportError:
+                pass
+            if time.monotonic() > deadline:
+                pytest.fail(f"the server did not answer /api/health in 60 s:\n{srv.log_tail()}")
+            time.sleep(0.2)
+        yield srv
+    finally:
+        srv.http.close()
+        proc.terminate()
+        try:
+            proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=5)
 
 
 class Page:

@@ -10,21 +10,16 @@ thread, WI stops after its first minute, so with ``?stale_after_s=4`` its tile t
 from __future__ import annotations
 
 import json
-import os
 import re
-import socket
-import subprocess
-import sys
 import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import httpx
 import numpy as np
 import pytest
-from e2e_support import Page, Server, model_document
+from e2e_support import Page, Server, model_document, serve
 from websockets.sync.client import connect
 
 pytestmark = [pytest.mark.e2e, pytest.mark.slow]
@@ -36,12 +31,6 @@ AXE = ROOT / "tests" / "node" / "node_modules" / "axe-core" / "axe.min.js"
 FS = 50.0
 MIN_TEXT_PX = 13.0
 STALE_AFTER_S = 4
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 class _Plant:
@@ -74,53 +63,21 @@ def _send(ws: Any, plant: _Plant, n: int) -> None:
 @pytest.fixture(scope="module")
 def fleet_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
     data_dir = tmp_path_factory.mktemp("modescope-fleet")
-    log_path = data_dir.parent / "uvicorn-fleet.log"
-    port = _free_port()
     env = {
-        **os.environ,
-        "MODESCOPE_DATA_DIR": str(data_dir),
-        "MODESCOPE_DEMO": "false",
-        "MODESCOPE_WORKER": "thread",
         "MODESCOPE_TRACKING_WINDOW_S": "60",
         "MODESCOPE_TRACKING_STEP_S": "10",
         "MODESCOPE_REFERENCE_PERIOD_S": "0",
-        "OMP_NUM_THREADS": "1",
-        "OPENBLAS_NUM_THREADS": "1",
     }
-    env.pop("MODESCOPE_TOKEN", None)
-    cmd = [sys.executable, "-m", "uvicorn", "--factory", "server.app:create_app"]
-    cmd += ["--host", "127.0.0.1", "--port", str(port), "--log-level", "warning"]
-    with log_path.open("wb") as log:
-        proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT)
-    srv = Server(f"http://127.0.0.1:{port}", data_dir, log_path)
     stop = threading.Event()
     feeder: threading.Thread | None = None
-    try:
-        deadline = time.monotonic() + 60
-        while True:
-            if proc.poll() is not None:
-                pytest.fail(f"uvicorn exited with {proc.returncode}:\n{srv.log_tail()}")
-            try:
-                if srv.http.get("/api/health").status_code == 200:
-                    break
-            except httpx.TransportError:
-                pass
-            if time.monotonic() > deadline:
-                pytest.fail(f"the server did not answer in 60 s:\n{srv.log_tail()}")
-            time.sleep(0.2)
-        feeder = _feed(srv, stop)
-        yield srv
-    finally:
-        stop.set()
-        if feeder is not None:
-            feeder.join(timeout=10)
-        srv.http.close()
-        proc.terminate()
+    with serve(data_dir, data_dir.parent / "uvicorn-fleet.log", env) as srv:
         try:
-            proc.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=5)
+            feeder = _feed(srv, stop)
+            yield srv
+        finally:
+            stop.set()
+            if feeder is not None:
+                feeder.join(timeout=10)
 
 
 def _feed(srv: Server, stop: threading.Event) -> threading.Thread:
