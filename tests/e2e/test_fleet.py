@@ -196,6 +196,10 @@ def test_a_tile_opens_its_suspensions_dashboard_by_enter_and_by_click(
     p.wait_for_selector("body[data-ready='1']")
     p.wait_for_function("() => window.modescope.sessionId() === 'live-WI'")
     assert p.inner_text("[data-testid=dashboard-suspension]") == "WI"
+    # the joined session has no alarm: the list says so (it read "no session" before)
+    active = p.locator("#alarm-active")
+    active.filter(has_text="no active alarms").wait_for(timeout=15_000)
+    assert "no session" not in active.inner_text()
     # and back to the fleet, then a click on WE's tile
     p.click("[data-testid=fleet-link]")
     p.wait_for_url(re.compile(r"/fleet\.html"))

@@ -5,6 +5,7 @@
 
 import { api, ApiError } from "../api.js";
 import { applyAlarm } from "../frames.js";
+import { mark } from "../scheduler.js";
 import { SEV_RANK, keyOf, state } from "../state.js";
 import { $, el, errorText, onEnter, reconcile, sevBadge, toast } from "../ui.js";
 import { openAlarmDialog, wireAlarmDialog } from "./alarm_dialog.js";
@@ -57,6 +58,7 @@ export async function refreshAlarms() {
   try {
     const { alarms } = await api.alarms(state.session.id, { state: ACTIVE_STATES, limit: 1000 });
     for (const a of alarms) applyChange(applyAlarm(state, a));
+    mark("alarms"); // a session with no alarm yet says so (the list read "no session" before)
   } catch (err) {
     if (!(err instanceof ApiError && err.status === 404)) toast(`alarms: ${errorText(err)}`);
   }
